@@ -1,0 +1,12 @@
+# Third-party libraries of rigless_core, all from Debian 12 packages (scripts/install-deps).
+find_package(draco REQUIRED CONFIG)
+find_package(OpenMesh REQUIRED CONFIG)
+find_package(assimp REQUIRED CONFIG)
+find_package(nlohmann_json 3 REQUIRED CONFIG)
+
+# Debian's libstb-dev ships headers under /usr/include/stb and a compiled libstb.
+find_path(STB_INCLUDE_DIR stb_image_write.h PATH_SUFFIXES stb REQUIRED)
+find_library(STB_LIBRARY stb REQUIRED)
+add_library(rigless_stb INTERFACE)
+target_include_directories(rigless_stb SYSTEM INTERFACE ${STB_INCLUDE_DIR})
+target_link_libraries(rigless_stb INTERFACE ${STB_LIBRARY})

@@ -1,0 +1,1 @@
+# End-to-end and golden tests that span modules live here; unit tests sit beside their code.
