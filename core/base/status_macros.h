@@ -10,9 +10,9 @@
 #define RIGLESS_STATUS_CONCAT_INNER_(a, b) a##b
 #define RIGLESS_STATUS_CONCAT_(a, b) RIGLESS_STATUS_CONCAT_INNER_(a, b)
 
-#define RETURN_IF_ERROR(expr)                        \
-  do {                                               \
-    const ::absl::Status rigless_status_ = (expr);   \
+#define RETURN_IF_ERROR(expr)                          \
+  do {                                                 \
+    const ::absl::Status rigless_status_ = (expr);     \
     if (!rigless_status_.ok()) return rigless_status_; \
   } while (0)
 

@@ -1,9 +1,8 @@
 // The triangle mesh every layer of rigless passes around.
 #pragma once
 
-#include <cstdint>
-
 #include <Eigen/Core>
+#include <cstdint>
 
 namespace rigless {
 

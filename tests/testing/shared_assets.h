@@ -7,11 +7,11 @@
 // elsewhere the test is skipped with a message saying where it looked.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <optional>
 #include <string>
-
-#include <gtest/gtest.h>
 
 namespace rigless::testing {
 
@@ -26,14 +26,14 @@ std::filesystem::path RepoDir();
 
 }  // namespace rigless::testing
 
-#define RIGLESS_REQUIRE_SHARED()                                                        \
-  do {                                                                                  \
-    if (!::rigless::testing::SharedDir()) {                                             \
-      if (::rigless::testing::RunningUnderCi()) {                                       \
-        FAIL() << "shared assets missing under CI; looked at "                          \
-               << ::rigless::testing::SharedDirCandidates();                            \
-      }                                                                                 \
-      GTEST_SKIP() << "shared assets not found (set RIGLESS_SHARED); looked at "        \
-                   << ::rigless::testing::SharedDirCandidates();                        \
-    }                                                                                   \
+#define RIGLESS_REQUIRE_SHARED()                                                 \
+  do {                                                                           \
+    if (!::rigless::testing::SharedDir()) {                                      \
+      if (::rigless::testing::RunningUnderCi()) {                                \
+        FAIL() << "shared assets missing under CI; looked at "                   \
+               << ::rigless::testing::SharedDirCandidates();                     \
+      }                                                                          \
+      GTEST_SKIP() << "shared assets not found (set RIGLESS_SHARED); looked at " \
+                   << ::rigless::testing::SharedDirCandidates();                 \
+    }                                                                            \
   } while (0)
