@@ -1,0 +1,52 @@
+// Evaluation-case manifests (docs/EVALUATION.md): a folder with manifest.jsonl, one
+// JSON object per line naming the meshes of one pose-transfer case.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "absl/status/statusor.h"
+
+namespace rigless {
+
+// One case. Paths are absolute or relative to the working directory: the reader has
+// already resolved them against the manifest's folder. Files are not opened.
+struct EvalCase {
+  std::string id;     // unique within a manifest, e.g. "kaykit/Knight-Mage/Block_t1.067"
+  std::string group;  // e.g. "same-skeleton/humanoid"
+  std::filesystem::path source_rest;
+  std::filesystem::path source_posed;
+  std::filesystem::path target_rest;
+  std::filesystem::path target_posed;                 // the ground truth
+  std::optional<std::filesystem::path> source_parts;  // one int per vertex, optional
+  std::optional<std::filesystem::path> target_parts;
+  std::string meta_json;  // the `meta` object re-serialised, "" when absent
+  int line = 0;           // 1-based line in the manifest, for messages
+};
+
+// Parses manifest text. Blank lines are skipped; unknown fields are ignored (the
+// format grows additively). Relative paths are resolved against `base_dir`.
+// InvalidArgument, naming `<source_name>:<line>` and the field, when a line is not a
+// JSON object, a required field (id, group, source_rest, source_posed, target_rest,
+// target_posed) is missing, not a string or empty, an optional *_parts field is
+// present but not a string, or an id repeats (the message names the first line).
+absl::StatusOr<std::vector<EvalCase>> ParseManifest(std::string_view text,
+                                                    const std::filesystem::path& base_dir,
+                                                    std::string_view source_name);
+
+// Reads `manifest` (usually <set>/manifest.jsonl) and parses it with its folder as
+// base. NotFound if the file cannot be opened; otherwise as ParseManifest. A
+// manifest without any case is InvalidArgument.
+absl::StatusOr<std::vector<EvalCase>> ReadManifest(const std::filesystem::path& manifest);
+
+// Reads a parts file: one integer ≥ 0 per line, one line per vertex (blank lines
+// ignored). If `expected_count` ≥ 0 the number of ids must equal it. NotFound if the
+// file cannot be opened; InvalidArgument naming the file and line for a bad integer,
+// or the file and both counts for a count mismatch.
+absl::StatusOr<std::vector<int32_t>> ReadPartsFile(const std::filesystem::path& path,
+                                                   int expected_count = -1);
+
+}  // namespace rigless

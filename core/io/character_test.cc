@@ -1,0 +1,607 @@
+#include "core/io/character.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "core/io/mesh_io.h"
+#include "tests/testing/shared_assets.h"
+
+namespace rigless {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Distance from each row of `query` to its nearest row of `points`. Brute force
+// in blocks: squared distances by one double GEMM per block, then the exact
+// distance to the chosen neighbour (the GEMM form cancels badly for tiny
+// distances).
+Eigen::VectorXd NearestDistances(const Vertices& query, const Vertices& points) {
+  const Eigen::MatrixXd p = points.cast<double>();
+  const Eigen::RowVectorXd p_norm = p.rowwise().squaredNorm().transpose();
+  Eigen::VectorXd out(query.rows());
+  constexpr Eigen::Index kBlock = 256;
+  for (Eigen::Index begin = 0; begin < query.rows(); begin += kBlock) {
+    const Eigen::Index rows = std::min(kBlock, query.rows() - begin);
+    const Eigen::MatrixXd q = query.middleRows(begin, rows).cast<double>();
+    const Eigen::MatrixXd d2 = (-2.0 * q * p.transpose()).rowwise() + p_norm;
+    for (Eigen::Index i = 0; i < rows; ++i) {
+      Eigen::Index best;
+      d2.row(i).minCoeff(&best);
+      out[begin + i] = (p.row(best) - q.row(i)).norm();
+    }
+  }
+  return out;
+}
+
+float HeightOf(const Vertices& v) { return v.col(1).maxCoeff() - v.col(1).minCoeff(); }
+
+fs::path AssetsDir() { return *testing::SharedDir() / "assets"; }
+fs::path EvalDir() { return *testing::SharedDir() / "eval" / "dev"; }
+
+// Loading is the slow part of these tests; each file is loaded once.
+const Character& Loaded(const fs::path& path, const CharacterLoadOptions& options = {}) {
+  static std::mutex mu;
+  static std::map<std::string, std::unique_ptr<Character>> cache;
+  std::lock_guard<std::mutex> lock(mu);
+  auto& slot = cache[path.string() + (options.held_prop_bones.empty() ? "" : "+props")];
+  if (!slot) {
+    absl::StatusOr<Character> loaded = LoadCharacter(path, options);
+    EXPECT_TRUE(loaded.ok()) << loaded.status();
+    slot = std::make_unique<Character>(loaded.ok() ? *std::move(loaded) : Character{});
+  }
+  return *slot;
+}
+
+// Eval names ("kaykit/Knight") ↔ asset files ("kaykit-adventurers/Knight.glb").
+const std::map<std::string, std::vector<std::string>>& FamilyFolders() {
+  static const auto* folders = new std::map<std::string, std::vector<std::string>>{
+      {"misc", {"assimp-rigged-misc"}},
+      {"gltf", {"gltf-samples"}},
+      {"kaykit", {"kaykit-adventurers"}},
+      {"kenney", {"kenney-mini-characters"}},
+      {"minetest", {"minetest-character"}},
+      {"ogre", {"ogre-ninja"}},
+      {"quaternius", {"quaternius-animals", "quaternius-creatures"}},
+      {"zeroad", {"zeroad-units"}},
+  };
+  return *folders;
+}
+
+std::optional<fs::path> AssetForEvalName(const std::string& eval_name) {
+  const size_t slash = eval_name.find('/');
+  const auto it = FamilyFolders().find(eval_name.substr(0, slash));
+  if (it == FamilyFolders().end()) return std::nullopt;
+  for (const std::string& folder : it->second) {
+    const fs::path p = AssetsDir() / folder / (eval_name.substr(slash + 1) + ".glb");
+    if (fs::exists(p)) return p;
+  }
+  return std::nullopt;
+}
+
+// The reference rest OBJ of an asset file, if the eval set has one.
+std::optional<fs::path> ReferenceRestFor(const std::string& asset) {
+  const std::string folder = asset.substr(0, asset.find('/'));
+  for (const auto& [family, folders] : FamilyFolders()) {
+    if (std::find(folders.begin(), folders.end(), folder) == folders.end()) continue;
+    const fs::path p =
+        EvalDir() / "meshes" / (family + "__" + fs::path(asset).stem().string() + ".obj");
+    if (fs::exists(p)) return p;
+  }
+  return std::nullopt;
+}
+
+// --- Posing primitives on a hand-built two-joint character -------------------
+
+// Joint 0 (root) at the origin under a static ancestor offset of +1 in X;
+// joint 1 one unit up. Vertex 0 on joint 0, vertex 1 on joint 1, vertex 2 at
+// vertex 1's position bound half to each joint.
+Character TwoJointCharacter() {
+  Character c;
+  Skeleton& s = c.skeleton;
+  s.joint_names = {"root", "tip"};
+  s.parents = {-1, 0};
+  Eigen::Affine3f offset = Eigen::Affine3f::Identity();
+  offset.translate(Eigen::Vector3f(1, 0, 0));
+  s.root_offset = {offset, Eigen::Affine3f::Identity()};
+  s.node_translation = {Eigen::Vector3f::Zero(), Eigen::Vector3f(0, 1, 0)};
+  s.node_rotation = {Eigen::Quaternionf::Identity(), Eigen::Quaternionf::Identity()};
+  s.node_scale = {Eigen::Vector3f::Ones(), Eigen::Vector3f::Ones()};
+  Eigen::Affine3f tip = Eigen::Affine3f::Identity();
+  tip.translate(Eigen::Vector3f(0, 1, 0));
+  s.rest_local = {offset, tip};
+  const Eigen::Affine3f tip_world = offset * tip;
+  s.inverse_bind = {offset.inverse(), tip_world.inverse()};
+  c.rest.vertices.resize(3, 3);
+  c.rest.vertices << 1, 0, 0, 1, 2, 0, 1, 2, 0;
+  c.rest.faces.resize(1, 3);
+  c.rest.faces << 0, 1, 2;
+  c.weights.resize(3, 2);
+  c.weights << 1, 0, 0, 1, 0.5, 0.5;
+  AnimationClip clip;
+  clip.name = "bend";
+  clip.start_s = 1;
+  clip.duration_s = 3;
+  clip.tracks.resize(2);
+  // The tip turns from 0 to 90 degrees about Z between t = 1 s and t = 3 s and
+  // its translation is not animated (falls back to the node's (0, 1, 0)).
+  clip.tracks[1].rotation_times = {1, 3};
+  clip.tracks[1].rotations = {
+      Eigen::Quaternionf::Identity(),
+      Eigen::Quaternionf(Eigen::AngleAxisf(M_PI / 2, Eigen::Vector3f::UnitZ()))};
+  // The root moves from x = 0 to x = 2 (before the ancestor offset).
+  clip.tracks[0].translation_times = {1, 3};
+  clip.tracks[0].translations = {Eigen::Vector3f::Zero(), Eigen::Vector3f(2, 0, 0)};
+  c.clips.push_back(clip);
+  return c;
+}
+
+TEST(CharacterPosingTest, SampleClipLocalInterpolatesAndFallsBackToNodeTransform) {
+  const Character c = TwoJointCharacter();
+  const std::vector<Eigen::Affine3f> mid = SampleClipLocal(c, 0, 2.0);
+  // Root: ancestor offset (+1) · lerp halfway (+1).
+  EXPECT_TRUE(mid[0].translation().isApprox(Eigen::Vector3f(2, 0, 0), 1e-6f));
+  // Tip: slerp halfway = 45 degrees, translation from the node transform.
+  const Eigen::AngleAxisf angle(mid[1].rotation());
+  EXPECT_NEAR(angle.angle(), M_PI / 4, 1e-5);
+  EXPECT_NEAR(std::abs(angle.axis().z()), 1.0, 1e-5);
+  EXPECT_TRUE(mid[1].translation().isApprox(Eigen::Vector3f(0, 1, 0), 1e-6f));
+  // Times outside the keys clamp to the first and last key.
+  EXPECT_TRUE(SampleClipLocal(c, 0, -5.0)[0].isApprox(SampleClipLocal(c, 0, 1.0)[0], 1e-6f));
+  EXPECT_TRUE(SampleClipLocal(c, 0, 99.0)[1].isApprox(SampleClipLocal(c, 0, 3.0)[1], 1e-6f));
+}
+
+TEST(CharacterPosingTest, WorldTransformsAndSkinningFollowTheChain) {
+  const Character c = TwoJointCharacter();
+  // Rest: FK of rest_local reproduces the rest mesh exactly.
+  const Vertices rest = SkinVertices(c, WorldTransforms(c.skeleton, c.skeleton.rest_local));
+  EXPECT_TRUE(rest.isApprox(c.rest.vertices, 1e-6f));
+  // End of the clip: root at x = 1 + 2, tip turned 90 degrees about Z, so the
+  // tip vertex (one unit above the tip joint) points along -X.
+  const std::vector<Eigen::Affine3f> world = WorldTransforms(c.skeleton, SampleClipLocal(c, 0, 3));
+  EXPECT_TRUE(world[1].translation().isApprox(Eigen::Vector3f(3, 1, 0), 1e-6f));
+  const Vertices posed = PoseAtTime(c, 0, 3);
+  EXPECT_TRUE(posed.row(0).isApprox(Eigen::RowVector3f(3, 0, 0), 1e-5f)) << posed;
+  EXPECT_TRUE(posed.row(1).isApprox(Eigen::RowVector3f(2, 1, 0), 1e-5f)) << posed;
+  // Halfway vertex: the mean of what each joint alone does to it.
+  EXPECT_TRUE(posed.row(2).isApprox(Eigen::RowVector3f(2.5f, 1.5f, 0), 1e-5f)) << posed;
+  EXPECT_TRUE(posed.isApprox(SkinVerticesNaive(c, world), 1e-6f));
+  EXPECT_EQ(FindClip(c, "bend"), 0);
+  EXPECT_EQ(FindClip(c, "walk"), -1);
+}
+
+// --- Errors -------------------------------------------------------------------
+
+TEST(LoadCharacterTest, MissingFileIsNotFound) {
+  const absl::StatusOr<Character> c = LoadCharacter("/nonexistent/dir/hero.glb");
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(c.status().message().find("hero.glb"), std::string::npos);
+}
+
+TEST(LoadCharacterTest, UnreadableAndUnskinnedFilesAreInvalidArgument) {
+  const fs::path dir = fs::path(::testing::TempDir()) / "character_test";
+  fs::create_directories(dir);
+  const fs::path garbage = dir / "garbage.glb";
+  std::ofstream(garbage) << "this is not a glTF file";
+  const absl::StatusOr<Character> bad = LoadCharacter(garbage);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("garbage.glb"), std::string::npos);
+
+  const fs::path cube = dir / "static.obj";
+  std::ofstream(cube) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  const absl::StatusOr<Character> unskinned = LoadCharacter(cube);
+  EXPECT_EQ(unskinned.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(unskinned.status().message().find("no skinned mesh"), std::string::npos)
+      << unskinned.status();
+}
+
+// --- Every shared asset ---------------------------------------------------------
+
+struct AssetCase {
+  const char* file;  // under ../shared/assets
+  int skin_joints;   // from the assets README
+  int clips;
+  float height;  // Y extent of the rest mesh, 3 significant digits
+};
+
+// All .glb/.gltf files of ../shared/assets/README.md.
+const AssetCase kAssets[] = {
+    {"assimp-rigged-misc/BCN_Epileptic.glb", 57, 1, 1.81f},
+    {"assimp-rigged-misc/Testwuson.glb", 39, 2, 1.52f},
+    {"assimp-rigged-misc/mrfixit.glb", 75, 1, 7.9f},
+    {"gltf-samples/CesiumMan.glb", 19, 1, 1.51f},
+    {"gltf-samples/Fox.glb", 24, 3, 79.0f},
+    {"gltf-samples/SimpleSkin.gltf", 2, 1, 2.0f},
+    {"kaykit-adventurers/Knight.glb", 41, 76, 2.47f},
+    {"kaykit-adventurers/Mage.glb", 41, 76, 2.72f},
+    {"kaykit-adventurers/Rogue.glb", 41, 76, 2.19f},
+    {"kenney-mini-characters/character-female-a.glb", 7, 32, 0.776f},
+    {"kenney-mini-characters/character-female-b.glb", 7, 32, 0.723f},
+    {"kenney-mini-characters/character-female-c.glb", 7, 32, 0.776f},
+    {"kenney-mini-characters/character-female-d.glb", 7, 32, 0.776f},
+    {"kenney-mini-characters/character-female-e.glb", 7, 32, 0.716f},
+    {"kenney-mini-characters/character-female-f.glb", 7, 32, 0.671f},
+    {"kenney-mini-characters/character-male-a.glb", 7, 32, 0.671f},
+    {"kenney-mini-characters/character-male-b.glb", 7, 32, 0.661f},
+    {"kenney-mini-characters/character-male-c.glb", 7, 32, 0.793f},
+    {"kenney-mini-characters/character-male-d.glb", 7, 32, 0.722f},
+    {"kenney-mini-characters/character-male-e.glb", 7, 32, 0.676f},
+    {"kenney-mini-characters/character-male-f.glb", 7, 32, 0.671f},
+    {"minetest-character/character.glb", 7, 6, 17.0f},
+    {"ogre-ninja/ninja.glb", 28, 20, 192.0f},
+    {"quaternius-animals/Alpaca.glb", 46, 13, 5.4f},
+    {"quaternius-animals/Deer.glb", 46, 13, 4.27f},
+    {"quaternius-animals/Donkey.glb", 50, 13, 3.95f},
+    {"quaternius-animals/Fox.glb", 51, 12, 2.68f},
+    {"quaternius-animals/Horse.glb", 50, 13, 4.82f},
+    {"quaternius-animals/Horse_White.glb", 50, 13, 4.82f},
+    {"quaternius-animals/Husky.glb", 49, 12, 3.19f},
+    {"quaternius-animals/ShibaInu.glb", 46, 12, 3.1f},
+    {"quaternius-animals/Stag.glb", 38, 13, 5.38f},
+    {"quaternius-creatures/Blobfish.glb", 6, 6, 2.35f},
+    {"quaternius-creatures/Frog.glb", 28, 4, 1.5f},
+    {"quaternius-creatures/Koi.glb", 6, 6, 4.48f},
+    {"quaternius-creatures/Rat.glb", 31, 6, 2.29f},
+    {"quaternius-creatures/Shark.glb", 6, 6, 3.79f},
+    {"quaternius-creatures/Snake.glb", 15, 4, 3.04f},
+    {"quaternius-creatures/Snake_angry.glb", 15, 4, 3.05f},
+    {"quaternius-creatures/Spider.glb", 39, 5, 1.95f},
+    {"quaternius-creatures/Swordfish.glb", 6, 6, 3.82f},
+    {"quaternius-creatures/Wasp.glb", 29, 3, 3.99f},
+    {"zeroad-units/auroch_a.glb", 35, 6, 4.72f},
+    {"zeroad-units/biped_clip_library.glb", 46, 44, 3.85f},
+    {"zeroad-units/bull_a.glb", 35, 6, 3.49f},
+    {"zeroad-units/bull_b.glb", 35, 6, 3.49f},
+    {"zeroad-units/cattle_female_a.glb", 35, 6, 3.37f},
+    {"zeroad-units/cattle_female_b.glb", 35, 6, 3.37f},
+    {"zeroad-units/cattle_male_a.glb", 35, 6, 3.37f},
+    {"zeroad-units/elephant_asian_male.glb", 58, 1, 8.25f},
+    {"zeroad-units/f_armor_dress.glb", 46, 12, 3.86f},
+    {"zeroad-units/f_dress.glb", 46, 12, 3.86f},
+    {"zeroad-units/f_tunic_short.glb", 46, 12, 3.86f},
+    {"zeroad-units/fox.glb", 40, 2, 1.48f},
+    {"zeroad-units/giraffe_adult.glb", 31, 2, 12.8f},
+    {"zeroad-units/giraffe_infant.glb", 31, 2, 7.7f},
+    {"zeroad-units/horse.glb", 49, 6, 5.56f},
+    {"zeroad-units/horse_barb.glb", 49, 6, 5.56f},
+    {"zeroad-units/horse_celtic.glb", 49, 6, 5.52f},
+    {"zeroad-units/horse_lusitano.glb", 49, 6, 5.56f},
+    {"zeroad-units/horse_marwari.glb", 49, 6, 5.62f},
+    {"zeroad-units/horse_persian.glb", 49, 6, 5.56f},
+    {"zeroad-units/horse_tessalian.glb", 49, 6, 5.56f},
+    {"zeroad-units/m_armor_dress_sleeves.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_armor_hero_tunic.glb", 46, 12, 3.86f},
+    {"zeroad-units/m_armor_pants.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_armor_pants_tunic_short.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_armor_tunic_long_med_sleeves.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_armor_tunic_long_sleeves.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_armor_tunic_short_med_sleeves.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_armor_tunic_short_sleeves.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_dress_sleeves.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_hero_pants_tunic.glb", 46, 12, 3.86f},
+    {"zeroad-units/m_naked.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_pants_loose_01.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_pants_tunic_long.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_robe.glb", 46, 12, 3.85f},
+    {"zeroad-units/m_tunic_short.glb", 46, 12, 3.85f},
+    {"zeroad-units/wildebeest_adult.glb", 35, 6, 4.06f},
+    {"zeroad-units/wolf.glb", 32, 2, 2.29f},
+    {"zeroad-units/zebu.glb", 35, 6, 3.73f},
+};
+
+class AssetTest : public ::testing::TestWithParam<AssetCase> {};
+
+TEST_P(AssetTest, LoadsInBindPoseWithNormalisedWeights) {
+  RIGLESS_REQUIRE_SHARED();
+  const AssetCase& a = GetParam();
+  const Character& c = Loaded(AssetsDir() / a.file);
+  ASSERT_GT(c.rest.num_vertices(), 0);
+  const int n = c.rest.num_vertices(), j = c.skeleton.num_joints();
+  EXPECT_EQ(j, a.skin_joints);
+  EXPECT_EQ(static_cast<int>(c.clips.size()), a.clips);
+  const float h = HeightOf(c.rest.vertices);
+  if (c.report.unweighted_vertices == 0) {
+    EXPECT_NEAR(h, a.height, 0.01f * a.height);
+  } else {
+    // Wasp.glb has 6 vertices without weights; the README's height has them at
+    // the origin (what glTF's skinning formula gives), we keep them in place.
+    EXPECT_LE(h, a.height);
+  }
+  ASSERT_EQ(c.weights.rows(), n);
+  ASSERT_EQ(c.weights.cols(), j);
+  EXPECT_GE(c.weights.minCoeff(), 0.0f);
+  EXPECT_LT((c.weights.rowwise().sum().array() - 1).abs().maxCoeff(), 1e-5f);
+  ASSERT_GT(c.rest.num_faces(), 0);
+  EXPECT_GE(c.rest.faces.minCoeff(), 0);
+  EXPECT_LT(c.rest.faces.maxCoeff(), n);
+  for (int p = 0; p < j; ++p) EXPECT_LT(c.skeleton.parents[p], p);
+  // The skeleton's rest pose skins the rest mesh onto itself.
+  const Vertices rest = SkinVertices(c, WorldTransforms(c.skeleton, c.skeleton.rest_local));
+  EXPECT_LT((rest - c.rest.vertices).cwiseAbs().maxCoeff(), 1e-5f * h);
+  // The blocked skinning equals the per-vertex reference on a clip frame.
+  if (!c.clips.empty()) {
+    const AnimationClip& clip = c.clips[0];
+    const auto world =
+        WorldTransforms(c.skeleton, SampleClipLocal(c, 0, 0.5 * (clip.start_s + clip.duration_s)));
+    EXPECT_LT((SkinVertices(c, world) - SkinVerticesNaive(c, world)).cwiseAbs().maxCoeff(),
+              1e-5f * h);
+  }
+}
+
+// Every vertex of the reference rest OBJ lies on our rest mesh.
+TEST_P(AssetTest, RestMeshCoversReferenceMesh) {
+  RIGLESS_REQUIRE_SHARED();
+  const AssetCase& a = GetParam();
+  const std::optional<fs::path> reference = ReferenceRestFor(a.file);
+  if (!reference) GTEST_SKIP() << "no reference rest mesh in eval/dev for " << a.file;
+  const absl::StatusOr<Mesh> ref = ReadMesh(*reference);
+  ASSERT_TRUE(ref.ok()) << ref.status();
+  const Character& c = Loaded(AssetsDir() / a.file);
+  const float h = HeightOf(ref->vertices);
+  const double worst = NearestDistances(ref->vertices, c.rest.vertices).maxCoeff() / h;
+  const Eigen::VectorXd back = NearestDistances(c.rest.vertices, ref->vertices) / h;
+  const int extra = static_cast<int>((back.array() > 1e-3).count());
+  std::printf("[ reference ] %-48s ours %5d ref %5d  worst %.2e h  extra %d\n", a.file,
+              c.rest.num_vertices(), ref->num_vertices(), worst, extra);
+  EXPECT_LE(worst, 1e-3);
+  // Extra vertices are held props the loader cannot recognise (see
+  // CharacterLoadOptions::held_prop_bones): only the OGRE ninja's sword.
+  EXPECT_EQ(extra, std::string(a.file) == "ogre-ninja/ninja.glb" ? 58 : 0);
+}
+
+// Frames are continuous in time and the character stays upright. Game clips
+// are fast (a Kenney melee swing moves the arm 0.47 h in 1/60 s, the Minetest
+// character turns its whole body), so the 1/60 s step is reported, and
+// continuity is asserted over 0.5 ms: no vertex moves more than 0.05 h (a speed
+// of 100 heights per second), which a jump in the keys (a flipped quaternion, a
+// wrong time unit) at a sampled time would exceed.
+TEST_P(AssetTest, ClipsAreContinuousAndUpright) {
+  RIGLESS_REQUIRE_SHARED();
+  const AssetCase& a = GetParam();
+  const Character& c = Loaded(AssetsDir() / a.file);
+  const float h = HeightOf(c.rest.vertices);
+  double worst_step = 0, worst_fine = 0, min_extent = 1e30, max_extent = 0;
+  for (int k = 0; k < static_cast<int>(c.clips.size()); ++k) {
+    const AnimationClip& clip = c.clips[k];
+    for (int s = 0; s <= 10; ++s) {
+      const double t = clip.start_s + (clip.duration_s - clip.start_s) * s / 10.0;
+      const Vertices now = PoseAtTime(c, k, t);
+      const double step = (PoseAtTime(c, k, t + 1.0 / 60) - now).rowwise().norm().maxCoeff() / h;
+      const double fine = (PoseAtTime(c, k, t + 0.0005) - now).rowwise().norm().maxCoeff() / h;
+      worst_step = std::max(worst_step, step);
+      worst_fine = std::max(worst_fine, fine);
+      min_extent = std::min<double>(min_extent, HeightOf(now) / h);
+      max_extent = std::max<double>(max_extent, HeightOf(now) / h);
+    }
+  }
+  std::printf("[ clips     ] %-48s 1/60 s step %.3f h  0.5 ms step %.4f h  Y %.2f..%.2f h\n",
+              a.file, worst_step, worst_fine, min_extent, max_extent);
+  EXPECT_LT(worst_fine, 0.05);
+  // Upright: lying-down clips (deaths) keep more than a tenth of the height,
+  // none stretches the character beyond 2.5 times it.
+  EXPECT_GT(min_extent, 0.1);
+  EXPECT_LT(max_extent, 2.5);
+}
+
+std::string AssetName(const ::testing::TestParamInfo<AssetCase>& info) {
+  std::string name = info.param.file;
+  for (char& ch : name) {
+    if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+  }
+  return name;
+}
+
+INSTANTIATE_TEST_SUITE_P(SharedAssets, AssetTest, ::testing::ValuesIn(kAssets), AssetName);
+
+// Every reference rest mesh of the eval set belongs to one of the assets above
+// (bone-length variants "__v1" are derived meshes, not files).
+TEST(CharacterReferenceTest, EveryReferenceRestMeshHasAnAsset) {
+  RIGLESS_REQUIRE_SHARED();
+  std::set<std::string> covered;
+  for (const AssetCase& a : kAssets) {
+    if (auto ref = ReferenceRestFor(a.file)) covered.insert(ref->filename().string());
+  }
+  int references = 0;
+  for (const auto& entry : fs::directory_iterator(EvalDir() / "meshes")) {
+    const std::string name = entry.path().filename().string();
+    if (name.find("__v") != std::string::npos) continue;
+    ++references;
+    EXPECT_TRUE(covered.count(name)) << name << " has no asset in kAssets";
+  }
+  EXPECT_GT(references, 50);
+}
+
+// The anchor joint of the eval set's root-motion removal ("the rig's first
+// branching or weighted joint"): from the first root, descend while a joint has
+// no skin weight and a single child whose subtree is weighted (unweighted IK
+// and control joints hanging under the root do not count as branches).
+int AnchorJoint(const Character& c) {
+  const Skeleton& s = c.skeleton;
+  const int n = s.num_joints();
+  std::vector<char> weighted(n, 0);
+  for (int k = n - 1; k >= 0; --k) {  // children come after parents
+    if (c.weights.col(k).maxCoeff() > 0) weighted[k] = 1;
+    if (weighted[k] && s.parents[k] >= 0) weighted[s.parents[k]] = 1;
+  }
+  int j = 0;
+  while (true) {
+    std::vector<int> children;
+    for (int k = 0; k < n; ++k) {
+      if (s.parents[k] == j && weighted[k]) children.push_back(k);
+    }
+    if (children.size() != 1 || c.weights.col(j).maxCoeff() > 0) return j;
+    j = children[0];
+  }
+}
+
+// `clip` of `library` re-keyed onto `target`'s joints by name (joints the
+// library lacks keep their node transforms): how 0 A.D. outfits play the clips
+// of biped_clip_library.glb.
+AnimationClip ClipByJointName(const Character& library, int clip, const Character& target) {
+  AnimationClip out = library.clips[clip];
+  out.tracks.assign(target.skeleton.num_joints(), JointTrack{});
+  for (int j = 0; j < target.skeleton.num_joints(); ++j) {
+    const int from = library.skeleton.FindJoint(target.skeleton.joint_names[j]);
+    if (from >= 0) out.tracks[j] = library.clips[clip].tracks[from];
+  }
+  return out;
+}
+
+// Clip frames match the posed OBJs of the same-skeleton cases. The eval set
+// removed root motion (the anchor joint is kept at its rest position), so our
+// frame is translated to put the anchor joint back at its rest position too.
+TEST(CharacterReferenceTest, ClipFramesMatchPosedReferences) {
+  RIGLESS_REQUIRE_SHARED();
+  std::ifstream manifest(EvalDir() / "manifest.jsonl");
+  ASSERT_TRUE(manifest) << "cannot open " << (EvalDir() / "manifest.jsonl");
+  std::set<std::string> seen;
+  int frames = 0;
+  double worst = 0;
+  std::string worst_frame;
+  for (std::string line; std::getline(manifest, line);) {
+    const nlohmann::json item = nlohmann::json::parse(line);
+    const nlohmann::json& meta = item["meta"];
+    if (item["group"].get<std::string>().rfind("same-skeleton/", 0) != 0) continue;
+    if (meta["pose"] != "clip") continue;
+    for (const char* side : {"source", "target"}) {
+      const std::string posed_path = item[std::string(side) + "_posed"];
+      if (!seen.insert(posed_path).second) continue;
+      const std::optional<fs::path> asset = AssetForEvalName(meta[side]);
+      ASSERT_TRUE(asset) << "no asset for " << meta[side];
+      Character c = Loaded(*asset);
+      const std::string clip_name = meta["clip"];
+      int clip = FindClip(c, clip_name);
+      if (clip < 0 && asset->parent_path().filename() == "zeroad-units") {
+        const Character& library = Loaded(asset->parent_path() / "biped_clip_library.glb");
+        const int from = FindClip(library, clip_name);
+        ASSERT_GE(from, 0) << "biped_clip_library.glb has no clip " << clip_name;
+        c.clips.push_back(ClipByJointName(library, from, c));
+        clip = static_cast<int>(c.clips.size()) - 1;
+      }
+      ASSERT_GE(clip, 0) << *asset << " has no clip " << clip_name;
+      const absl::StatusOr<Mesh> ref = ReadMesh(EvalDir() / posed_path);
+      ASSERT_TRUE(ref.ok()) << ref.status();
+      const double t = meta["time"].get<double>();
+      const auto world = WorldTransforms(c.skeleton, SampleClipLocal(c, clip, t));
+      const int anchor = AnchorJoint(c);
+      const Eigen::Vector3f shift =
+          c.skeleton.inverse_bind[anchor].inverse().translation() - world[anchor].translation();
+      const Vertices posed = SkinVertices(c, world).rowwise() + shift.transpose();
+      const float h = HeightOf(c.rest.vertices);
+      const double d = NearestDistances(ref->vertices, posed).maxCoeff() / h;
+      if (d > worst) {
+        worst = d;
+        worst_frame = posed_path;
+      }
+      EXPECT_LT(d, 1e-3) << posed_path << " (clip " << meta["clip"] << ", t " << t << ")";
+      ++frames;
+    }
+  }
+  std::printf("[ posed     ] %d frames, worst %.2e h (%s)\n", frames, worst, worst_frame.c_str());
+  EXPECT_GT(frames, 50);
+}
+
+// --- Other formats (Debian's assimp-testmodels) ----------------------------------
+
+fs::path TestModels() { return "/usr/share/assimp/models"; }
+
+// The .X originals of two shared assets (the README demo's source and target)
+// load with their bone hierarchies (54 and 37 bones; the converted .glb files add
+// the mesh frames as joints) and clips, as characters a user can pose. Their
+// axes are assimp's reading of the left-handed file, not the converted files'
+// +Y up: see docs/assets-loading.md.
+TEST(OtherFormatsTest, DirectXOriginalsLoad) {
+  struct Case {
+    const char* file;
+    int bones;
+    int clips;
+  };
+  for (const Case& x : {Case{"X/BCN_Epileptic.X", 54, 1}, Case{"X/Testwuson.X", 37, 3}}) {
+    if (!fs::exists(TestModels() / x.file)) {
+      if (testing::RunningUnderCi()) FAIL() << "assimp-testmodels missing: " << x.file;
+      GTEST_SKIP() << "Debian package assimp-testmodels not installed";
+    }
+    absl::StatusOr<Character> c = LoadCharacter(TestModels() / x.file);
+    ASSERT_TRUE(c.ok()) << c.status();
+    std::printf("[ x         ] %s: N %d, J %d, clips %zu, merged %d\n", x.file,
+                c->rest.num_vertices(), c->skeleton.num_joints(), c->clips.size(),
+                c->report.merged_vertices);
+    EXPECT_EQ(c->skeleton.num_joints(), x.bones) << x.file;
+    EXPECT_EQ(static_cast<int>(c->clips.size()), x.clips) << x.file;
+    EXPECT_LT((c->weights.rowwise().sum().array() - 1).abs().maxCoeff(), 1e-5f);
+    const Vertices rest = SkinVertices(*c, WorldTransforms(c->skeleton, c->skeleton.rest_local));
+    const float size =
+        (c->rest.vertices.colwise().maxCoeff() - c->rest.vertices.colwise().minCoeff()).norm();
+    EXPECT_LT((rest - c->rest.vertices).cwiseAbs().maxCoeff(), 1e-5f * size);
+    // The clip moves the mesh, continuously.
+    const AnimationClip& clip = c->clips[0];
+    const double mid = 0.5 * (clip.start_s + clip.duration_s);
+    const Vertices a = PoseAtTime(*c, 0, mid), b = PoseAtTime(*c, 0, mid + 1.0 / 60);
+    EXPECT_GT((a - c->rest.vertices).rowwise().norm().maxCoeff(), 1e-3f * size) << x.file;
+    EXPECT_LT((b - a).rowwise().norm().maxCoeff(), 0.1f * size) << x.file;
+  }
+}
+
+TEST(OtherFormatsTest, FbxSkeletonsLoad) {
+  for (const char* file : {"FBX/huesitos.fbx", "FBX/animation_with_skeleton.fbx"}) {
+    if (!fs::exists(TestModels() / file)) {
+      if (testing::RunningUnderCi()) FAIL() << "assimp-testmodels missing: " << file;
+      GTEST_SKIP() << "Debian package assimp-testmodels not installed";
+    }
+    absl::StatusOr<Character> c = LoadCharacter(TestModels() / file);
+    ASSERT_TRUE(c.ok()) << c.status();
+    std::printf("[ fbx       ] %s: N %d, J %d, clips %zu\n", file, c->rest.num_vertices(),
+                c->skeleton.num_joints(), c->clips.size());
+    EXPECT_GT(c->rest.num_vertices(), 0);
+    EXPECT_GT(c->skeleton.num_joints(), 1);
+  }
+}
+
+// --- Options ------------------------------------------------------------------------
+
+TEST(CharacterOptionsTest, HeldPropBonesDropTheNinjasSword) {
+  RIGLESS_REQUIRE_SHARED();
+  CharacterLoadOptions options;
+  options.held_prop_bones = {"Joint13"};
+  const Character& c = Loaded(AssetsDir() / "ogre-ninja/ninja.glb", options);
+  EXPECT_GT(c.report.dropped_prop_vertices, 0);
+  const absl::StatusOr<Mesh> ref = ReadMesh(EvalDir() / "meshes/ogre__ninja.obj");
+  ASSERT_TRUE(ref.ok()) << ref.status();
+  const float h = HeightOf(ref->vertices);
+  EXPECT_LT(NearestDistances(ref->vertices, c.rest.vertices).maxCoeff() / h, 1e-3);
+  EXPECT_LT(NearestDistances(c.rest.vertices, ref->vertices).maxCoeff() / h, 1e-3);
+
+  options.held_prop_bones = {"NoSuchBone"};
+  const absl::StatusOr<Character> bad =
+      LoadCharacter(AssetsDir() / "ogre-ninja/ninja.glb", options);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("NoSuchBone"), std::string::npos);
+}
+
+TEST(CharacterOptionsTest, HeldPropsUnderHandSlotsAreDroppedUnlessAsked) {
+  RIGLESS_REQUIRE_SHARED();
+  const fs::path knight = AssetsDir() / "kaykit-adventurers/Knight.glb";
+  const Character& dropped = Loaded(knight);
+  EXPECT_EQ(dropped.report.dropped_meshes.size(), 7u);  // swords and shields
+  CharacterLoadOptions keep;
+  keep.drop_held_props = false;
+  absl::StatusOr<Character> kept = LoadCharacter(knight, keep);
+  ASSERT_TRUE(kept.ok()) << kept.status();
+  EXPECT_TRUE(kept->report.dropped_meshes.empty());
+  EXPECT_GT(kept->rest.num_vertices(), dropped.rest.num_vertices());
+}
+
+}  // namespace
+}  // namespace rigless

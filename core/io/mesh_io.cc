@@ -1,0 +1,323 @@
+#include "core/io/mesh_io.h"
+
+#include <Eigen/Geometry>
+#include <OpenMesh/Core/IO/MeshIO.hh>
+#include <OpenMesh/Core/IO/exporter/BaseExporter.hh>
+#include <OpenMesh/Core/IO/importer/BaseImporter.hh>
+#include <algorithm>
+#include <cctype>
+#include <cstdint>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <system_error>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+
+namespace rigless {
+namespace {
+
+namespace omio = OpenMesh::IO;
+
+// OpenMesh keeps one reader and one writer object per format for the whole
+// process, with per-call member state (the PLY reader's element list, the OBJ
+// reader's materials), so concurrent calls would corrupt each other.
+std::mutex& OpenMeshIoMutex() {
+  static std::mutex mutex;
+  return mutex;
+}
+
+// The lower-case extension without the dot if it is one we support.
+std::optional<std::string> SupportedExtension(const std::filesystem::path& path) {
+  std::string ext = path.extension().string();
+  if (!ext.empty() && ext[0] == '.') ext.erase(0, 1);
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (ext == "obj" || ext == "ply" || ext == "off" || ext == "stl") return ext;
+  return std::nullopt;
+}
+
+absl::Status UnknownExtension(const std::filesystem::path& path) {
+  return absl::InvalidArgumentError(
+      absl::StrCat(path.string(), ": unsupported mesh file extension '", path.extension().string(),
+                   "'; expected .obj, .ply, .off or .stl (case-insensitive)"));
+}
+
+// Receives vertices and faces straight from an OpenMesh reader. Everything but
+// positions and faces is ignored. The reader reports errors only as a bool, so
+// the first problem this importer sees is kept for the error message.
+class MeshImporter final : public omio::BaseImporter {
+ public:
+  OpenMesh::VertexHandle add_vertex(const OpenMesh::Vec3f& p) override {
+    coords_.insert(coords_.end(), {p[0], p[1], p[2]});
+    return OpenMesh::VertexHandle(static_cast<int>(coords_.size() / 3 - 1));
+  }
+  OpenMesh::VertexHandle add_vertex() override { return add_vertex(OpenMesh::Vec3f(0, 0, 0)); }
+  void set_point(OpenMesh::VertexHandle vh, const OpenMesh::Vec3f& p) override {
+    if (!vh.is_valid() || static_cast<size_t>(vh.idx()) >= n_vertices()) return;
+    std::copy(p.data(), p.data() + 3, coords_.begin() + 3 * vh.idx());
+  }
+
+  OpenMesh::FaceHandle add_face(const VHandles& corners) override {
+    const int file_face = num_file_faces_++;
+    if (corners.size() < 3) {
+      SetError(absl::StrCat("face ", file_face, " has ", corners.size(),
+                            " corners; a face needs at least 3"));
+      return OpenMesh::FaceHandle();
+    }
+    const int num_vertices = static_cast<int>(n_vertices());
+    for (size_t c = 0; c < corners.size(); ++c) {
+      const int index = corners[c].idx();
+      if (index < 0 || index >= num_vertices) {
+        SetError(absl::StrCat("face ", file_face, " corner ", c, " refers to vertex ", index,
+                              ", but only ", num_vertices, " vertices precede it"));
+        return OpenMesh::FaceHandle();
+      }
+    }
+    const int first_triangle = static_cast<int>(indices_.size() / 3);
+    for (size_t c = 1; c + 1 < corners.size(); ++c) {
+      indices_.insert(indices_.end(), {corners[0].idx(), corners[c].idx(), corners[c + 1].idx()});
+    }
+    return OpenMesh::FaceHandle(first_triangle);
+  }
+
+  // Halfedge-level construction is only used by OpenMesh's own .om format.
+  OpenMesh::HalfedgeHandle add_edge(OpenMesh::VertexHandle, OpenMesh::VertexHandle) override {
+    SetError("the file needs halfedge-level construction, which is not supported");
+    return OpenMesh::HalfedgeHandle();
+  }
+  OpenMesh::FaceHandle add_face(OpenMesh::HalfedgeHandle) override {
+    SetError("the file needs halfedge-level construction, which is not supported");
+    return OpenMesh::FaceHandle();
+  }
+
+  // Attributes we do not keep.
+  void add_face_texcoords(OpenMesh::FaceHandle, OpenMesh::VertexHandle,
+                          const std::vector<OpenMesh::Vec2f>&) override {}
+  void add_face_texcoords(OpenMesh::FaceHandle, OpenMesh::VertexHandle,
+                          const std::vector<OpenMesh::Vec3f>&) override {}
+  void set_face_texindex(OpenMesh::FaceHandle, int) override {}
+  void set_halfedge(OpenMesh::VertexHandle, OpenMesh::HalfedgeHandle) override {}
+  void set_normal(OpenMesh::VertexHandle, const OpenMesh::Vec3f&) override {}
+  void set_normal(OpenMesh::VertexHandle, const OpenMesh::Vec3d&) override {}
+  void set_color(OpenMesh::VertexHandle, const OpenMesh::Vec3uc&) override {}
+  void set_color(OpenMesh::VertexHandle, const OpenMesh::Vec4uc&) override {}
+  void set_color(OpenMesh::VertexHandle, const OpenMesh::Vec3f&) override {}
+  void set_color(OpenMesh::VertexHandle, const OpenMesh::Vec4f&) override {}
+  void set_texcoord(OpenMesh::VertexHandle, const OpenMesh::Vec2f&) override {}
+  void set_status(OpenMesh::VertexHandle, const OpenMesh::Attributes::StatusInfo&) override {}
+  void set_next(OpenMesh::HalfedgeHandle, OpenMesh::HalfedgeHandle) override {}
+  void set_face(OpenMesh::HalfedgeHandle, OpenMesh::FaceHandle) override {}
+  void request_face_texcoords2D() override {}
+  void set_texcoord(OpenMesh::HalfedgeHandle, const OpenMesh::Vec2f&) override {}
+  void set_texcoord(OpenMesh::VertexHandle, const OpenMesh::Vec3f&) override {}
+  void set_texcoord(OpenMesh::HalfedgeHandle, const OpenMesh::Vec3f&) override {}
+  void set_status(OpenMesh::HalfedgeHandle, const OpenMesh::Attributes::StatusInfo&) override {}
+  void set_color(OpenMesh::EdgeHandle, const OpenMesh::Vec3uc&) override {}
+  void set_color(OpenMesh::EdgeHandle, const OpenMesh::Vec4uc&) override {}
+  void set_color(OpenMesh::EdgeHandle, const OpenMesh::Vec3f&) override {}
+  void set_color(OpenMesh::EdgeHandle, const OpenMesh::Vec4f&) override {}
+  void set_status(OpenMesh::EdgeHandle, const OpenMesh::Attributes::StatusInfo&) override {}
+  void set_normal(OpenMesh::FaceHandle, const OpenMesh::Vec3f&) override {}
+  void set_normal(OpenMesh::FaceHandle, const OpenMesh::Vec3d&) override {}
+  void set_color(OpenMesh::FaceHandle, const OpenMesh::Vec3uc&) override {}
+  void set_color(OpenMesh::FaceHandle, const OpenMesh::Vec4uc&) override {}
+  void set_color(OpenMesh::FaceHandle, const OpenMesh::Vec3f&) override {}
+  void set_color(OpenMesh::FaceHandle, const OpenMesh::Vec4f&) override {}
+  void set_status(OpenMesh::FaceHandle, const OpenMesh::Attributes::StatusInfo&) override {}
+  void add_texture_information(int, std::string) override {}
+
+  void reserve(unsigned int num_vertices, unsigned int, unsigned int num_faces) override {
+    // Counts come from file headers; cap the reservation so that a lying
+    // header cannot make us allocate gigabytes before a single face is read.
+    constexpr unsigned int kMaxReserve = 1u << 22;
+    coords_.reserve(3 * size_t{std::min(num_vertices, kMaxReserve)});
+    indices_.reserve(3 * size_t{std::min(num_faces, kMaxReserve)});
+  }
+
+  size_t n_vertices() const override { return coords_.size() / 3; }
+  size_t n_faces() const override { return indices_.size() / 3; }
+  size_t n_edges() const override { return 0; }
+
+  const std::optional<std::string>& error() const { return error_; }
+
+  Mesh TakeMesh() {
+    Mesh mesh;
+    mesh.vertices = Eigen::Map<const Vertices>(coords_.data(), n_vertices(), 3);
+    mesh.faces = Eigen::Map<const Faces>(indices_.data(), n_faces(), 3);
+    return mesh;
+  }
+
+ private:
+  void SetError(std::string message) {
+    if (!error_) error_ = std::move(message);
+  }
+
+  std::vector<float> coords_;     // x0 y0 z0 x1 ...
+  std::vector<int32_t> indices_;  // a0 b0 c0 a1 ...
+  int num_file_faces_ = 0;
+  std::optional<std::string> error_;
+};
+
+// Presents a rigless::Mesh to an OpenMesh writer: positions and triangles only.
+class MeshExporter final : public omio::BaseExporter {
+ public:
+  explicit MeshExporter(const Mesh& mesh) : mesh_(mesh) {}
+
+  OpenMesh::Vec3f point(OpenMesh::VertexHandle vh) const override {
+    const auto row = mesh_.vertices.row(vh.idx());
+    return OpenMesh::Vec3f(row(0), row(1), row(2));
+  }
+  OpenMesh::Vec3d pointd(OpenMesh::VertexHandle vh) const override {
+    return OpenMesh::Vec3d(point(vh));
+  }
+  bool is_point_double() const override { return false; }
+
+  unsigned int get_vhandles(OpenMesh::FaceHandle fh,
+                            std::vector<OpenMesh::VertexHandle>& corners) const override {
+    corners.clear();
+    for (int c = 0; c < 3; ++c) corners.emplace_back(mesh_.faces(fh.idx(), c));
+    return 3;
+  }
+
+  // The STL writer asks for face normals; give the geometric one.
+  OpenMesh::Vec3f normal(OpenMesh::FaceHandle fh) const override {
+    const Eigen::Vector3f a = mesh_.vertices.row(mesh_.faces(fh.idx(), 0));
+    const Eigen::Vector3f b = mesh_.vertices.row(mesh_.faces(fh.idx(), 1));
+    const Eigen::Vector3f c = mesh_.vertices.row(mesh_.faces(fh.idx(), 2));
+    // normalized() leaves a zero vector (degenerate triangle) at zero.
+    const Eigen::Vector3f n = (b - a).cross(c - a).normalized();
+    return OpenMesh::Vec3f(n.x(), n.y(), n.z());
+  }
+  OpenMesh::Vec3d normald(OpenMesh::FaceHandle fh) const override {
+    return OpenMesh::Vec3d(normal(fh));
+  }
+
+  // Attributes we do not have; writers only ask for them when has_*() says so.
+  OpenMesh::Vec3f normal(OpenMesh::VertexHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec3d normald(OpenMesh::VertexHandle) const override { return {0, 0, 0}; }
+  bool is_normal_double() const override { return false; }
+  OpenMesh::Vec3uc color(OpenMesh::VertexHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec4uc colorA(OpenMesh::VertexHandle) const override { return {0, 0, 0, 0}; }
+  OpenMesh::Vec3ui colori(OpenMesh::VertexHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec4ui colorAi(OpenMesh::VertexHandle) const override { return {0, 0, 0, 0}; }
+  OpenMesh::Vec3f colorf(OpenMesh::VertexHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec4f colorAf(OpenMesh::VertexHandle) const override { return {0, 0, 0, 0}; }
+  OpenMesh::Vec2f texcoord(OpenMesh::VertexHandle) const override { return {0, 0}; }
+  OpenMesh::Vec2f texcoord(OpenMesh::HalfedgeHandle) const override { return {0, 0}; }
+  OpenMesh::Attributes::StatusInfo status(OpenMesh::VertexHandle) const override { return {}; }
+  OpenMesh::HalfedgeHandle getHeh(OpenMesh::FaceHandle, OpenMesh::VertexHandle) const override {
+    return OpenMesh::HalfedgeHandle();
+  }
+  unsigned int get_face_texcoords(std::vector<OpenMesh::Vec2f>&) const override { return 0; }
+  OpenMesh::Vec3uc color(OpenMesh::FaceHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec4uc colorA(OpenMesh::FaceHandle) const override { return {0, 0, 0, 0}; }
+  OpenMesh::Vec3ui colori(OpenMesh::FaceHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec4ui colorAi(OpenMesh::FaceHandle) const override { return {0, 0, 0, 0}; }
+  OpenMesh::Vec3f colorf(OpenMesh::FaceHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec4f colorAf(OpenMesh::FaceHandle) const override { return {0, 0, 0, 0}; }
+  OpenMesh::Attributes::StatusInfo status(OpenMesh::FaceHandle) const override { return {}; }
+  OpenMesh::Vec3uc color(OpenMesh::EdgeHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec4uc colorA(OpenMesh::EdgeHandle) const override { return {0, 0, 0, 0}; }
+  OpenMesh::Vec3ui colori(OpenMesh::EdgeHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec4ui colorAi(OpenMesh::EdgeHandle) const override { return {0, 0, 0, 0}; }
+  OpenMesh::Vec3f colorf(OpenMesh::EdgeHandle) const override { return {0, 0, 0}; }
+  OpenMesh::Vec4f colorAf(OpenMesh::EdgeHandle) const override { return {0, 0, 0, 0}; }
+  OpenMesh::Attributes::StatusInfo status(OpenMesh::EdgeHandle) const override { return {}; }
+  int get_halfedge_id(OpenMesh::VertexHandle) override { return -1; }
+  int get_halfedge_id(OpenMesh::FaceHandle) override { return -1; }
+  int get_next_halfedge_id(OpenMesh::HalfedgeHandle) override { return -1; }
+  int get_to_vertex_id(OpenMesh::HalfedgeHandle) override { return -1; }
+  int get_face_id(OpenMesh::HalfedgeHandle) override { return -1; }
+  OpenMesh::Attributes::StatusInfo status(OpenMesh::HalfedgeHandle) const override { return {}; }
+
+  // The PLY writer looks for custom properties in the kernel without checking
+  // for null; an empty kernel has none.
+  const OpenMesh::BaseKernel* kernel() override { return &no_properties_; }
+
+  size_t n_vertices() const override { return static_cast<size_t>(mesh_.num_vertices()); }
+  size_t n_faces() const override { return static_cast<size_t>(mesh_.num_faces()); }
+  size_t n_edges() const override { return 0; }
+  bool is_triangle_mesh() const override { return true; }
+
+ private:
+  const Mesh& mesh_;
+  OpenMesh::BaseKernel no_properties_;
+};
+
+}  // namespace
+
+absl::StatusOr<Mesh> ReadMesh(const std::filesystem::path& path) {
+  const std::optional<std::string> ext = SupportedExtension(path);
+  if (!ext) return UnknownExtension(path);
+  std::error_code ec;
+  const std::filesystem::file_status st = std::filesystem::status(path, ec);
+  if (!std::filesystem::exists(st)) {
+    return absl::NotFoundError(absl::StrCat(path.string(), ": mesh file does not exist"));
+  }
+  if (!std::filesystem::is_regular_file(st)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path.string(), ": not a regular file, cannot read a mesh from it"));
+  }
+
+  MeshImporter importer;
+  bool parsed = false;
+  {
+    std::lock_guard<std::mutex> lock(OpenMeshIoMutex());
+    omio::Options options = omio::Options::Default;
+    parsed = omio::IOManager().read(path.string(), importer, options);
+  }
+  if (importer.error()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path.string(), ": invalid ", *ext, " mesh: ", *importer.error()));
+  }
+  if (!parsed) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path.string(), ": OpenMesh's ", *ext, " reader could not parse the file"));
+  }
+  if (importer.n_vertices() == 0 || importer.n_faces() == 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path.string(), ": mesh is empty (", importer.n_vertices(), " vertices, ",
+                     importer.n_faces(), " triangles); expected at least one triangle"));
+  }
+  return importer.TakeMesh();
+}
+
+absl::Status WriteMesh(const std::filesystem::path& path, const Mesh& mesh) {
+  const std::optional<std::string> ext = SupportedExtension(path);
+  if (!ext) return UnknownExtension(path);
+  const int num_vertices = mesh.num_vertices();
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    for (int c = 0; c < 3; ++c) {
+      const int index = mesh.faces(f, c);
+      if (index < 0 || index >= num_vertices) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            path.string(), ": cannot write mesh: face ", f, " corner ", c, " refers to vertex ",
+            index, ", but the mesh has ", num_vertices, " vertices"));
+      }
+    }
+  }
+
+  omio::Options options = omio::Options::Default;
+  if (*ext == "ply" || *ext == "stl") {
+    options += omio::Options::Binary;
+    options += omio::Options::LSB;
+  }
+  // 9 significant digits identify every float exactly.
+  constexpr std::streamsize kFloatDigits = 9;
+  MeshExporter exporter(mesh);
+  bool written = false;
+  {
+    std::lock_guard<std::mutex> lock(OpenMeshIoMutex());
+    written = omio::IOManager().write(path.string(), exporter, options, kFloatDigits);
+  }
+  if (!written) {
+    return absl::InternalError(absl::StrCat(path.string(), ": OpenMesh's ", *ext,
+                                            " writer failed (does the folder exist and is it "
+                                            "writable?)"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace rigless

@@ -1,0 +1,229 @@
+#include "core/skinning/articulation.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "core/base/status_macros.h"
+#include "core/skinning/rotation.h"
+
+namespace rigless {
+namespace {
+
+absl::Status CheckPartCounts(int k_weights, const PartCentres& centres,
+                             const PartTransforms& transforms) {
+  if (centres.rows() != k_weights) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "skinning weights have ", k_weights, " parts but part centres have ", centres.rows()));
+  }
+  if (transforms.num_parts() != k_weights ||
+      static_cast<int>(transforms.translations.size()) != k_weights) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("skinning weights have ", k_weights, " parts but part transforms have ",
+                     transforms.rotations.size(), " rotations and ", transforms.translations.size(),
+                     " translations"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<PartCentres> ComputePartCentres(const Vertices& rest, const DenseWeights& weights) {
+  const int n = static_cast<int>(rest.rows());
+  const int k = static_cast<int>(weights.cols());
+  if (n == 0)
+    return absl::InvalidArgumentError("cannot compute part centres of a mesh with no vertices");
+  if (weights.rows() != n) {
+    return absl::InvalidArgumentError(absl::StrCat("skinning weights have ", weights.rows(),
+                                                   " rows but the rest mesh has ", n, " vertices"));
+  }
+  // Double accumulators: a 100k-vertex float sum would lose ~1e-4 relative.
+  Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> weighted_sum =
+      Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>::Zero(k, 3);
+  Eigen::VectorXd mass = Eigen::VectorXd::Zero(k);
+  Eigen::RowVector3d mean = Eigen::RowVector3d::Zero();
+  for (int i = 0; i < n; ++i) {
+    const Eigen::RowVector3d v = rest.row(i).cast<double>();
+    mean += v;
+    for (int p = 0; p < k; ++p) {
+      const double w = weights(i, p);
+      weighted_sum.row(p) += w * v;
+      mass[p] += w;
+    }
+  }
+  mean /= n;
+  PartCentres centres(k, 3);
+  for (int p = 0; p < k; ++p) {
+    const Eigen::RowVector3d c =
+        (weighted_sum.row(p) + kEmptyPartEpsilon * mean) / (mass[p] + kEmptyPartEpsilon);
+    centres.row(p) = c.cast<float>();
+  }
+  return centres;
+}
+
+PartTransforms PartTransforms::Identity(int num_parts) {
+  PartTransforms t;
+  t.rotations.assign(num_parts, Eigen::Matrix3f::Identity());
+  t.translations.assign(num_parts, Eigen::Vector3f::Zero());
+  return t;
+}
+
+PartTransformVectors EncodePartTransforms(const PartTransforms& transforms) {
+  const int k = transforms.num_parts();
+  PartTransformVectors out(k, 7);
+  for (int p = 0; p < k; ++p) {
+    out.row(p).head<3>() = transforms.translations[p].transpose();
+    out.row(p).tail<4>() = MatrixToQuaternion(transforms.rotations[p]).transpose();
+  }
+  return out;
+}
+
+absl::StatusOr<PartTransforms> DecodePartTransforms(const PartTransformVectors& vectors) {
+  const int k = static_cast<int>(vectors.rows());
+  PartTransforms out;
+  out.rotations.reserve(k);
+  out.translations.reserve(k);
+  for (int p = 0; p < k; ++p) {
+    if (!vectors.row(p).allFinite()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("part transform ", p, " of ", k, " has a non-finite value"));
+    }
+    out.translations.push_back(vectors.row(p).head<3>().transpose());
+    out.rotations.push_back(QuaternionToMatrix(vectors.row(p).tail<4>().transpose()));
+  }
+  return out;
+}
+
+absl::StatusOr<Vertices> LbsReference(const Vertices& rest, const DenseWeights& weights,
+                                      const PartCentres& centres,
+                                      const PartTransforms& transforms) {
+  const int n = static_cast<int>(rest.rows());
+  const int k = static_cast<int>(weights.cols());
+  if (weights.rows() != n) {
+    return absl::InvalidArgumentError(absl::StrCat("skinning weights have ", weights.rows(),
+                                                   " rows but the rest mesh has ", n, " vertices"));
+  }
+  RETURN_IF_ERROR(CheckPartCounts(k, centres, transforms));
+  Vertices posed(n, 3);
+  for (int i = 0; i < n; ++i) {
+    double acc[3] = {0, 0, 0};
+    for (int p = 0; p < k; ++p) {
+      const double w = weights(i, p);
+      const Eigen::Matrix3f& r = transforms.rotations[p];
+      double d[3];
+      for (int a = 0; a < 3; ++a) d[a] = double{rest(i, a)} - centres(p, a);
+      for (int a = 0; a < 3; ++a) {
+        double rotated = 0;
+        for (int b = 0; b < 3; ++b) rotated += double{r(a, b)} * d[b];
+        acc[a] += w * (rotated + centres(p, a) + transforms.translations[p][a]);
+      }
+    }
+    for (int a = 0; a < 3; ++a) posed(i, a) = static_cast<float>(acc[a]);
+  }
+  return posed;
+}
+
+absl::StatusOr<SparseWeights> TopK(const DenseWeights& weights, int k) {
+  const int n = static_cast<int>(weights.rows());
+  const int num_parts = static_cast<int>(weights.cols());
+  if (k < 1 || k > kMaxInfluences) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("top-k influences per vertex must be in [1, ", kMaxInfluences, "], got ", k));
+  }
+  if (num_parts == 0) return absl::InvalidArgumentError("skinning weights have no parts");
+  const int kept = std::min(k, num_parts);
+  SparseWeights out;
+  out.num_parts = num_parts;
+  out.parts.resize(n, kept);
+  out.weights.resize(n, kept);
+  // Insertion into a sorted buffer of `kept` entries: one comparison for most
+  // weights, as only a few of K displace the current k-th largest. Scanning
+  // parts in increasing order with a strict comparison keeps ties in index order.
+  int32_t best_part[kMaxInfluences];
+  float best_weight[kMaxInfluences];
+  for (int i = 0; i < n; ++i) {
+    const float* row = weights.data() + static_cast<ptrdiff_t>(i) * num_parts;
+    int filled = 0;
+    for (int p = 0; p < num_parts; ++p) {
+      const float x = row[p];
+      if (!(x >= 0) || !std::isfinite(x)) {
+        return absl::InvalidArgumentError(absl::StrCat("skinning weight of vertex ", i, " part ", p,
+                                                       " is ", x,
+                                                       "; weights must be finite and >= 0"));
+      }
+      if (filled == kept && !(x > best_weight[kept - 1])) continue;
+      int slot = filled < kept ? filled++ : kept - 1;
+      while (slot > 0 && x > best_weight[slot - 1]) {
+        best_weight[slot] = best_weight[slot - 1];
+        best_part[slot] = best_part[slot - 1];
+        --slot;
+      }
+      best_weight[slot] = x;
+      best_part[slot] = p;
+    }
+    double sum = 0;
+    for (int j = 0; j < kept; ++j) sum += best_weight[j];
+    if (!(sum > 0)) {
+      return absl::InvalidArgumentError(absl::StrCat("skinning weights of vertex ", i,
+                                                     " are all zero; every vertex needs weight"));
+    }
+    for (int j = 0; j < kept; ++j) {
+      out.parts(i, j) = best_part[j];
+      out.weights(i, j) = static_cast<float>(best_weight[j] / sum);
+    }
+  }
+  return out;
+}
+
+absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const PartCentres& centres,
+                     const PartTransforms& transforms, Vertices* posed) {
+  const int n = static_cast<int>(rest.rows());
+  const int num_parts = sparse.num_parts;
+  const int k = sparse.influences();
+  if (sparse.num_vertices() != n || sparse.weights.rows() != n || sparse.weights.cols() != k) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("sparse weights are ", sparse.parts.rows(), "x", sparse.parts.cols(),
+                     " indices and ", sparse.weights.rows(), "x", sparse.weights.cols(),
+                     " weights but the rest mesh has ", n, " vertices"));
+  }
+  RETURN_IF_ERROR(CheckPartCounts(num_parts, centres, transforms));
+  if (n > 0 && k == 0) return absl::InvalidArgumentError("sparse weights have no influences");
+  if (n > 0 && (sparse.parts.minCoeff() < 0 || sparse.parts.maxCoeff() >= num_parts)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("sparse weights reference parts outside [0, ", num_parts, ")"));
+  }
+  // A_k as 4×4 column-major affines (last row zero): blending 16 floats and one
+  // Matrix4f×Vector4f product use whole SIMD registers with no shuffles.
+  std::vector<Eigen::Matrix4f, Eigen::aligned_allocator<Eigen::Matrix4f>> affine(num_parts);
+  for (int p = 0; p < num_parts; ++p) {
+    const Eigen::Matrix3f& r = transforms.rotations[p];
+    const Eigen::Vector3f c = centres.row(p).transpose();
+    affine[p].setZero();
+    affine[p].topLeftCorner<3, 3>() = r;
+    affine[p].block<3, 1>(0, 3) = c + transforms.translations[p] - r * c;
+  }
+  posed->resize(n, 3);
+  const int32_t* parts = sparse.parts.data();
+  const float* weights = sparse.weights.data();
+  for (int i = 0; i < n; ++i) {
+    const int32_t* pi = parts + static_cast<ptrdiff_t>(i) * k;
+    const float* wi = weights + static_cast<ptrdiff_t>(i) * k;
+    Eigen::Matrix4f blend = wi[0] * affine[pi[0]];
+    for (int j = 1; j < k; ++j) blend.noalias() += wi[j] * affine[pi[j]];
+    const Eigen::Vector4f v(rest(i, 0), rest(i, 1), rest(i, 2), 1.0f);
+    const Eigen::Vector4f out = blend * v;
+    (*posed)(i, 0) = out[0];
+    (*posed)(i, 1) = out[1];
+    (*posed)(i, 2) = out[2];
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Vertices> LbsTopK(const Vertices& rest, const SparseWeights& sparse,
+                                 const PartCentres& centres, const PartTransforms& transforms) {
+  Vertices posed;
+  RETURN_IF_ERROR(LbsTopK(rest, sparse, centres, transforms, &posed));
+  return posed;
+}
+
+}  // namespace rigless

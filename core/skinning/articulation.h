@@ -1,0 +1,116 @@
+// The articulation model of docs/MODEL.md: K deformation parts, skinning
+// weights W (N×K), part centres C (K×3) and per-part transforms (R_k, t_k):
+//
+//   v_i = Σ_k W_ik ( R_k (v̄_i − C_k) + C_k + t_k )
+//
+// v̄ are rest-pose vertices. All coordinates are in one frame (the normalised
+// frame of core/preprocess/normalize.h, or the asset's units when C and t are
+// expressed in them); nothing here depends on the unit.
+//
+// Everything here is a pure function of its arguments (no globals, no caches):
+// safe to call from any number of threads at once.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/geometry/mesh.h"
+
+namespace rigless {
+
+// N×K skinning weights, row i = vertex i (each row on the simplex when it comes
+// from the network's softmax). Row-major: the layout of the network output
+// and of a numpy (N, K) array.
+using DenseWeights = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+// K×3 part centres, row k = C_k.
+using PartCentres = Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>;
+// K×7 encoded part transforms, row k = [t_x, t_y, t_z, q_w, q_x, q_y, q_z]
+// (MODEL.md's [t(3), quaternion wxyz(4)], what the decoder predicts).
+using PartTransformVectors = Eigen::Matrix<float, Eigen::Dynamic, 7, Eigen::RowMajor>;
+
+// The weight added to every part's mass in PartCentres (see there). Small
+// enough to move the centre of any part holding at least one vertex's worth of
+// weight by < 1e-6 of the mesh size; Python code that recomputes centres (for
+// gradients in training) must use the same value.
+inline constexpr float kEmptyPartEpsilon = 1e-6f;
+
+// Part centres C_k = Σ_i W_ik v̄_i / Σ_i W_ik, regularised so that an empty part
+// (Σ_i W_ik == 0) has a defined, continuous centre:
+//
+//   C_k = (Σ_i W_ik v̄_i + ε m) / (Σ_i W_ik + ε),   ε = kEmptyPartEpsilon,
+//
+// where m is the mean of the vertices. An empty part thus sits at the vertex
+// mean; a part with mass M moves by at most ε/(M+ε) of its distance to m.
+// Accumulates in double.
+// Errors: InvalidArgument if there are no vertices or W's rows differ from the
+// vertex count.
+absl::StatusOr<PartCentres> ComputePartCentres(const Vertices& rest, const DenseWeights& weights);
+
+// K rigid part transforms. Part k maps a rest point p to R_k (p − C_k) + C_k + t_k:
+// rotation about its rest centre, then translation of the centre.
+struct PartTransforms {
+  std::vector<Eigen::Matrix3f> rotations;     // K rotation matrices (orthonormal, det +1)
+  std::vector<Eigen::Vector3f> translations;  // K translations of the part centres
+
+  int num_parts() const { return static_cast<int>(rotations.size()); }
+  // K identity transforms (the rest pose).
+  static PartTransforms Identity(int num_parts);
+};
+
+// Encodes as K×7 [t, q_wxyz] with q a unit quaternion in canonical form (w ≥ 0;
+// rotation.h's CanonicalQuaternion).
+PartTransformVectors EncodePartTransforms(const PartTransforms& transforms);
+
+// Decodes K×7 [t, q_wxyz]; each q is normalised (QuaternionToMatrix; a zero q is
+// the identity rotation). Errors: InvalidArgument naming the first part with a
+// non-finite value.
+absl::StatusOr<PartTransforms> DecodePartTransforms(const PartTransformVectors& vectors);
+
+// Reference LBS: the formula above with straight loops over all N×K weights,
+// accumulated in double. Slow (O(NK)); it defines the result that LbsTopK is
+// tested against. Weights are used as given (not renormalised).
+// Errors: InvalidArgument if W is not N×K with K = centres.rows() =
+// transforms.num_parts().
+absl::StatusOr<Vertices> LbsReference(const Vertices& rest, const DenseWeights& weights,
+                                      const PartCentres& centres, const PartTransforms& transforms);
+
+// Most influences per vertex that TopK keeps.
+inline constexpr int kMaxInfluences = 8;
+
+// Per-vertex top-k skinning weights: the k largest weights of each row of W,
+// renormalised to sum to 1. Row-major N×k arrays; entry (i, j) is vertex i's
+// j-th influence, in decreasing weight order (ties: lower part index first).
+struct SparseWeights {
+  int num_parts = 0;                                                              // K
+  Eigen::Matrix<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> parts;  // N×k, in [0, K)
+  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>
+      weights;  // N×k, rows sum to 1
+
+  int num_vertices() const { return static_cast<int>(parts.rows()); }
+  int influences() const { return static_cast<int>(parts.cols()); }  // k
+};
+
+// Keeps the min(k, K) largest weights of every row. With k ≥ K the result
+// represents W exactly (up to the renormalisation of rows not summing to 1).
+// Errors: InvalidArgument if k is outside [1, kMaxInfluences], W has no
+// columns, or a row has a negative or non-finite weight or keeps a zero sum
+// (the message names the vertex).
+absl::StatusOr<SparseWeights> TopK(const DenseWeights& weights, int k);
+
+// Fast LBS with sparse weights, the per-frame path on full-resolution meshes.
+// Each part becomes one affine map A_k = [R_k | C_k + t_k − R_k C_k]; a vertex
+// blends its k maps and applies the blend once: v_i = (Σ_j w_ij A_{p_ij}) [v̄_i; 1].
+// Equal to LbsReference on the dense weights that `sparse` represents, to
+// float rounding. Writes N×3 into *posed (resized; must not alias rest).
+// Errors: InvalidArgument on shape mismatches (rest vs sparse rows, K vs
+// centres and transforms) or a part index outside [0, K).
+absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const PartCentres& centres,
+                     const PartTransforms& transforms, Vertices* posed);
+// As above, returning a new array.
+absl::StatusOr<Vertices> LbsTopK(const Vertices& rest, const SparseWeights& sparse,
+                                 const PartCentres& centres, const PartTransforms& transforms);
+
+}  // namespace rigless

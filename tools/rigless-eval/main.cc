@@ -1,0 +1,142 @@
+// rigless-eval: scores a pose-transfer method on an evaluation manifest
+// (docs/evaluation.md) and prints the per-group table.
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/string_view.h"
+#include "core/eval/manifest.h"
+#include "core/eval/predictor.h"
+#include "core/eval/runner.h"
+
+namespace {
+
+struct Args {
+  std::string manifest;
+  std::optional<std::string> predictions;
+  std::optional<std::string> baseline;
+  std::string json;
+  rigless::EvalOptions options;
+  bool help = false;
+};
+
+std::string Usage() {
+  std::string usage =
+      "usage: rigless-eval --manifest FILE (--predictions DIR | --baseline NAME)\n"
+      "                    [--json OUT.json] [--limit N] [--group PREFIX]\n"
+      "\n"
+      "Scores predicted posed targets against the ground truth of an evaluation set\n"
+      "(manifest.jsonl) and prints MVE x100, PMD x1000, edge error and part consistency\n"
+      "per group and overall.\n"
+      "\n"
+      "  --manifest FILE     the set's manifest.jsonl (paths in it are relative to it)\n"
+      "  --predictions DIR   read predictions from DIR: <case id with / -> __>.obj\n"
+      "  --baseline NAME     run a built-in predictor instead; NAME is one of:\n";
+  for (const rigless::PredictorKind& kind : rigless::PredictorKinds()) {
+    if (!kind.argument.empty()) continue;  // those need their own flag
+    absl::StrAppend(&usage, "                        ", kind.name, ": ", kind.help, "\n");
+  }
+  absl::StrAppend(&usage,
+                  "  --json OUT.json     also write groups, overall and every case as JSON\n"
+                  "  --limit N           only the first N cases (after --group); 0 = all\n"
+                  "  --group PREFIX      only cases whose group starts with PREFIX\n"
+                  "  --help              this text\n");
+  return usage;
+}
+
+// Accepts "--flag value" and "--flag=value". Returns an error message or "".
+std::string ParseArgs(int argc, char** argv, Args& args) {
+  for (int i = 1; i < argc; ++i) {
+    absl::string_view arg = argv[i];
+    if (arg == "--help" || arg == "-h") {
+      args.help = true;
+      continue;
+    }
+    absl::string_view name = arg;
+    std::optional<std::string> value;
+    if (const size_t eq = arg.find('='); eq != absl::string_view::npos) {
+      name = arg.substr(0, eq);
+      value = std::string(arg.substr(eq + 1));
+    }
+    const bool known = name == "--manifest" || name == "--predictions" || name == "--baseline" ||
+                       name == "--json" || name == "--limit" || name == "--group";
+    if (!known) return absl::StrCat("unknown argument \"", arg, "\"");
+    if (!value) {
+      if (i + 1 >= argc) return absl::StrCat(name, " needs a value");
+      value = argv[++i];
+    }
+    if (name == "--manifest") {
+      args.manifest = *value;
+    } else if (name == "--predictions") {
+      args.predictions = *value;
+    } else if (name == "--baseline") {
+      args.baseline = *value;
+    } else if (name == "--json") {
+      args.json = *value;
+    } else if (name == "--group") {
+      args.options.group_prefix = *value;
+    } else if (name == "--limit") {
+      if (!absl::SimpleAtoi(*value, &args.options.limit) || args.options.limit < 0) {
+        return absl::StrCat("--limit must be an integer >= 0, got \"", *value, "\"");
+      }
+    }
+  }
+  if (args.help) return "";
+  if (args.manifest.empty()) return "--manifest is required";
+  if (args.predictions.has_value() == args.baseline.has_value()) {
+    return "give exactly one of --predictions DIR or --baseline NAME";
+  }
+  if (args.predictions && args.predictions->empty()) return "--predictions needs a folder";
+  return "";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Args args;
+  if (const std::string error = ParseArgs(argc, argv, args); !error.empty()) {
+    std::cerr << "rigless-eval: " << error << "\n\n" << Usage();
+    return 2;
+  }
+  if (args.help) {
+    std::cout << Usage();
+    return 0;
+  }
+
+  auto predictor = args.predictions ? rigless::CreatePredictor("predictions", *args.predictions)
+                                    : rigless::CreatePredictor(*args.baseline, "");
+  if (!predictor.ok()) {
+    std::cerr << "rigless-eval: " << predictor.status().message() << "\n";
+    return 2;
+  }
+  auto cases = rigless::ReadManifest(args.manifest);
+  if (!cases.ok()) {
+    std::cerr << "rigless-eval: " << cases.status().message() << "\n";
+    return 1;
+  }
+  args.options.progress = [](int done, int total) {
+    if (done % 50 == 0 || done == total) std::cerr << "evaluated " << done << "/" << total << "\n";
+  };
+  auto report = rigless::RunEvaluation(*cases, **predictor, args.options);
+  if (!report.ok()) {
+    std::cerr << "rigless-eval: " << report.status().message() << "\n";
+    return 1;
+  }
+  std::cout << "predictor: " << report->predictor << "\nmanifest: " << args.manifest << "\n\n"
+            << rigless::FormatReportTable(*report);
+  if (!args.json.empty()) {
+    std::ofstream out(args.json);
+    out << rigless::ReportToJson(*report);
+    out.close();
+    if (!out) {
+      std::cerr << "rigless-eval: cannot write " << args.json << "\n";
+      return 1;
+    }
+  }
+  return 0;
+}

@@ -1,0 +1,215 @@
+// Measures what docs/draco.md and docs/proxy.md report.
+//
+//   rigless-measure-draco draco MESH...   size, ratio to raw float32, encode and
+//                                         decode times, max error / height, for
+//                                         several quantisation settings and both
+//                                         Draco methods, totalled over MESH...
+//   rigless-measure-draco proxy FACES MESH...
+//                                         BuildProxy + TransferToOriginal times
+//
+// MESH is anything ReadMesh reads, or a .glb/.gltf (all primitives in their rest
+// node transforms, via assimp) for characters that have no OBJ.
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
+
+#include <algorithm>
+#include <array>
+#include <assimp/Importer.hpp>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/codec/draco_codec.h"
+#include "core/geometry/proxy.h"
+#include "core/io/mesh_io.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+void AppendNode(const aiScene& scene, const aiNode& node, const aiMatrix4x4& parent,
+                rigless::Mesh& out) {
+  const aiMatrix4x4 world = parent * node.mTransformation;
+  for (unsigned k = 0; k < node.mNumMeshes; ++k) {
+    const aiMesh& m = *scene.mMeshes[node.mMeshes[k]];
+    const int v0 = out.num_vertices(), f0 = out.num_faces();
+    out.vertices.conservativeResize(v0 + m.mNumVertices, 3);
+    for (unsigned i = 0; i < m.mNumVertices; ++i) {
+      const aiVector3D p = world * m.mVertices[i];
+      out.vertices.row(v0 + i) << p.x, p.y, p.z;
+    }
+    int f = f0;
+    out.faces.conservativeResize(f0 + m.mNumFaces, 3);
+    for (unsigned i = 0; i < m.mNumFaces; ++i) {
+      if (m.mFaces[i].mNumIndices != 3) continue;
+      for (int c = 0; c < 3; ++c) out.faces(f, c) = v0 + static_cast<int>(m.mFaces[i].mIndices[c]);
+      ++f;
+    }
+    out.faces.conservativeResize(f, 3);
+  }
+  for (unsigned c = 0; c < node.mNumChildren; ++c)
+    AppendNode(scene, *node.mChildren[c], world, out);
+}
+
+absl::StatusOr<rigless::Mesh> Load(const std::filesystem::path& path) {
+  const std::string ext = path.extension().string();
+  if (ext != ".glb" && ext != ".gltf") return rigless::ReadMesh(path);
+  Assimp::Importer importer;
+  const aiScene* scene =
+      importer.ReadFile(path.string(), aiProcess_Triangulate | aiProcess_JoinIdenticalVertices);
+  if (scene == nullptr || scene->mRootNode == nullptr) {
+    return absl::InvalidArgumentError(path.string() + ": " + importer.GetErrorString());
+  }
+  rigless::Mesh soup;
+  soup.vertices.resize(0, 3);
+  soup.faces.resize(0, 3);
+  AppendNode(*scene, *scene->mRootNode, aiMatrix4x4(), soup);
+  // glTF splits vertices at UV/normal seams; merge equal positions, as the
+  // evaluation OBJs do, so that components are the artist's parts.
+  std::map<std::array<float, 3>, int> index;
+  std::vector<int> remap(soup.num_vertices());
+  rigless::Mesh mesh;
+  mesh.vertices.resize(soup.num_vertices(), 3);
+  int n = 0;
+  for (int i = 0; i < soup.num_vertices(); ++i) {
+    const std::array<float, 3> key = {soup.vertices(i, 0), soup.vertices(i, 1),
+                                      soup.vertices(i, 2)};
+    auto [it, inserted] = index.try_emplace(key, n);
+    if (inserted) mesh.vertices.row(n++) = soup.vertices.row(i);
+    remap[i] = it->second;
+  }
+  mesh.vertices.conservativeResize(n, 3);
+  mesh.faces = soup.faces.unaryExpr([&](int32_t v) { return static_cast<int32_t>(remap[v]); });
+  return mesh;
+}
+
+std::vector<rigless::Mesh> LoadAll(int argc, char** argv, int first) {
+  std::vector<rigless::Mesh> meshes;
+  for (int i = first; i < argc; ++i) {
+    absl::StatusOr<rigless::Mesh> mesh = Load(argv[i]);
+    if (!mesh.ok()) {
+      std::fprintf(stderr, "%s\n", mesh.status().ToString().c_str());
+      std::exit(1);
+    }
+    meshes.push_back(*std::move(mesh));
+  }
+  return meshes;
+}
+
+// Median of `repeats` timings of fn().
+template <typename Fn>
+double MedianSeconds(int repeats, Fn fn) {
+  std::vector<double> t;
+  for (int r = 0; r < repeats; ++r) {
+    const auto a = Clock::now();
+    fn();
+    t.push_back(Seconds(a, Clock::now()));
+  }
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+
+int Draco(const std::vector<rigless::Mesh>& meshes) {
+  struct Setting {
+    const char* name;
+    rigless::DracoOptions options;
+  };
+  const rigless::DracoMethod seq = rigless::DracoMethod::kSequential;
+  const rigless::DracoMethod eb = rigless::DracoMethod::kEdgebreaker;
+  const std::vector<Setting> settings = {
+      {"sequential, 11 bits", {11, 7, seq}},          {"sequential, 14 bits", {14, 7, seq}},
+      {"sequential, 16 bits", {16, 7, seq}},          {"sequential, lossless", {0, 7, seq}},
+      {"sequential, 14 bits, level 0", {14, 0, seq}}, {"edgebreaker, 11 bits", {11, 7, eb}},
+      {"edgebreaker, 14 bits", {14, 7, eb}},          {"edgebreaker, 16 bits", {16, 7, eb}},
+      {"edgebreaker, lossless", {0, 7, eb}},
+  };
+  double raw_total = 0;
+  int vertices = 0, faces = 0;
+  for (const rigless::Mesh& m : meshes) {
+    raw_total += 12.0 * m.num_vertices() + 12.0 * m.num_faces();
+    vertices += m.num_vertices();
+    faces += m.num_faces();
+  }
+  std::printf("%zu meshes, %d vertices, %d faces, raw float32 %.0f bytes\n\n", meshes.size(),
+              vertices, faces, raw_total);
+  std::printf(
+      "| setting | bytes | ratio | min..max ratio | encode ms/mesh | decode ms/mesh | "
+      "max error / height | same order |\n|---|---:|---:|---|---:|---:|---:|---|\n");
+  for (const Setting& s : settings) {
+    double bytes_total = 0, encode = 0, decode = 0, worst = 0;
+    double min_ratio = 1e30, max_ratio = 0;
+    bool same_order = true;
+    for (const rigless::Mesh& m : meshes) {
+      absl::StatusOr<std::string> bytes = rigless::EncodeDraco(m, s.options);
+      if (!bytes.ok()) {
+        std::fprintf(stderr, "%s: %s\n", s.name, bytes.status().ToString().c_str());
+        return 1;
+      }
+      absl::StatusOr<rigless::Mesh> back = rigless::DecodeDraco(*bytes);
+      if (!back.ok()) {
+        std::fprintf(stderr, "%s: %s\n", s.name, back.status().ToString().c_str());
+        return 1;
+      }
+      encode += MedianSeconds(5, [&] { (void)rigless::EncodeDraco(m, s.options); });
+      decode += MedianSeconds(5, [&] { (void)rigless::DecodeDraco(*bytes); });
+      const double raw = 12.0 * m.num_vertices() + 12.0 * m.num_faces();
+      bytes_total += bytes->size();
+      min_ratio = std::min(min_ratio, raw / bytes->size());
+      max_ratio = std::max(max_ratio, raw / bytes->size());
+      const double height = m.vertices.col(1).maxCoeff() - m.vertices.col(1).minCoeff();
+      if (back->num_vertices() == m.num_vertices() && back->faces == m.faces) {
+        worst = std::max(worst, (back->vertices - m.vertices).rowwise().norm().maxCoeff() / height);
+      } else {
+        same_order = false;
+      }
+    }
+    const double n = static_cast<double>(meshes.size());
+    std::printf("| %s | %.0f | %.2f | %.2f..%.2f | %.3f | %.3f | %s | %s |\n", s.name, bytes_total,
+                raw_total / bytes_total, min_ratio, max_ratio, 1e3 * encode / n, 1e3 * decode / n,
+                same_order ? std::to_string(worst).c_str() : "n/a", same_order ? "yes" : "no");
+  }
+  return 0;
+}
+
+int Proxy(int max_faces, const std::vector<rigless::Mesh>& meshes, char** names) {
+  std::printf(
+      "| mesh | vertices | faces | proxy faces | components | refused | BuildProxy ms | "
+      "Transfer (40 ch) ms |\n|---|---:|---:|---:|---:|---:|---:|---:|\n");
+  for (size_t i = 0; i < meshes.size(); ++i) {
+    const rigless::Mesh& m = meshes[i];
+    absl::StatusOr<rigless::Proxy> proxy;
+    const double build =
+        MedianSeconds(3, [&] { proxy = rigless::BuildProxy(m, {.max_faces = max_faces}); });
+    if (!proxy.ok()) {
+      std::fprintf(stderr, "%s: %s\n", names[i], proxy.status().ToString().c_str());
+      return 1;
+    }
+    const Eigen::MatrixXf w = Eigen::MatrixXf::Constant(proxy->mesh.num_vertices(), 40, 1.0f / 40);
+    const double transfer = MedianSeconds(5, [&] { (void)rigless::TransferToOriginal(*proxy, w); });
+    std::printf("| %s | %d | %d | %d | %d | %d | %.1f | %.2f |\n",
+                std::filesystem::path(names[i]).filename().c_str(), m.num_vertices(), m.num_faces(),
+                proxy->mesh.num_faces(), proxy->num_components, proxy->refused_faces, 1e3 * build,
+                1e3 * transfer);
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string mode = argc > 1 ? argv[1] : "";
+  if (mode == "draco" && argc > 2) return Draco(LoadAll(argc, argv, 2));
+  if (mode == "proxy" && argc > 3)
+    return Proxy(std::atoi(argv[2]), LoadAll(argc, argv, 3), argv + 3);
+  std::fprintf(stderr, "usage: %s draco MESH... | %s proxy FACES MESH...\n", argv[0], argv[0]);
+  return 2;
+}

@@ -1,0 +1,146 @@
+// Runs the rigless-render binary as a user would.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <utility>
+
+#include "core/eval/manifest.h"
+#include "stb_image.h"
+#include "tests/testing/shared_assets.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr
+};
+
+Result RunTool(const std::string& args) {
+  const fs::path log = fs::temp_directory_path() /
+                       ("rigless_render_tool_test_" + std::to_string(::getpid()) + ".log");
+  const std::string cmd =
+      std::string(RIGLESS_RENDER_BIN) + " " + args + " >" + log.string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  Result r;
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream in(log);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  r.output = ss.str();
+  fs::remove(log);
+  return r;
+}
+
+fs::path OutPath(const std::string& name) {
+  return fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()) + ".png");
+}
+
+TEST(RiglessRenderToolTest, HelpAndUsageErrors) {
+  Result help = RunTool("--help");
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.output.find("--manifest"), std::string::npos);
+
+  Result no_out = RunTool("a.obj");
+  EXPECT_EQ(no_out.exit_code, 2);
+  EXPECT_NE(no_out.output.find("--out"), std::string::npos) << no_out.output;
+
+  Result bad_view = RunTool("--out x.png --views front,left a.obj");
+  EXPECT_EQ(bad_view.exit_code, 2);
+  EXPECT_NE(bad_view.output.find("unknown view 'left'"), std::string::npos) << bad_view.output;
+
+  Result missing = RunTool("--out " + OutPath("missing").string() + " /nonexistent/a.obj");
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.output.find("/nonexistent/a.obj"), std::string::npos) << missing.output;
+}
+
+TEST(RiglessRenderToolTest, RendersAnEvaluationCase) {
+  RIGLESS_REQUIRE_SHARED();
+  const fs::path manifest = *rigless::testing::SharedDir() / "eval/dev/manifest.jsonl";
+  absl::StatusOr<std::vector<rigless::EvalCase>> cases = rigless::ReadManifest(manifest);
+  ASSERT_TRUE(cases.ok()) << cases.status();
+  const std::string id = cases->front().id;
+  const fs::path gt_mesh = cases->front().target_posed;
+  const fs::path out = OutPath("rigless_render_case");
+  // The ground truth doubles as the prediction: four columns, two view rows.
+  Result r = RunTool("--out " + out.string() + " --size 128 --views front,side --manifest " +
+                     manifest.string() + " --case '" + id + "' --prediction " + gt_mesh.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  int w = 0, h = 0, channels = 0;
+  unsigned char* pixels = stbi_load(out.c_str(), &w, &h, &channels, 3);
+  ASSERT_NE(pixels, nullptr) << out;
+  // 4 tiles of 128 + 5 gaps of 4 wide; a title band plus 2 rows of 128 + 3 gaps high.
+  EXPECT_EQ(w, 4 * 128 + 5 * 4);
+  EXPECT_GT(h, 2 * 128 + 3 * 4);
+  EXPECT_LT(h, 2 * 128 + 3 * 4 + 40);
+  // Part colours are saturated; the default grey and the backgrounds are not.
+  int saturated = 0;
+  for (int i = 0; i < w * h; ++i) {
+    const unsigned char* p = pixels + 3 * i;
+    const int hi = std::max({p[0], p[1], p[2]}), lo = std::min({p[0], p[1], p[2]});
+    saturated += hi - lo > 60;
+  }
+  EXPECT_GT(saturated, w * h / 50);
+  stbi_image_free(pixels);
+  fs::remove(out);
+
+  Result unknown = RunTool("--out " + out.string() + " --manifest " + manifest.string() +
+                           " --case no/such/case");
+  EXPECT_EQ(unknown.exit_code, 1);
+  EXPECT_NE(unknown.output.find("no case 'no/such/case'"), std::string::npos) << unknown.output;
+}
+
+// Width and height of a PNG, or (0, 0) when it cannot be read.
+std::pair<int, int> PngSize(const fs::path& path) {
+  int w = 0, h = 0, channels = 0;
+  if (stbi_info(path.c_str(), &w, &h, &channels) == 0) return {0, 0};
+  return {w, h};
+}
+
+TEST(RiglessRenderToolTest, MeshesWithPartsSideBySide) {
+  RIGLESS_REQUIRE_SHARED();
+  const fs::path dev = *rigless::testing::SharedDir() / "eval/dev";
+  const fs::path out = OutPath("rigless_render_meshes");
+  const std::string knight = (dev / "meshes/kaykit__Knight.obj").string();
+  Result r = RunTool("--out " + out.string() + " --size 100 --views front,side,3q " + knight +
+                     ":knight --parts " + (dev / "parts/kaykit__Knight.txt").string() + " " +
+                     (dev / "meshes/kaykit__Mage.obj").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(PngSize(out), std::make_pair(2 * 100 + 3 * 4, 3 * 100 + 4 * 4));
+  fs::remove(out);
+
+  // A parts file of another character has the wrong number of lines.
+  Result wrong = RunTool("--out " + out.string() + " " + knight + " --parts " +
+                         (dev / "parts/quaternius__Horse.txt").string());
+  EXPECT_EQ(wrong.exit_code, 1);
+  EXPECT_NE(wrong.output.find("parts for " + knight), std::string::npos) << wrong.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(RiglessRenderToolTest, ClipFrameStrip) {
+  RIGLESS_REQUIRE_SHARED();
+  const fs::path glb =
+      *rigless::testing::SharedDir() / "assets/kenney-mini-characters/character-male-a.glb";
+  const fs::path out = OutPath("rigless_render_strip");
+  Result r = RunTool("--out " + out.string() + " --size 64 --character " + glb.string() +
+                     " --clip walk --frames 5");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(PngSize(out).first, 5 * 64 + 6 * 4);
+  fs::remove(out);
+
+  Result unknown =
+      RunTool("--out " + out.string() + " --character " + glb.string() + " --clip moonwalk");
+  EXPECT_EQ(unknown.exit_code, 1);
+  EXPECT_NE(unknown.output.find("no clip 'moonwalk'"), std::string::npos) << unknown.output;
+  EXPECT_NE(unknown.output.find("walk"), std::string::npos);
+}
+
+}  // namespace
