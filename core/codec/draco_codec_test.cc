@@ -16,55 +16,23 @@
 #include "draco/core/encoder_buffer.h"
 #include "draco/point_cloud/point_cloud.h"
 #include "tests/testing/shared_assets.h"
+#include "tests/testing/test_meshes.h"
 
 namespace rigless {
 namespace {
 
-constexpr float kPi = 3.14159265358979f;
-
-// A torus of nu×nv vertices (closed, manifold) centred at `centre`, slightly
-// jittered so that no two coordinates repeat.
+// A torus (closed, manifold) centred at `centre`, jittered by 1% of its tube
+// radius so that no two coordinates repeat.
 Mesh Torus(int nu, int nv, float big_r, float small_r, Eigen::Vector3f centre, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> jitter(-0.01f, 0.01f);
-  Mesh m;
-  m.vertices.resize(nu * nv, 3);
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const float u = 2 * kPi * i / nu, v = 2 * kPi * j / nv;
-      const float r = big_r + small_r * std::cos(v) + jitter(rng) * small_r;
-      m.vertices.row(i * nv + j) << centre.x() + r * std::cos(u),
-          centre.y() + small_r * std::sin(v), centre.z() + r * std::sin(u);
-    }
-  }
-  m.faces.resize(2 * nu * nv, 3);
-  int f = 0;
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const int a = i * nv + j, b = ((i + 1) % nu) * nv + j, c = ((i + 1) % nu) * nv + (j + 1) % nv,
-                d = i * nv + (j + 1) % nv;
-      m.faces.row(f++) << a, b, c;
-      m.faces.row(f++) << a, c, d;
-    }
-  }
-  return m;
-}
-
-Mesh Concat(const Mesh& a, const Mesh& b) {
-  Mesh m;
-  m.vertices.resize(a.num_vertices() + b.num_vertices(), 3);
-  m.vertices << a.vertices, b.vertices;
-  m.faces.resize(a.num_faces() + b.num_faces(), 3);
-  m.faces << a.faces, (b.faces.array() + a.num_vertices()).matrix();
-  return m;
+  return testing::Jittered(testing::Torus(nu, nv, big_r, small_r, centre), 0.01f * small_r, seed);
 }
 
 // Two tori (two components), plus: a fin of three triangles on one edge
 // (non-manifold edge), a bowtie (two triangles touching at one vertex), and two
 // isolated vertices, one in the middle of the index range and one at the end.
 Mesh AwkwardMesh() {
-  const Mesh tori =
-      Concat(Torus(24, 12, 1.0f, 0.3f, {0, 0, 0}, 1), Torus(16, 8, 0.5f, 0.1f, {3, 1, 0}, 2));
+  const Mesh tori = testing::Concat(
+      {Torus(24, 12, 1.0f, 0.3f, {0, 0, 0}, 1), Torus(16, 8, 0.5f, 0.1f, {3, 1, 0}, 2)});
   Mesh extra;
   extra.vertices.resize(12, 3);
   extra.vertices << 5, 0, 0, 6, 0, 0, 5.5f, 1, 0, 5.5f, -1, 0, 5.5f, 0, 1,  // fin
@@ -74,7 +42,7 @@ Mesh AwkwardMesh() {
   extra.faces.resize(5, 3);
   extra.faces << 0, 1, 2, 1, 0, 3, 0, 1, 4,  // three faces on edge 0-1
       6, 7, 8, 6, 9, 10;                     // two fans meeting at vertex 6
-  return Concat(tori, extra);
+  return testing::Concat({tori, extra});
 }
 
 float MaxExtent(const Mesh& m) {
@@ -128,7 +96,7 @@ TEST(DracoCodecTest, RegularGridsRoundTripAtEveryLevel) {
   Mesh grid;
   const int nu = 64, nv = 32;
   grid.vertices.resize(nu * nv, 3);
-  grid.faces = Torus(nu, nv, 1.0f, 0.3f, {0, 0, 0}, 0).faces;
+  grid.faces = testing::Torus(nu, nv, 1.0f, 0.3f, {0, 0, 0}).faces;
   for (int i = 0; i < nu; ++i) {
     for (int j = 0; j < nv; ++j) grid.vertices.row(i * nv + j) << i, j, 0.5f * ((i + j) % 2);
   }

@@ -200,6 +200,7 @@ absl::StatusOr<Proxy> BuildProxy(const Mesh& mesh, const ProxyOptions& options) 
     std::vector<int32_t> to_original(n);
     std::iota(to_original.begin(), to_original.end(), 0);
     MapCorners(proxy.mesh.faces, 0, 0, to_original, proxy, mapped);
+    proxy.source_vertex = to_original;
     DisjointSets sets(n);
     for (int f = 0; f < mesh.num_faces(); ++f) {
       sets.Union(mesh.faces(f, 0), mesh.faces(f, 1));
@@ -288,11 +289,13 @@ absl::StatusOr<Proxy> BuildProxy(const Mesh& mesh, const ProxyOptions& options) 
         scratch[to_original[k]] = -1;
       }
       MapCorners(proxy.mesh.faces, f0, v0, to_original, proxy, mapped);
+      proxy.source_vertex.insert(proxy.source_vertex.end(), to_original.begin(), to_original.end());
     } else {
       const int v0 = proxy.mesh.num_vertices(), f0 = proxy.mesh.num_faces();
       const std::vector<int32_t> to_original = DecimateComponent(
           mesh, component_faces[p], budgets[p], options, proxy.mesh, scratch, proxy.refused_faces);
       MapCorners(proxy.mesh.faces, f0, v0, to_original, proxy, mapped);
+      proxy.source_vertex.insert(proxy.source_vertex.end(), to_original.begin(), to_original.end());
     }
   }
   first_face[num_components] = proxy.mesh.num_faces();

@@ -49,6 +49,10 @@ struct Proxy {
   // True when `mesh` is the input itself: then proxy vertex i is original
   // vertex i and TransferToOriginal returns its input unchanged.
   bool identity = false;
+  // Per PROXY vertex: the original vertex it sits on (proxy vertices are a
+  // subset of the original positions). Lets per-frame work pose the proxy by
+  // gathering rows of a full-resolution frame instead of re-decimating it.
+  std::vector<int32_t> source_vertex;
   // Per ORIGINAL vertex: the proxy triangle (row of mesh.faces) it maps to.
   // A vertex on a face kept in the proxy maps to the nearest proxy triangle of
   // its own connected component (so near-touching parts, e.g. fingers, do not

@@ -6,94 +6,19 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <map>
 #include <random>
 #include <set>
-#include <utility>
 #include <vector>
+
+#include "tests/testing/test_meshes.h"
 
 namespace rigless {
 namespace {
 
 using Eigen::Vector3f;
-
-// Icosphere: an icosahedron subdivided `level` times (20·4^level faces).
-Mesh Icosphere(int level, const Vector3f& centre, float radius) {
-  const float t = (1 + std::sqrt(5.0f)) / 2;
-  std::vector<Vector3f> v = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0},
-                             {0, -1, t}, {0, 1, t}, {0, -1, -t}, {0, 1, -t},
-                             {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
-  std::vector<std::array<int, 3>> f = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
-                                       {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
-                                       {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
-                                       {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
-  for (Vector3f& p : v) p.normalize();
-  for (int l = 0; l < level; ++l) {
-    std::map<std::pair<int, int>, int> midpoint;
-    auto mid = [&](int a, int b) {
-      const auto key = std::minmax(a, b);
-      auto [it, inserted] = midpoint.try_emplace(key, static_cast<int>(v.size()));
-      if (inserted) v.push_back((v[a] + v[b]).normalized());
-      return it->second;
-    };
-    std::vector<std::array<int, 3>> next;
-    next.reserve(4 * f.size());
-    for (const auto& tri : f) {
-      const int ab = mid(tri[0], tri[1]), bc = mid(tri[1], tri[2]), ca = mid(tri[2], tri[0]);
-      next.push_back({tri[0], ab, ca});
-      next.push_back({tri[1], bc, ab});
-      next.push_back({tri[2], ca, bc});
-      next.push_back({ab, bc, ca});
-    }
-    f = std::move(next);
-  }
-  Mesh m;
-  m.vertices.resize(v.size(), 3);
-  for (size_t i = 0; i < v.size(); ++i) m.vertices.row(i) = (centre + radius * v[i]).transpose();
-  m.faces.resize(f.size(), 3);
-  for (size_t i = 0; i < f.size(); ++i) m.faces.row(i) << f[i][0], f[i][1], f[i][2];
-  return m;
-}
-
-Mesh Torus(int nu, int nv, float big_r, float small_r, const Vector3f& centre) {
-  Mesh m;
-  m.vertices.resize(nu * nv, 3);
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const float u = 6.2831853f * i / nu, w = 6.2831853f * j / nv;
-      const float r = big_r + small_r * std::cos(w);
-      m.vertices.row(i * nv + j) << centre.x() + r * std::cos(u),
-          centre.y() + small_r * std::sin(w), centre.z() + r * std::sin(u);
-    }
-  }
-  m.faces.resize(2 * nu * nv, 3);
-  int f = 0;
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const int a = i * nv + j, b = ((i + 1) % nu) * nv + j, c = ((i + 1) % nu) * nv + (j + 1) % nv,
-                d = i * nv + (j + 1) % nv;
-      m.faces.row(f++) << a, c, b;
-      m.faces.row(f++) << a, d, c;
-    }
-  }
-  return m;
-}
-
-Mesh Concat(const std::vector<Mesh>& parts) {
-  Mesh m;
-  int nv = 0, nf = 0;
-  for (const Mesh& p : parts) nv += p.num_vertices(), nf += p.num_faces();
-  m.vertices.resize(nv, 3);
-  m.faces.resize(nf, 3);
-  nv = nf = 0;
-  for (const Mesh& p : parts) {
-    m.vertices.middleRows(nv, p.num_vertices()) = p.vertices;
-    m.faces.middleRows(nf, p.num_faces()) = (p.faces.array() + nv).matrix();
-    nv += p.num_vertices();
-    nf += p.num_faces();
-  }
-  return m;
-}
+using testing::Concat;
+using testing::Icosphere;
+using testing::Torus;
 
 // Every original vertex has a valid triangle and barycentric weights on the simplex.
 void ExpectValidMapping(const Mesh& mesh, const Proxy& proxy) {
@@ -104,6 +29,14 @@ void ExpectValidMapping(const Mesh& mesh, const Proxy& proxy) {
     ASSERT_LT(proxy.triangle[v], proxy.mesh.num_faces()) << "vertex " << v;
     ASSERT_GE(proxy.barycentric.row(v).minCoeff(), 0) << "vertex " << v;
     ASSERT_NEAR(proxy.barycentric.row(v).sum(), 1, 1e-5) << "vertex " << v;
+  }
+  // Every proxy vertex names the original vertex it sits on, exactly.
+  ASSERT_EQ(proxy.source_vertex.size(), proxy.mesh.num_vertices());
+  for (int p = 0; p < proxy.mesh.num_vertices(); ++p) {
+    const int32_t o = proxy.source_vertex[p];
+    ASSERT_GE(o, 0) << "proxy vertex " << p;
+    ASSERT_LT(o, mesh.num_vertices()) << "proxy vertex " << p;
+    ASSERT_TRUE(proxy.mesh.vertices.row(p) == mesh.vertices.row(o)) << "proxy vertex " << p;
   }
 }
 

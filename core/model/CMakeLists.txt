@@ -9,7 +9,7 @@ target_sources(rigless_core PRIVATE
   transfer.cc)
 
 if(RIGLESS_BUILD_TESTS)
-  rigless_add_test(weights_test SOURCES weights_test.cc LIBS rigless_core)
+  rigless_add_test(weights_test SOURCES weights_test.cc LIBS rigless_core nlohmann_json::nlohmann_json)
   rigless_add_test(tensor_names_test SOURCES tensor_names_test.cc
                    LIBS rigless_core nlohmann_json::nlohmann_json)
   rigless_add_test(network_test SOURCES network_test.cc LIBS rigless_core)

@@ -68,8 +68,8 @@ absl::StatusOr<EdgeConv> EdgeConv::Create(const EdgeConvParams& p, double eps) {
       p.lin1_weight.rows() != c_out || p.lin1_weight.cols() != c_out ||
       p.lin1_bias.size() != c_out) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "EdgeConv shapes are inconsistent: lin0 ", p.lin0_weight.rows(), "×",
-        p.lin0_weight.cols(), ", lin1 ", p.lin1_weight.rows(), "×", p.lin1_weight.cols()));
+        "EdgeConv shapes are inconsistent: lin0 ", p.lin0_weight.rows(), "×", p.lin0_weight.cols(),
+        ", lin1 ", p.lin1_weight.rows(), "×", p.lin1_weight.cols()));
   }
   if (absl::Status s = CheckBatchNorm(p.bn0, c_out); !s.ok()) return s;
   if (absl::Status s = CheckBatchNorm(p.bn1, c_out); !s.ok()) return s;
@@ -113,8 +113,7 @@ void EdgeConv::Forward(ConstMatrixRef x, const VertexGraph& graph, Workspace* ws
     for (int i = v0; i < v1; ++i) {
       const auto ri = receiver.row(i).array();
       for (int e = offsets[i]; e < offsets[i + 1]; ++e) {
-        hidden.row(e - e0).array() =
-            (ri + sender.row(neighbours[e]).array()).max(0.0f) * s0 + t0;
+        hidden.row(e - e0).array() = (ri + sender.row(neighbours[e]).array()).max(0.0f) * s0 + t0;
       }
     }
     Eigen::Map<RowMatrixXf> messages = ws->Matrix(WorkspaceSlot::kEdgeMessages, rows, c);

@@ -1,7 +1,7 @@
 #include "core/model/model_config.h"
 
-#include <numeric>
 #include <nlohmann/json.hpp>
+#include <numeric>
 #include <set>
 
 #include "absl/strings/str_cat.h"
@@ -12,19 +12,29 @@ namespace {
 
 using nlohmann::json;
 
-constexpr std::array<std::string_view, 13> kFields = {
-    "bn_eps",          "bn_momentum",       "decoder_residual",     "decoder_widths",
-    "encoder_global_width", "encoder_local_width", "in_features",   "num_parts",
-    "part_code_width", "part_weight_eps",   "predictor_widths",     "proxy_face_budget",
-    "trunk_widths"};
+constexpr std::array<const char*, 13> kFields = {"bn_eps",
+                                                 "bn_momentum",
+                                                 "decoder_residual",
+                                                 "decoder_widths",
+                                                 "encoder_global_width",
+                                                 "encoder_local_width",
+                                                 "in_features",
+                                                 "num_parts",
+                                                 "part_code_width",
+                                                 "part_weight_eps",
+                                                 "predictor_widths",
+                                                 "proxy_face_budget",
+                                                 "trunk_widths"};
 
 absl::Status FieldError(std::string_view field, std::string_view what) {
-  return absl::InvalidArgumentError(absl::StrCat("model_config field '", field, "' ", what));
+  return absl::InvalidArgumentError(
+      absl::StrCat("model_config field '", std::string(field), "' ", std::string(what)));
 }
 
 absl::StatusOr<int> PositiveInt(const json& object, std::string_view field) {
   const json& v = object.at(std::string(field));
-  if (!v.is_number_integer()) return FieldError(field, absl::StrCat("must be an integer, got ", v.dump()));
+  if (!v.is_number_integer())
+    return FieldError(field, absl::StrCat("must be an integer, got ", v.dump()));
   const int64_t value = v.get<int64_t>();
   if (value <= 0 || value > (1 << 20)) {
     return FieldError(field, absl::StrCat("must be in [1, 2^20], got ", value));
@@ -64,16 +74,16 @@ int ModelConfig::trunk_out() const {
 absl::StatusOr<ModelConfig> ParseModelConfig(std::string_view text) {
   const json object = json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (!object.is_object()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("model_config is not a JSON object: '", text.substr(0, 200), "'"));
+    return absl::InvalidArgumentError(absl::StrCat("model_config is not a JSON object: '",
+                                                   std::string(text.substr(0, 200)), "'"));
   }
-  const std::set<std::string_view> known(kFields.begin(), kFields.end());
+  const std::set<std::string> known(kFields.begin(), kFields.end());
   std::vector<std::string> unknown, missing;
   for (const auto& [key, value] : object.items()) {
     if (!known.contains(key)) unknown.push_back(key);
   }
-  for (std::string_view field : kFields) {
-    if (!object.contains(std::string(field))) missing.emplace_back(field);
+  for (const char* field : kFields) {
+    if (!object.contains(field)) missing.emplace_back(field);
   }
   if (!unknown.empty() || !missing.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -113,11 +123,13 @@ absl::StatusOr<ModelConfig> ParseModelConfig(std::string_view text) {
   c.decoder_widths = *decoder;
   const json& residual = object.at("decoder_residual");
   if (!residual.is_boolean()) {
-    return FieldError("decoder_residual", absl::StrCat("must be true or false, got ", residual.dump()));
+    return FieldError("decoder_residual",
+                      absl::StrCat("must be true or false, got ", residual.dump()));
   }
   c.decoder_residual = residual.get<bool>();
-  for (auto [field, out] : {std::pair{"bn_eps", &c.bn_eps}, std::pair{"bn_momentum", &c.bn_momentum},
-                            std::pair{"part_weight_eps", &c.part_weight_eps}}) {
+  for (auto [field, out] :
+       {std::pair{"bn_eps", &c.bn_eps}, std::pair{"bn_momentum", &c.bn_momentum},
+        std::pair{"part_weight_eps", &c.part_weight_eps}}) {
     absl::StatusOr<double> v = NonNegativeNumber(object, field);
     if (!v.ok()) return v.status();
     *out = *v;

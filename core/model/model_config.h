@@ -18,21 +18,21 @@ namespace rigless {
 
 // Defaults are the paper's widths (config.PAPER in Python).
 struct ModelConfig {
-  int num_parts = 40;                                 // K, columns of the skinning matrix W
-  int in_features = 6;                                // [position(3), unit normal(3)]
-  std::vector<int> trunk_widths = {64, 128, 256};     // GCU output widths; T = their sum
+  int num_parts = 40;                                     // K, columns of the skinning matrix W
+  int in_features = 6;                                    // [position(3), unit normal(3)]
+  std::vector<int> trunk_widths = {64, 128, 256};         // GCU output widths; T = their sum
   std::array<int, 3> predictor_widths = {256, 256, 128};  // skinning head [p0, p1, p2]
-  int encoder_local_width = 256;                      // L
-  int encoder_global_width = 256;                     // G
-  int part_code_width = 128;                          // P, width of a part code Z
-  std::vector<int> decoder_widths = {256, 128, 128};  // hidden widths; input 2P+7, output 7
-  bool decoder_residual = true;                       // decoder predicts a residual over T^s
-  double bn_eps = 1e-5;                               // BatchNorm ε (all layers)
-  double bn_momentum = 0.1;                           // training only
-  double part_weight_eps = 1e-8;                      // ε in H_ik = W_ik / (Σ_j W_jk + ε)
-  int proxy_face_budget = 5000;                       // meshes above this run on a proxy
+  int encoder_local_width = 256;                          // L
+  int encoder_global_width = 256;                         // G
+  int part_code_width = 128;                              // P, width of a part code Z
+  std::vector<int> decoder_widths = {256, 128, 128};      // hidden widths; input 2P+7, output 7
+  bool decoder_residual = true;                           // decoder predicts a residual over T^s
+  double bn_eps = 1e-5;                                   // BatchNorm ε (all layers)
+  double bn_momentum = 0.1;                               // training only
+  double part_weight_eps = 1e-8;                          // ε in H_ik = W_ik / (Σ_j W_jk + ε)
+  int proxy_face_budget = 5000;                           // meshes above this run on a proxy
 
-  int trunk_out() const;                                    // T = Σ trunk_widths
+  int trunk_out() const;  // T = Σ trunk_widths
   int encoder_out() const { return encoder_local_width + encoder_global_width; }  // L + G
   int decoder_in() const { return 2 * part_code_width + 7; }
 

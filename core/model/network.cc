@@ -10,12 +10,12 @@
 namespace rigless {
 namespace {
 
-absl::StatusOr<Eigen::RowVectorXf> Vector(const ModelWeights& w, std::string_view name) {
+absl::StatusOr<Eigen::RowVectorXf> Vector(const ModelWeights& w, const std::string& name) {
   ASSIGN_OR_RETURN(RowMatrixXf m, w.Tensor(name));
   return Eigen::RowVectorXf(Eigen::Map<const Eigen::RowVectorXf>(m.data(), m.size()));
 }
 
-absl::StatusOr<BatchNormParams> LoadBatchNorm(const ModelWeights& w, std::string_view prefix) {
+absl::StatusOr<BatchNormParams> LoadBatchNorm(const ModelWeights& w, const std::string& prefix) {
   BatchNormParams bn;
   ASSIGN_OR_RETURN(bn.weight, Vector(w, absl::StrCat(prefix, ".weight")));
   ASSIGN_OR_RETURN(bn.bias, Vector(w, absl::StrCat(prefix, ".bias")));
@@ -25,7 +25,7 @@ absl::StatusOr<BatchNormParams> LoadBatchNorm(const ModelWeights& w, std::string
 }
 
 // <prefix>.lin<layer> (+ <prefix>.bn<layer> when with_bn).
-absl::StatusOr<DenseLayer> LoadDense(const ModelWeights& w, std::string_view prefix, int layer,
+absl::StatusOr<DenseLayer> LoadDense(const ModelWeights& w, const std::string& prefix, int layer,
                                      bool with_bn) {
   ASSIGN_OR_RETURN(RowMatrixXf weight, w.Tensor(absl::StrCat(prefix, ".lin", layer, ".weight")));
   ASSIGN_OR_RETURN(RowMatrixXf bias, w.Tensor(absl::StrCat(prefix, ".lin", layer, ".bias")));
@@ -34,13 +34,13 @@ absl::StatusOr<DenseLayer> LoadDense(const ModelWeights& w, std::string_view pre
   return DenseLayer::Create(weight, bias, &bn, w.config.bn_eps);
 }
 
-absl::StatusOr<DenseLayer> LoadLinear(const ModelWeights& w, std::string_view prefix) {
+absl::StatusOr<DenseLayer> LoadLinear(const ModelWeights& w, const std::string& prefix) {
   ASSIGN_OR_RETURN(RowMatrixXf weight, w.Tensor(absl::StrCat(prefix, ".weight")));
   ASSIGN_OR_RETURN(RowMatrixXf bias, w.Tensor(absl::StrCat(prefix, ".bias")));
   return DenseLayer::Create(weight, bias, nullptr, w.config.bn_eps);
 }
 
-absl::StatusOr<EdgeConvParams> LoadEdgeConvParams(const ModelWeights& w, std::string_view edge) {
+absl::StatusOr<EdgeConvParams> LoadEdgeConvParams(const ModelWeights& w, const std::string& edge) {
   EdgeConvParams p;
   ASSIGN_OR_RETURN(p.lin0_weight, w.Tensor(absl::StrCat(edge, ".lin0.weight")));
   ASSIGN_OR_RETURN(p.lin0_bias, Vector(w, absl::StrCat(edge, ".lin0.bias")));
@@ -149,8 +149,9 @@ Eigen::Map<RowMatrixXf> PoseTransferNetwork::RunTrunk(const Trunk& trunk,
   return out;
 }
 
-absl::StatusOr<RowMatrixXf> PoseTransferNetwork::PredictorTrunk(
-    const VertexFeatureMatrix& features, const VertexGraph& graph, Workspace* workspace) const {
+absl::StatusOr<RowMatrixXf> PoseTransferNetwork::PredictorTrunk(const VertexFeatureMatrix& features,
+                                                                const VertexGraph& graph,
+                                                                Workspace* workspace) const {
   RETURN_IF_ERROR(CheckMesh(features, graph));
   Workspace local;
   return RowMatrixXf(RunTrunk(predictor_trunk_, features, graph, workspace ? workspace : &local));
@@ -240,8 +241,8 @@ absl::StatusOr<DecoderOutput> PoseTransferNetwork::Decode(
       source_transforms.rows() != k) {
     return absl::InvalidArgumentError(absl::StrCat(
         "decoder inputs are ", source_code_delta.rows(), "×", source_code_delta.cols(), ", ",
-        target_rest_codes.rows(), "×", target_rest_codes.cols(), " and ",
-        source_transforms.rows(), "×7; expected ", k, "×", p, ", ", k, "×", p, " and ", k, "×7"));
+        target_rest_codes.rows(), "×", target_rest_codes.cols(), " and ", source_transforms.rows(),
+        "×7; expected ", k, "×", p, ", ", k, "×", p, " and ", k, "×7"));
   }
   RowMatrixXf x(k, config_.decoder_in());
   x << source_code_delta, target_rest_codes, source_transforms;

@@ -31,7 +31,7 @@ namespace rigless {
 using PartCodes = RowMatrixXf;
 
 struct DecoderOutput {
-  PartTransformVectors raw;         // K×7 decoder output u = [δt, δq] (or [t, q] if not residual)
+  PartTransformVectors raw;  // K×7 decoder output u = [δt, δq] (or [t, q] if not residual)
   PartTransformVectors transforms;  // K×7 T̂ = [t̂, q̂ wxyz], unit q̂
 };
 

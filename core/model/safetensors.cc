@@ -39,7 +39,7 @@ std::string ShapeString(const std::vector<int64_t>& shape) {
   return absl::StrCat("[", absl::StrJoin(shape, ", "), "]");
 }
 
-absl::StatusOr<int64_t> NonNegative(const json& v, std::string_view what) {
+absl::StatusOr<int64_t> NonNegative(const json& v, const std::string& what) {
   if (!v.is_number_integer() || v.get<int64_t>() < 0 ||
       (v.is_number_unsigned() && v.get<uint64_t>() > (uint64_t{1} << 62))) {
     return absl::InvalidArgumentError(
@@ -68,7 +68,7 @@ absl::StatusOr<SafetensorsFile> SafetensorsFile::Read(const std::filesystem::pat
 
 absl::StatusOr<SafetensorsFile> SafetensorsFile::Parse(std::string bytes, std::string_view what) {
   const auto error = [&](auto&&... parts) {
-    return absl::InvalidArgumentError(absl::StrCat(what, ": ", parts...));
+    return absl::InvalidArgumentError(absl::StrCat(std::string(what), ": ", parts...));
   };
   const uint64_t size = bytes.size();
   if (size < 8) return error(size, " bytes, shorter than the 8-byte header length");
@@ -76,8 +76,7 @@ absl::StatusOr<SafetensorsFile> SafetensorsFile::Parse(std::string bytes, std::s
   std::memcpy(&length, bytes.data(), 8);
   if (length > kMaxSafetensorsHeaderBytes || 8 + length > size) {
     return error("header length ", length, " exceeds the file (", size, " bytes) or the ",
-                 kMaxSafetensorsHeaderBytes,
-                 "-byte limit (truncated or not a safetensors file)");
+                 kMaxSafetensorsHeaderBytes, "-byte limit (truncated or not a safetensors file)");
   }
   const json header = json::parse(bytes.begin() + 8, bytes.begin() + 8 + length, nullptr,
                                   /*allow_exceptions=*/false);
@@ -142,7 +141,7 @@ absl::StatusOr<SafetensorsFile> SafetensorsFile::Parse(std::string bytes, std::s
     }
     if (*end - *begin != elements * info->bytes) {
       return error(where, " has ", *end - *begin, " bytes but shape ", ShapeString(t.shape), " ",
-                   info->name, " needs ", elements * info->bytes);
+                   std::string(info->name), " needs ", elements * info->bytes);
     }
     t.begin = *begin;
     t.end = *end;
@@ -156,8 +155,9 @@ absl::StatusOr<SafetensorsFile> SafetensorsFile::Parse(std::string bytes, std::s
   for (const auto& [begin, name] : order) {
     const TensorEntry& t = file.tensors_.at(*name);
     if (t.begin != cursor) {
-      return error("tensor '", *name, "' starts at byte ", t.begin, " of the data section, expected ",
-                   cursor, t.begin > cursor ? " (gap)" : " (overlaps the previous tensor)");
+      return error("tensor '", *name, "' starts at byte ", t.begin,
+                   " of the data section, expected ", cursor,
+                   t.begin > cursor ? " (gap)" : " (overlaps the previous tensor)");
     }
     cursor = t.end;
   }
@@ -180,12 +180,13 @@ template <typename Matrix>
 absl::StatusOr<Matrix> CopyMatrix(const SafetensorsFile& file, std::string_view name, DType want) {
   const TensorEntry* t = file.Find(name);
   if (t == nullptr) {
-    return absl::NotFoundError(absl::StrCat(file.what(), ": no tensor '", name, "'"));
+    return absl::NotFoundError(absl::StrCat(file.what(), ": no tensor '", std::string(name), "'"));
   }
   if (t->dtype != want || t->shape.size() > 2) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        file.what(), ": tensor '", name, "' is ", DTypeName(t->dtype), " ", ShapeString(t->shape),
-        ", expected ", DTypeName(want), " with 1 or 2 dimensions"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(file.what(), ": tensor '", std::string(name), "' is ",
+                     std::string(DTypeName(t->dtype)), " ", ShapeString(t->shape), ", expected ",
+                     std::string(DTypeName(want)), " with 1 or 2 dimensions"));
   }
   const int64_t rows = t->shape.size() == 2 ? t->shape[0] : 1;
   const int64_t cols = t->shape.empty() ? 1 : t->shape.back();

@@ -61,7 +61,9 @@ class SafetensorsFile {
   // nullptr if absent.
   const TensorEntry* Find(std::string_view name) const;
   // Raw bytes of a tensor (little-endian, row-major).
-  const char* Data(const TensorEntry& entry) const { return bytes_.data() + data_start_ + entry.begin; }
+  const char* Data(const TensorEntry& entry) const {
+    return bytes_.data() + data_start_ + entry.begin;
+  }
 
   // An F32 tensor as a row-major matrix: 2-D as is, 1-D as one row.
   // Errors: NotFound if absent; InvalidArgument if it is not F32 or has > 2 dims.

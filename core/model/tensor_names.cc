@@ -5,25 +5,25 @@
 namespace rigless {
 namespace {
 
-constexpr std::string_view kBatchNormFields[] = {"weight", "bias", "running_mean", "running_var"};
+constexpr const char* kBatchNormFields[] = {"weight", "bias", "running_mean", "running_var"};
 
-void AddLinear(std::string_view prefix, int in, int out, std::vector<TensorSpec>* specs) {
+void AddLinear(const std::string& prefix, int in, int out, std::vector<TensorSpec>* specs) {
   specs->push_back({absl::StrCat(prefix, ".weight"), {out, in}});
   specs->push_back({absl::StrCat(prefix, ".bias"), {out}});
 }
 
 // MLP[w0, w1, ...]: lin{l} (w_{l+1}×w_l) then bn{l} (w_{l+1}).
-void AddMlp(std::string_view prefix, const std::vector<int>& widths,
+void AddMlp(const std::string& prefix, const std::vector<int>& widths,
             std::vector<TensorSpec>* specs) {
   for (size_t l = 0; l + 1 < widths.size(); ++l) {
     AddLinear(absl::StrCat(prefix, ".lin", l), widths[l], widths[l + 1], specs);
-    for (std::string_view field : kBatchNormFields) {
+    for (const char* field : kBatchNormFields) {
       specs->push_back({absl::StrCat(prefix, ".bn", l, ".", field), {widths[l + 1]}});
     }
   }
 }
 
-void AddTrunk(std::string_view trunk, const ModelConfig& c, std::vector<TensorSpec>* specs) {
+void AddTrunk(const std::string& trunk, const ModelConfig& c, std::vector<TensorSpec>* specs) {
   int c_in = c.in_features;
   for (size_t g = 0; g < c.trunk_widths.size(); ++g) {
     const int c_out = c.trunk_widths[g];
@@ -37,17 +37,17 @@ void AddTrunk(std::string_view trunk, const ModelConfig& c, std::vector<TensorSp
 }  // namespace
 
 std::string GcuPrefix(std::string_view trunk, int layer) {
-  return absl::StrCat(trunk, ".gcu", layer);
+  return absl::StrCat(std::string(trunk), ".gcu", layer);
 }
 
 std::vector<TensorSpec> ExpectedTensors(const ModelConfig& c) {
   std::vector<TensorSpec> specs;
   const auto& [p0, p1, p2] = c.predictor_widths;
-  AddTrunk(kPredictorTrunk, c, &specs);
+  AddTrunk(std::string(kPredictorTrunk), c, &specs);
   AddMlp("predictor.mlp0", {c.trunk_out(), p0}, &specs);
   AddMlp("predictor.mlp1", {p0, p1, p2}, &specs);
   AddLinear("predictor.out", p2, c.num_parts, &specs);
-  AddTrunk(kEncoderTrunk, c, &specs);
+  AddTrunk(std::string(kEncoderTrunk), c, &specs);
   AddMlp("encoder.local_mlp", {c.trunk_out(), c.encoder_local_width}, &specs);
   AddMlp("encoder.global_mlp", {c.trunk_out(), c.encoder_global_width}, &specs);
   AddMlp("encoder.part", {c.encoder_out(), c.part_code_width}, &specs);

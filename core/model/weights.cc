@@ -14,19 +14,19 @@ std::string ShapeString(const std::vector<int64_t>& shape) {
   return absl::StrCat("[", absl::StrJoin(shape, ", "), "]");
 }
 
-absl::Status CheckMetadata(const SafetensorsFile& file, std::string_view key,
-                           std::string_view want) {
-  auto it = file.metadata().find(std::string(key));
+absl::Status CheckMetadata(const SafetensorsFile& file, const std::string& key,
+                           const std::string& want) {
+  auto it = file.metadata().find(key);
   if (it == file.metadata().end()) {
     return absl::InvalidArgumentError(
         absl::StrCat(file.what(), ": metadata has no '", key, "' (expected '", want, "')"));
   }
   if (it->second != want) {
     if (key == "format_version") {
-      return absl::InvalidArgumentError(absl::StrCat(
-          file.what(), ": weights format_version '", it->second,
-          "' is not supported; this build reads format_version '", want,
-          "' (use a matching rigless build or re-export the weights)"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file.what(), ": weights format_version '", it->second,
+                       "' is not supported; this build reads format_version '", want,
+                       "' (use a matching rigless build or re-export the weights)"));
     }
     return absl::InvalidArgumentError(absl::StrCat(file.what(), ": metadata '", key, "' is '",
                                                    it->second, "', expected '", want, "'"));
@@ -37,9 +37,9 @@ absl::Status CheckMetadata(const SafetensorsFile& file, std::string_view key,
 }  // namespace
 
 absl::StatusOr<ModelWeights> ValidateWeights(SafetensorsFile file) {
-  RETURN_IF_ERROR(CheckMetadata(file, "format", kWeightsFormat));
-  RETURN_IF_ERROR(CheckMetadata(file, "format_version", kWeightsFormatVersion));
-  RETURN_IF_ERROR(CheckMetadata(file, "architecture", kArchitecture));
+  RETURN_IF_ERROR(CheckMetadata(file, "format", std::string(kWeightsFormat)));
+  RETURN_IF_ERROR(CheckMetadata(file, "format_version", std::string(kWeightsFormatVersion)));
+  RETURN_IF_ERROR(CheckMetadata(file, "architecture", std::string(kArchitecture)));
   auto config_it = file.metadata().find("model_config");
   if (config_it == file.metadata().end()) {
     return absl::InvalidArgumentError(absl::StrCat(file.what(), ": metadata has no model_config"));
@@ -50,7 +50,7 @@ absl::StatusOr<ModelWeights> ValidateWeights(SafetensorsFile file) {
   }
   const std::vector<TensorSpec> expected = ExpectedTensors(*config);
   std::set<std::string_view> expected_names;
-  std::vector<std::string_view> missing, unknown;
+  std::vector<std::string> missing, unknown;
   for (const TensorSpec& spec : expected) {
     expected_names.insert(spec.name);
     if (file.Find(spec.name) == nullptr) missing.push_back(spec.name);
@@ -59,7 +59,7 @@ absl::StatusOr<ModelWeights> ValidateWeights(SafetensorsFile file) {
     if (!expected_names.contains(name)) unknown.push_back(name);
   }
   if (!missing.empty() || !unknown.empty()) {
-    const auto first = [](const std::vector<std::string_view>& v) {
+    const auto first = [](const std::vector<std::string>& v) {
       return absl::StrJoin(v.begin(), v.begin() + std::min<size_t>(v.size(), 5), ", ");
     };
     return absl::InvalidArgumentError(absl::StrCat(
@@ -71,7 +71,7 @@ absl::StatusOr<ModelWeights> ValidateWeights(SafetensorsFile file) {
     const TensorEntry& t = *file.Find(spec.name);
     if (t.dtype != DType::kF32 || t.shape != spec.shape) {
       return absl::InvalidArgumentError(absl::StrCat(
-          file.what(), ": tensor '", spec.name, "' is ", DTypeName(t.dtype), " ",
+          file.what(), ": tensor '", spec.name, "' is ", std::string(DTypeName(t.dtype)), " ",
           ShapeString(t.shape), ", expected F32 ", ShapeString(spec.shape)));
     }
   }

@@ -5,17 +5,18 @@
 #include <chrono>
 #include <cstdio>
 
+#include "core/io/mesh_io.h"
 #include "core/preprocess/graph.h"
 #include "core/preprocess/normals.h"
-#include "core/preprocess/test_meshes.h"
 #include "core/skinning/rotation.h"
 #include "tests/testing/shared_assets.h"
+#include "tests/testing/test_meshes.h"
 
 namespace rigless {
 namespace {
 
 TEST(VertexFeaturesTest, PositionsThenNormals) {
-  const Mesh m = preprocess_testing::Octahedron();
+  const Mesh m = testing::Octahedron();
   const Normalization n = *ComputeNormalization(m.vertices);
   const absl::StatusOr<VertexFeatureMatrix> f = VertexFeatures(m.vertices, m.faces, n);
   ASSERT_TRUE(f.ok()) << f.status();
@@ -26,7 +27,7 @@ TEST(VertexFeaturesTest, PositionsThenNormals) {
 }
 
 TEST(VertexFeaturesTest, InvariantToTheAssetsUnitsAndPlacement) {
-  const Mesh m = preprocess_testing::Octahedron();
+  const Mesh m = testing::Octahedron();
   const Vertices moved = (m.vertices * 37.5f).rowwise() + Eigen::RowVector3f(100, -20, 3);
   const VertexFeatureMatrix a =
       *VertexFeatures(m.vertices, m.faces, *ComputeNormalization(m.vertices));
@@ -35,7 +36,7 @@ TEST(VertexFeaturesTest, InvariantToTheAssetsUnitsAndPlacement) {
 }
 
 TEST(VertexFeaturesTest, PosedFramesUseRestNormalisationAndTheirOwnNormals) {
-  const Mesh m = preprocess_testing::Octahedron();
+  const Mesh m = testing::Octahedron();
   const Normalization rest = *ComputeNormalization(m.vertices);
   const Eigen::Matrix3f r = RotationVectorToMatrix(Eigen::Vector3f(0, 0, 0.5f));
   const Vertices posed = (m.vertices * r.transpose()).rowwise() + Eigen::RowVector3f(0, 2, 0);
@@ -48,7 +49,7 @@ TEST(VertexFeaturesTest, PosedFramesUseRestNormalisationAndTheirOwnNormals) {
 }
 
 TEST(VertexFeaturesTest, RejectsInvalidScale) {
-  const Mesh m = preprocess_testing::Octahedron();
+  const Mesh m = testing::Octahedron();
   Normalization n;
   n.scale = 0;
   EXPECT_FALSE(VertexFeatures(m.vertices, m.faces, n).ok());
@@ -62,8 +63,9 @@ TEST(VertexFeaturesTest, DevSetCharacters) {
   RIGLESS_REQUIRE_SHARED();
   const std::filesystem::path meshes = *testing::SharedDir() / "eval" / "dev" / "meshes";
   for (const char* name : {"kaykit__Knight.obj", "gltf__Fox.obj", "misc__BCN_Epileptic__v1.obj"}) {
-    Mesh mesh;
-    ASSERT_TRUE(preprocess_testing::ReadSimpleObj((meshes / name).string(), &mesh)) << name;
+    const absl::StatusOr<Mesh> read = ReadMesh(meshes / name);
+    ASSERT_TRUE(read.ok()) << read.status();
+    const Mesh& mesh = *read;
     using Clock = std::chrono::steady_clock;
     const auto t0 = Clock::now();
     const absl::StatusOr<Normalization> n = ComputeNormalization(mesh.vertices);

@@ -7,7 +7,7 @@
 #include <utility>
 #include <vector>
 
-#include "core/preprocess/test_meshes.h"
+#include "tests/testing/test_meshes.h"
 
 namespace rigless {
 namespace {
@@ -34,7 +34,7 @@ TEST(VertexGraphTest, QuadHasOneRingPlusSelfLoops) {
 
 TEST(VertexGraphTest, ClosedManifoldHasThreeMPlusNEdges) {
   // Directed one-ring edges of a closed triangle mesh: 2 · (3M / 2) + N.
-  const Mesh m = preprocess_testing::Octahedron();
+  const Mesh m = testing::Octahedron();
   const VertexGraph g = *BuildVertexGraph(6, m.faces);
   EXPECT_EQ(g.num_edges(), 3 * 8 + 6);
   for (int i = 0; i < 6; ++i) EXPECT_EQ(g.Neighbours(i).size(), 5u);  // 4 + self

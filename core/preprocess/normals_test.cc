@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "core/preprocess/test_meshes.h"
+#include "tests/testing/test_meshes.h"
 
 namespace rigless {
 namespace {
@@ -22,7 +22,7 @@ TEST(VertexNormalsTest, TriangleFollowsCounterClockwiseWinding) {
 }
 
 TEST(VertexNormalsTest, OctahedronNormalsPointOutwards) {
-  const Mesh m = preprocess_testing::Octahedron();
+  const Mesh m = testing::Octahedron();
   const Vertices n = *VertexNormals(m.vertices, m.faces);
   for (int i = 0; i < 6; ++i) {
     EXPECT_TRUE(n.row(i).isApprox(m.vertices.row(i), 1e-6f)) << i << ": " << n.row(i);
@@ -68,7 +68,7 @@ TEST(VertexNormalsTest, IsolatedDegenerateAndCancellingVerticesAreZero) {
 }
 
 TEST(VertexNormalsTest, RejectsOutOfRangeIndex) {
-  const Mesh m = preprocess_testing::Octahedron();
+  const Mesh m = testing::Octahedron();
   Faces f = m.faces;
   f(5, 2) = 6;
   const absl::StatusOr<Vertices> n = VertexNormals(m.vertices, f);

@@ -5,12 +5,12 @@
 #include <vector>
 
 #include "core/render/palette.h"
-#include "core/render/test_meshes.h"
+#include "tests/testing/test_meshes.h"
 
 namespace rigless::render {
 namespace {
 
-using testing::Box;
+using rigless::testing::Box;
 
 ContactSheetOptions SmallSheet() {
   ContactSheetOptions o;

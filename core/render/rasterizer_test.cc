@@ -7,14 +7,14 @@
 #include <limits>
 #include <vector>
 
-#include "core/render/test_meshes.h"
+#include "tests/testing/test_meshes.h"
 
 namespace rigless::render {
 namespace {
 
-using testing::Box;
-using testing::Concat;
-using testing::Triangle;
+using rigless::testing::Box;
+using rigless::testing::Concat;
+using rigless::testing::Triangle;
 
 constexpr Rgb8 kBackground{0, 0, 0};
 constexpr Rgb8 kRed{255, 0, 0};
@@ -67,7 +67,7 @@ TEST(RasterizerTest, NearFaceHidesFarFaceInEitherDrawOrder) {
   const Mesh near_quad = Box({-1, -1, 0.9f}, {1, 1, 1});
   const Mesh far_quad = Box({-2, -2, -1}, {2, 2, -0.9f});
   for (bool near_first : {true, false}) {
-    const Mesh both = near_first ? Concat(near_quad, far_quad) : Concat(far_quad, near_quad);
+    const Mesh both = near_first ? Concat({near_quad, far_quad}) : Concat({far_quad, near_quad});
     std::vector<Rgb8> colors(both.num_vertices(), kBlue);
     const int near_offset = near_first ? 0 : far_quad.num_vertices();
     for (int i = 0; i < near_quad.num_vertices(); ++i) colors[near_offset + i] = kRed;
@@ -95,7 +95,7 @@ Figure MakeFigure() {
   const Mesh body = Box({-1, -2, -0.5f}, {1, 2, 0.5f});
   const Mesh nose = Box({-0.2f, 0.8f, 0.5f}, {0.2f, 1.2f, 1.5f});
   const Mesh hat = Box({-0.5f, 2.0f, -0.3f}, {0.5f, 2.5f, 0.3f});
-  Figure f{Concat(Concat(body, nose), hat), {}};
+  Figure f{Concat({body, nose, hat}), {}};
   f.colors.assign(8, Rgb8{128, 128, 128});
   f.colors.insert(f.colors.end(), 8, kRed);
   f.colors.insert(f.colors.end(), 8, kBlue);
@@ -152,7 +152,7 @@ TEST(RasterizerTest, FacesTowardsTheLightAreBrighter) {
   const Mesh away = Triangle({-2, -1, 0}, {-1, -1, -1}, {-2, 1, 0});
   const Mesh to_light = Triangle({1, -1, -1}, {2, -1, 0}, {1, 1, -1});
   Image image(100, 100, kBackground);
-  ASSERT_TRUE(RenderMesh(Concat(to_light, away), {}, OrthoCamera{View::kFront, {0, 0}, 20.0f},
+  ASSERT_TRUE(RenderMesh(Concat({to_light, away}), {}, OrthoCamera{View::kFront, {0, 0}, 20.0f},
                          ShadingOptions(), {0, 0, 100, 100}, image)
                   .ok());
   const Rgb8 lit = image.at(50 + 25, 50), dim = image.at(50 - 35, 50);
@@ -163,8 +163,8 @@ TEST(RasterizerTest, FacesTowardsTheLightAreBrighter) {
 
 TEST(RasterizerTest, SkipsNonFiniteFacesAndDrawsTheRest) {
   Mesh m = Concat(
-      Triangle({0, 0, 0}, {1, 0, 0}, {0, 1, 0}),
-      Triangle({std::numeric_limits<float>::quiet_NaN(), 0, 0}, {1e30f, 0, 0}, {0, -1e30f, 0}));
+      {Triangle({0, 0, 0}, {1, 0, 0}, {0, 1, 0}),
+       Triangle({std::numeric_limits<float>::quiet_NaN(), 0, 0}, {1e30f, 0, 0}, {0, -1e30f, 0})});
   Image image(100, 100, kBackground);
   ASSERT_TRUE(
       RenderMesh(m, {}, OrthoCamera{View::kFront, {0, 0}, 50.0f}, Unlit(), {0, 0, 100, 100}, image)

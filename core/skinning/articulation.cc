@@ -54,8 +54,7 @@ absl::StatusOr<PartCentres> ComputePartCentres(const Vertices& rest, const Dense
   mean /= n;
   PartCentres centres(k, 3);
   for (int p = 0; p < k; ++p) {
-    const Eigen::RowVector3d c =
-        (weighted_sum.row(p) + kEmptyPartEpsilon * mean) / (mass[p] + kEmptyPartEpsilon);
+    const Eigen::RowVector3d c = weighted_sum.row(p) / (mass[p] + kPartWeightEpsilon);
     centres.row(p) = c.cast<float>();
   }
   return centres;

@@ -31,20 +31,16 @@ using PartCentres = Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>;
 // (MODEL.md's [t(3), quaternion wxyz(4)], what the decoder predicts).
 using PartTransformVectors = Eigen::Matrix<float, Eigen::Dynamic, 7, Eigen::RowMajor>;
 
-// The weight added to every part's mass in PartCentres (see there). Small
-// enough to move the centre of any part holding at least one vertex's worth of
-// weight by < 1e-6 of the mesh size; Python code that recomputes centres (for
-// gradients in training) must use the same value.
-inline constexpr float kEmptyPartEpsilon = 1e-6f;
+// The weight added to every part's mass in part centres and part pooling. The
+// same ε as the network's H = W / (Σ W + ε) (ModelConfig::part_weight_eps, and
+// part_weights() in training/rigless_train/articulation.py): the trained
+// decoder sees Tˢ of nearly empty parts computed this way, so serving must too.
+inline constexpr float kPartWeightEpsilon = 1e-8f;
 
-// Part centres C_k = Σ_i W_ik v̄_i / Σ_i W_ik, regularised so that an empty part
-// (Σ_i W_ik == 0) has a defined, continuous centre:
-//
-//   C_k = (Σ_i W_ik v̄_i + ε m) / (Σ_i W_ik + ε),   ε = kEmptyPartEpsilon,
-//
-// where m is the mean of the vertices. An empty part thus sits at the vertex
-// mean; a part with mass M moves by at most ε/(M+ε) of its distance to m.
-// Accumulates in double.
+// Part centres C_k = Σ_i W_ik v̄_i / (Σ_i W_ik + ε) = (Hᵀ v̄)_k, ε = kPartWeightEpsilon.
+// An empty part (Σ_i W_ik == 0) sits at the origin of the frame (for a
+// normalised mesh, its bounding-box centre); a part of mass M is scaled towards
+// the origin by M/(M+ε), continuously as it empties. Accumulates in double.
 // Errors: InvalidArgument if there are no vertices or W's rows differ from the
 // vertex count.
 absl::StatusOr<PartCentres> ComputePartCentres(const Vertices& rest, const DenseWeights& weights);

@@ -39,22 +39,26 @@ TEST(PartCentresTest, WeightedMeanOfVertices) {
   EXPECT_TRUE(c->row(1).isApprox(Eigen::RowVector3f(0.5f, 3, 0), 1e-5f)) << c->row(1);
 }
 
-TEST(PartCentresTest, EmptyPartSitsAtVertexMean) {
+TEST(PartCentresTest, EmptyPartSitsAtTheOriginAsInTheNetworksPooling) {
   Vertices v(4, 3);
-  v << 0, 0, 0,  //
-      4, 0, 0,   //
-      0, 8, 0,   //
-      0, 0, 12;
+  v << 2, 0, 0,  //
+      6, 0, 0,   //
+      2, 8, 0,   //
+      2, 0, 12;
   DenseWeights w = DenseWeights::Zero(4, 3);
   w.col(0).setOnes();
   w(0, 1) = 1e-12f;  // numerically empty, as a softmax underflow leaves it
   const absl::StatusOr<PartCentres> c = ComputePartCentres(v, w);
   ASSERT_TRUE(c.ok()) << c.status();
-  const Eigen::RowVector3f mean(1, 2, 3);
-  EXPECT_TRUE(c->row(2).isApprox(mean, 1e-6f)) << c->row(2);
+  EXPECT_TRUE(c->row(0).isApprox(Eigen::RowVector3f(3, 2, 3), 1e-6f)) << c->row(0);
+  EXPECT_TRUE(c->row(2).isZero()) << c->row(2);
   EXPECT_TRUE(c->allFinite());
-  // Continuity: a vanishing part moves smoothly towards the mean, never jumps.
-  EXPECT_LT((c->row(1) - mean).norm(), 1e-5f) << c->row(1);
+  // Continuity: a vanishing part is scaled towards the origin by M/(M+ε), never
+  // jumps: here M = 1e-12 ≪ ε, so it is already there.
+  EXPECT_LT(c->row(1).norm(), 1e-3f) << c->row(1);
+  // Equal to Hᵀ v̄ with H = W / (Σ W + ε), the network's part pooling.
+  const double h = 1.0 / (4.0 + kPartWeightEpsilon);
+  EXPECT_NEAR(c->coeff(0, 0), h * 12.0, 1e-6);
 }
 
 TEST(PartCentresTest, RejectsMismatchedShapes) {

@@ -47,7 +47,7 @@ int ArgmaxPart(const float* row, int num_parts) {
   return best;
 }
 
-// Soft centres (Σ_i W_ik v_i + ε m) / (Σ_i W_ik + ε) in double, straight loops.
+// Soft centres Σ_i W_ik v_i / (Σ_i W_ik + ε) in double, straight loops.
 RowVectors3d SoftCentresReference(const Vertices& v, const DenseWeights& w) {
   const int n = static_cast<int>(v.rows());
   const int k = static_cast<int>(w.cols());
@@ -64,7 +64,7 @@ RowVectors3d SoftCentresReference(const Vertices& v, const DenseWeights& w) {
   }
   mean /= n;
   for (int p = 0; p < k; ++p) {
-    sum.row(p) = (sum.row(p) + kEmptyPartEpsilon * mean) / (mass[p] + kEmptyPartEpsilon);
+    sum.row(p) /= mass[p] + kPartWeightEpsilon;
   }
   return sum;
 }
@@ -139,14 +139,14 @@ absl::StatusOr<PartRigidFitter> PartRigidFitter::Create(const Vertices& rest,
     for (int p = 0; p < k; ++p) mass[p] += weights(i, p);
   }
   f.centre_weights_ = weights;
+  f.mass_ratio_.resize(k);
   for (int p = 0; p < k; ++p) {
-    f.centre_weights_.col(p) *= static_cast<float>(1.0 / (mass[p] + kEmptyPartEpsilon));
+    f.centre_weights_.col(p) *= static_cast<float>(1.0 / (mass[p] + kPartWeightEpsilon));
+    f.mass_ratio_[p] = static_cast<float>(mass[p] / (mass[p] + kPartWeightEpsilon));
   }
-  f.rest_mean_ = rest.cast<double>().colwise().mean().cast<float>();
-  // C = m + Σ_i W_ik (v_i − m) / (M_k + ε) is the regularised centre with the
+  // C = Σ_i W_ik (v_i − m) / (M_k + ε) + m M_k / (M_k + ε) is the centre with the
   // sum taken over centred coordinates, which keeps a float GEMM accurate.
-  const Eigen::Matrix<float, Eigen::Dynamic, 3> centred = rest.rowwise() - f.rest_mean_;
-  f.rest_centres_ = (f.centre_weights_.transpose() * centred).rowwise() + f.rest_mean_;
+  f.rest_centres_ = f.CentresOf(rest);
 
   if (options.weighting == RigidFitWeighting::kArgmax) {
     std::vector<int32_t> label(n);
@@ -171,13 +171,17 @@ absl::StatusOr<PartRigidFitter> PartRigidFitter::Create(const Vertices& rest,
   return f;
 }
 
+PartCentres PartRigidFitter::CentresOf(const Vertices& vertices) const {
+  const Eigen::RowVector3f mean = vertices.cast<double>().colwise().mean().cast<float>();
+  const Eigen::Matrix<float, Eigen::Dynamic, 3> centred = vertices.rowwise() - mean;
+  return centre_weights_.transpose() * centred + mass_ratio_ * mean;
+}
+
 absl::StatusOr<PartTransforms> PartRigidFitter::Fit(const Vertices& posed) const {
   const int n = num_vertices();
   const int k = num_parts();
   RETURN_IF_ERROR(CheckPosed(n, static_cast<int>(posed.rows())));
-  const Eigen::RowVector3f mean = posed.cast<double>().colwise().mean().cast<float>();
-  const Eigen::Matrix<float, Eigen::Dynamic, 3> centred = posed.rowwise() - mean;
-  const PartCentres posed_centres = (centre_weights_.transpose() * centred).rowwise() + mean;
+  const PartCentres posed_centres = CentresOf(posed);
 
   std::vector<Eigen::Matrix3d> covariance(k, Eigen::Matrix3d::Zero());
   if (options_.weighting == RigidFitWeighting::kArgmax) {

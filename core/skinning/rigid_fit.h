@@ -5,7 +5,7 @@
 //   translation t_k = C_k − C̄_k, the change of its soft centre
 //     C_k = Σ_i H_ik v_i with H_ik = W_ik / Σ_j W_jk (regularised exactly as
 //     ComputePartCentres in articulation.h, so C̄ = ComputePartCentres(rest, W)
-//     and an empty part follows the vertex mean);
+//     and an empty part stays at the origin: no translation);
 //   rotation R_k = the rotation (det +1, never a reflection) minimising
 //     Σ_i ω_ik |(v_i − C_k) − R_k (v̄_i − C̄_k)|²  (Kabsch),
 //     ω_ik = 1 if argmax_j W_ij = k else 0 (MODEL.md; ties: lower part index),
@@ -88,11 +88,13 @@ class PartRigidFitter {
 
  private:
   PartRigidFitter() = default;
+  // Soft centres of `vertices` (N×3) under W: Σ_i W_ik v_i / (Σ_i W_ik + ε).
+  PartCentres CentresOf(const Vertices& vertices) const;
 
   RigidFitOptions options_;
-  DenseWeights centre_weights_;   // N×K, W_ik / (Σ_j W_jk + ε)
-  Eigen::RowVector3f rest_mean_;  // m̄
-  PartCentres rest_centres_;      // K×3, C̄
+  DenseWeights centre_weights_;  // N×K, W_ik / (Σ_j W_jk + ε)
+  Eigen::VectorXf mass_ratio_;   // K, M_k / (M_k + ε) with M_k = Σ_i W_ik
+  PartCentres rest_centres_;     // K×3, C̄
   // kArgmax: vertices sorted by part (CSR), with their rest vectors v̄_i − C̄_k.
   std::vector<int32_t> part_offsets_;  // K+1
   std::vector<int32_t> part_vertices_;

@@ -100,7 +100,7 @@ TEST(RigidFitTest, MirroredFrameGivesProperRotations) {
 TEST(RigidFitTest, DegeneratePartsGetIdentityRotationButTheirTranslation) {
   // Part 0: a full point cloud, rotated. Part 1: two vertices (too few).
   // Part 2: collinear vertices (rotation about the line undetermined).
-  // Part 3: no vertices at all (follows the vertex mean).
+  // Part 3: no vertices at all (its centre stays at the origin: no translation).
   std::mt19937 rng(4);
   const Vertices cloud = RandomPoints(30, rng);
   Vertices rest(30 + 2 + 5, 3);
@@ -119,7 +119,6 @@ TEST(RigidFitTest, DegeneratePartsGetIdentityRotationButTheirTranslation) {
     truth.translations[p] = Eigen::Vector3f(0.1f * p, 0.2f, -0.1f);
   }
   const Vertices posed = *LbsReference(rest, w, c, truth);
-  const Eigen::Vector3f mean_shift = (posed.colwise().mean() - rest.colwise().mean()).transpose();
   for (const PartTransforms& fit : FitBoth(rest, posed, w)) {
     EXPECT_LT((fit.rotations[0] - truth.rotations[0]).cwiseAbs().maxCoeff(), 1e-5f);
     EXPECT_TRUE(fit.rotations[1].isIdentity(0.0f));
@@ -128,7 +127,7 @@ TEST(RigidFitTest, DegeneratePartsGetIdentityRotationButTheirTranslation) {
     for (int p = 0; p < 3; ++p) {
       EXPECT_LT((fit.translations[p] - truth.translations[p]).norm(), 1e-5f) << p;
     }
-    EXPECT_LT((fit.translations[3] - mean_shift).norm(), 1e-5f);
+    EXPECT_LT(fit.translations[3].norm(), 1e-6f);
   }
   // With min_vertices = 2 the two-vertex part is fitted; a pair is collinear,
   // so the covariance test still returns the identity.

@@ -7,14 +7,11 @@
 //   rigless-measure-draco proxy FACES MESH...
 //                                         BuildProxy + TransferToOriginal times
 //
-// MESH is anything ReadMesh reads, or a .glb/.gltf (all primitives in their rest
-// node transforms, via assimp) for characters that have no OBJ.
-#include <assimp/postprocess.h>
-#include <assimp/scene.h>
+// MESH is anything ReadMesh reads, or a skinned character file (its rest mesh,
+// loaded by core/io/character.h) for characters that have no OBJ.
 
 #include <algorithm>
 #include <array>
-#include <assimp/Importer.hpp>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -26,6 +23,7 @@
 #include "absl/status/statusor.h"
 #include "core/codec/draco_codec.h"
 #include "core/geometry/proxy.h"
+#include "core/io/character.h"
 #include "core/io/mesh_io.h"
 
 namespace {
@@ -36,60 +34,17 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-void AppendNode(const aiScene& scene, const aiNode& node, const aiMatrix4x4& parent,
-                rigless::Mesh& out) {
-  const aiMatrix4x4 world = parent * node.mTransformation;
-  for (unsigned k = 0; k < node.mNumMeshes; ++k) {
-    const aiMesh& m = *scene.mMeshes[node.mMeshes[k]];
-    const int v0 = out.num_vertices(), f0 = out.num_faces();
-    out.vertices.conservativeResize(v0 + m.mNumVertices, 3);
-    for (unsigned i = 0; i < m.mNumVertices; ++i) {
-      const aiVector3D p = world * m.mVertices[i];
-      out.vertices.row(v0 + i) << p.x, p.y, p.z;
-    }
-    int f = f0;
-    out.faces.conservativeResize(f0 + m.mNumFaces, 3);
-    for (unsigned i = 0; i < m.mNumFaces; ++i) {
-      if (m.mFaces[i].mNumIndices != 3) continue;
-      for (int c = 0; c < 3; ++c) out.faces(f, c) = v0 + static_cast<int>(m.mFaces[i].mIndices[c]);
-      ++f;
-    }
-    out.faces.conservativeResize(f, 3);
-  }
-  for (unsigned c = 0; c < node.mNumChildren; ++c)
-    AppendNode(scene, *node.mChildren[c], world, out);
-}
-
+// A plain mesh file through ReadMesh; anything else (glTF, FBX, X, ...) as a
+// skinned character's rest mesh through the core loader.
 absl::StatusOr<rigless::Mesh> Load(const std::filesystem::path& path) {
-  const std::string ext = path.extension().string();
-  if (ext != ".glb" && ext != ".gltf") return rigless::ReadMesh(path);
-  Assimp::Importer importer;
-  const aiScene* scene =
-      importer.ReadFile(path.string(), aiProcess_Triangulate | aiProcess_JoinIdenticalVertices);
-  if (scene == nullptr || scene->mRootNode == nullptr) {
-    return absl::InvalidArgumentError(path.string() + ": " + importer.GetErrorString());
-  }
-  rigless::Mesh soup;
-  soup.vertices.resize(0, 3);
-  soup.faces.resize(0, 3);
-  AppendNode(*scene, *scene->mRootNode, aiMatrix4x4(), soup);
-  // glTF splits vertices at UV/normal seams; merge equal positions, as the
-  // evaluation OBJs do, so that components are the artist's parts.
-  std::map<std::array<float, 3>, int> index;
-  std::vector<int> remap(soup.num_vertices());
-  rigless::Mesh mesh;
-  mesh.vertices.resize(soup.num_vertices(), 3);
-  int n = 0;
-  for (int i = 0; i < soup.num_vertices(); ++i) {
-    const std::array<float, 3> key = {soup.vertices(i, 0), soup.vertices(i, 1),
-                                      soup.vertices(i, 2)};
-    auto [it, inserted] = index.try_emplace(key, n);
-    if (inserted) mesh.vertices.row(n++) = soup.vertices.row(i);
-    remap[i] = it->second;
-  }
-  mesh.vertices.conservativeResize(n, 3);
-  mesh.faces = soup.faces.unaryExpr([&](int32_t v) { return static_cast<int32_t>(remap[v]); });
-  return mesh;
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
+  if (ext == ".obj" || ext == ".ply" || ext == ".off" || ext == ".stl")
+    return rigless::ReadMesh(path);
+  absl::StatusOr<rigless::Character> character = rigless::LoadCharacter(path);
+  if (!character.ok()) return character.status();
+  return std::move(character->rest);
 }
 
 std::vector<rigless::Mesh> LoadAll(int argc, char** argv, int first) {

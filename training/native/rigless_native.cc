@@ -106,8 +106,7 @@ FloatArray TransformsToArray(const std::vector<Transform>& transforms) {
   FloatArray out({static_cast<py::ssize_t>(transforms.size()), py::ssize_t{4}, py::ssize_t{4}});
   float* data = out.mutable_data();
   for (size_t j = 0; j < transforms.size(); ++j) {
-    Eigen::Map<Eigen::Matrix<float, 4, 4, Eigen::RowMajor>>(data + 16 * j) =
-        transforms[j].matrix();
+    Eigen::Map<Eigen::Matrix<float, 4, 4, Eigen::RowMajor>>(data + 16 * j) = transforms[j].matrix();
   }
   return out;
 }
@@ -116,15 +115,14 @@ std::vector<Eigen::Affine3f> ArrayToTransforms(const FloatArray& array, py::ssiz
                                                const char* what) {
   if (array.ndim() != 3 || array.shape(1) != 4 || array.shape(2) != 4 ||
       (joints >= 0 && array.shape(0) != joints)) {
-    throw py::value_error(absl::StrCat(what, " must be a J×4×4 array",
-                                       joints >= 0 ? absl::StrCat(" with J = ", joints) : "",
-                                       ", got ndim ", array.ndim(), " and ", array.size(),
-                                       " values"));
+    throw py::value_error(absl::StrCat(
+        what, " must be a J×4×4 array", joints >= 0 ? absl::StrCat(" with J = ", joints) : "",
+        ", got ndim ", array.ndim(), " and ", array.size(), " values"));
   }
   std::vector<Eigen::Affine3f> out(array.shape(0));
   for (py::ssize_t j = 0; j < array.shape(0); ++j) {
-    out[j].matrix() = Eigen::Map<const Eigen::Matrix<float, 4, 4, Eigen::RowMajor>>(
-        array.data() + 16 * j);
+    out[j].matrix() =
+        Eigen::Map<const Eigen::Matrix<float, 4, 4, Eigen::RowMajor>>(array.data() + 16 * j);
   }
   return out;
 }
@@ -151,9 +149,9 @@ Character SkinningRig(const FloatArray& rest, const FloatArray& weights,
     throw py::value_error(absl::StrCat("weights have ", weights.shape(0), " rows, rest has ",
                                        rig.rest.vertices.rows(), " vertices"));
   }
-  rig.weights = Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic,
-                                               Eigen::RowMajor>>(weights.data(), weights.shape(0),
-                                                                 weights.shape(1));
+  rig.weights =
+      Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+          weights.data(), weights.shape(0), weights.shape(1));
   rig.skeleton.inverse_bind = ArrayToTransforms(inverse_bind, weights.shape(1), "inverse_bind");
   rig.skeleton.joint_names.resize(weights.shape(1));
   rig.skeleton.parents.assign(weights.shape(1), -1);
@@ -175,69 +173,36 @@ Skeleton ParentsSkeleton(const IntArray& parents) {
   return skeleton;
 }
 
-// Proxy vertex → original vertex. Proxy vertices are a subset of the original positions; a
-// kept original vertex maps to a corner of its proxy triangle with barycentric weight 1, which
-// identifies it; a proxy vertex no original maps to that way (only if the core's contract
-// changes) falls back to the first original vertex at the same position.
-std::vector<int32_t> ProxyToOriginal(const Proxy& proxy, const Vertices& original) {
-  const int n_proxy = proxy.mesh.num_vertices();
-  std::vector<int32_t> out(n_proxy, -1);
-  if (proxy.identity) {
-    for (int i = 0; i < n_proxy; ++i) out[i] = i;
-    return out;
-  }
-  for (int i = 0; i < static_cast<int>(proxy.triangle.size()); ++i) {
-    for (int k = 0; k < 3; ++k) {
-      if (proxy.barycentric(i, k) < 1.0f - 1e-6f) continue;
-      const int p = proxy.mesh.faces(proxy.triangle[i], k);
-      if (out[p] < 0 && proxy.mesh.vertices.row(p) == original.row(i)) out[p] = i;
-    }
-  }
-  for (int p = 0; p < n_proxy; ++p) {
-    if (out[p] >= 0) continue;
-    for (int i = 0; i < original.rows(); ++i) {
-      if (proxy.mesh.vertices.row(p) == original.row(i)) {
-        out[p] = i;
-        break;
-      }
-    }
-    if (out[p] < 0) {
-      throw std::runtime_error(absl::StrCat("proxy vertex ", p,
-                                            " is not at any original vertex position"));
-    }
-  }
-  return out;
+// Pickle state: the Proxy's fields in a fixed order; field 7 is source_vertex
+// (the Python attribute `to_original`).
+py::tuple ProxyState(const Proxy& p) {
+  return py::make_tuple(ToArray(p.mesh.vertices), ToArray(p.mesh.faces), p.identity,
+                        py::array_t<int32_t>(py::cast(p.triangle)), ToArray(p.barycentric),
+                        p.refused_faces, p.num_components,
+                        py::array_t<int32_t>(py::cast(p.source_vertex)));
 }
 
-struct BoundProxy {
-  Proxy proxy;
-  std::vector<int32_t> to_original;
-};
-
-py::tuple ProxyState(const BoundProxy& p) {
-  return py::make_tuple(ToArray(p.proxy.mesh.vertices), ToArray(p.proxy.mesh.faces),
-                        p.proxy.identity, py::array_t<int32_t>(py::cast(p.proxy.triangle)),
-                        ToArray(p.proxy.barycentric), p.proxy.refused_faces,
-                        p.proxy.num_components, py::array_t<int32_t>(py::cast(p.to_original)));
-}
-
-BoundProxy ProxyFromState(const py::tuple& t) {
+Proxy ProxyFromState(const py::tuple& t) {
   if (t.size() != 8) throw py::value_error("invalid Proxy state (expected 8 fields)");
-  BoundProxy p;
-  p.proxy.mesh.vertices = ToVertices(t[0].cast<FloatArray>(), "proxy vertices");
-  p.proxy.mesh.faces = ToFaces(t[1].cast<IntArray>(), "proxy faces");
-  p.proxy.identity = t[2].cast<bool>();
-  p.proxy.triangle = t[3].cast<std::vector<int32_t>>();
+  Proxy p;
+  p.mesh.vertices = ToVertices(t[0].cast<FloatArray>(), "proxy vertices");
+  p.mesh.faces = ToFaces(t[1].cast<IntArray>(), "proxy faces");
+  p.identity = t[2].cast<bool>();
+  p.triangle = t[3].cast<std::vector<int32_t>>();
   const FloatArray bary = t[4].cast<FloatArray>();
   CheckMatrix(bary, 3, "barycentric");
-  p.proxy.barycentric =
-      Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>(
-          bary.data(), bary.shape(0), 3);
-  p.proxy.refused_faces = t[5].cast<int>();
-  p.proxy.num_components = t[6].cast<int>();
-  p.to_original = t[7].cast<std::vector<int32_t>>();
-  if (static_cast<Eigen::Index>(p.proxy.triangle.size()) != p.proxy.barycentric.rows()) {
+  p.barycentric = Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>(
+      bary.data(), bary.shape(0), 3);
+  p.refused_faces = t[5].cast<int>();
+  p.num_components = t[6].cast<int>();
+  p.source_vertex = t[7].cast<std::vector<int32_t>>();
+  if (static_cast<Eigen::Index>(p.triangle.size()) != p.barycentric.rows()) {
     throw py::value_error("invalid Proxy state: triangle and barycentric lengths differ");
+  }
+  if (static_cast<Eigen::Index>(p.source_vertex.size()) != p.mesh.vertices.rows()) {
+    throw py::value_error(absl::StrCat("invalid Proxy state: to_original has ",
+                                       p.source_vertex.size(), " entries, the proxy has ",
+                                       p.mesh.vertices.rows(), " vertices"));
   }
   return p;
 }
@@ -256,8 +221,8 @@ void DefineModule(py::module_& m) {
       .def_property_readonly(
           "weights",
           [](const Character& c) {
-            return ToArray(Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>(
-                c.weights));
+            return ToArray(
+                Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>(c.weights));
           },
           "N×J float32 skinning weights (rows sum to 1)")
       .def_property_readonly("joint_names",
@@ -310,7 +275,8 @@ void DefineModule(py::module_& m) {
                                return d;
                              })
       .def(
-          "find_clip", [](const Character& c, const std::string& name) { return FindClip(c, name); },
+          "find_clip",
+          [](const Character& c, const std::string& name) { return FindClip(c, name); },
           py::arg("name"), "index of the first clip named `name`, -1 if absent")
       .def(
           "sample_clip_local",
@@ -357,8 +323,8 @@ void DefineModule(py::module_& m) {
       "world_transforms",
       [](const IntArray& parents, const FloatArray& local) {
         const Skeleton skeleton = ParentsSkeleton(parents);
-        return TransformsToArray(WorldTransforms(
-            skeleton, ArrayToTransforms(local, skeleton.num_joints(), "local")));
+        return TransformsToArray(
+            WorldTransforms(skeleton, ArrayToTransforms(local, skeleton.num_joints(), "local")));
       },
       py::arg("parents"), py::arg("local"),
       "J×4×4 world transforms of an arbitrary hierarchy (parents J int32, parents first).");
@@ -474,55 +440,53 @@ void DefineModule(py::module_& m) {
 
   m.def(
       "vertex_features",
-      [](const FloatArray& vertices, const IntArray& faces, const FloatArray& centre,
-         float scale) {
+      [](const FloatArray& vertices, const IntArray& faces, const FloatArray& centre, float scale) {
         if (centre.size() != 3) throw py::value_error("centre must have 3 values");
         Normalization n;
         n.centre = Eigen::Vector3f(centre.data()[0], centre.data()[1], centre.data()[2]);
         n.scale = scale;
-        return ToArray(Value(
-            VertexFeatures(ToVertices(vertices, "vertices"), ToFaces(faces, "faces"), n)));
+        return ToArray(
+            Value(VertexFeatures(ToVertices(vertices, "vertices"), ToFaces(faces, "faces"), n)));
       },
       py::arg("vertices"), py::arg("faces"), py::arg("centre"), py::arg("scale"),
       "N×6 float32 [normalised position, unit normal of this frame]");
 
-  py::class_<BoundProxy>(m, "Proxy", "A decimated proxy and its map back to the original mesh")
+  py::class_<Proxy>(m, "Proxy", "A decimated proxy and its map back to the original mesh")
       .def_property_readonly("vertices",
-                             [](const BoundProxy& p) { return ToArray(p.proxy.mesh.vertices); })
+                             [](const Proxy& p) { return ToArray(p.mesh.vertices); })
       .def_property_readonly("faces",
-                             [](const BoundProxy& p) { return ToArray(p.proxy.mesh.faces); })
-      .def_property_readonly("identity", [](const BoundProxy& p) { return p.proxy.identity; })
+                             [](const Proxy& p) { return ToArray(p.mesh.faces); })
+      .def_property_readonly("identity", [](const Proxy& p) { return p.identity; })
       .def_property_readonly(
           "triangle",
-          [](const BoundProxy& p) { return py::array_t<int32_t>(py::cast(p.proxy.triangle)); },
+          [](const Proxy& p) { return py::array_t<int32_t>(py::cast(p.triangle)); },
           "N_original int32: the proxy triangle each original vertex maps to")
       .def_property_readonly(
-          "barycentric", [](const BoundProxy& p) { return ToArray(p.proxy.barycentric); },
+          "barycentric", [](const Proxy& p) { return ToArray(p.barycentric); },
           "N_original×3 float32 barycentric weights on that triangle")
       .def_property_readonly(
           "to_original",
-          [](const BoundProxy& p) { return py::array_t<int32_t>(py::cast(p.to_original)); },
-          "N_proxy int32: the original vertex at each proxy vertex's position")
+          [](const Proxy& p) { return py::array_t<int32_t>(py::cast(p.source_vertex)); },
+          "N_proxy int32: the original vertex each proxy vertex sits on (Proxy::source_vertex)")
       .def_property_readonly("refused_faces",
-                             [](const BoundProxy& p) { return p.proxy.refused_faces; })
+                             [](const Proxy& p) { return p.refused_faces; })
       .def_property_readonly("num_components",
-                             [](const BoundProxy& p) { return p.proxy.num_components; })
+                             [](const Proxy& p) { return p.num_components; })
       .def(
           "transfer_to_original",
-          [](const BoundProxy& p, const FloatArray& values) {
+          [](const Proxy& p, const FloatArray& values) {
             CheckMatrix(values, -1, "proxy values");
-            if (values.shape(0) != p.proxy.mesh.num_vertices()) {
+            if (values.shape(0) != p.mesh.num_vertices()) {
               throw py::value_error(absl::StrCat("proxy values have ", values.shape(0),
                                                  " rows, the proxy has ",
-                                                 p.proxy.mesh.num_vertices(), " vertices"));
+                                                 p.mesh.num_vertices(), " vertices"));
             }
             const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> v =
-                Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic,
-                                               Eigen::RowMajor>>(values.data(), values.shape(0),
-                                                                 values.shape(1));
-            return ToArray(
-                Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>(
-                    TransferToOriginal(p.proxy, v)));
+                Eigen::Map<
+                    const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+                    values.data(), values.shape(0), values.shape(1));
+            return ToArray(Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>(
+                TransferToOriginal(p, v)));
           },
           py::arg("values"), "N_original×C values from N_proxy×C (TransferToOriginal)")
       .def(py::pickle(&ProxyState, &ProxyFromState));
@@ -538,10 +502,7 @@ void DefineModule(py::module_& m) {
         options.max_faces = max_faces;
         options.min_faces_per_component = min_faces_per_component;
         options.max_normal_deviation_degrees = max_normal_deviation_degrees;
-        BoundProxy out;
-        out.proxy = Value(BuildProxy(mesh, options));
-        out.to_original = ProxyToOriginal(out.proxy, mesh.vertices);
-        return out;
+        return Value(BuildProxy(mesh, options));
       },
       py::arg("vertices"), py::arg("faces"), py::arg("max_faces") = ProxyOptions{}.max_faces,
       py::arg("min_faces_per_component") = ProxyOptions{}.min_faces_per_component,

@@ -1,0 +1,93 @@
+// Single-thread timings of the network stages on one mesh, as JSON:
+//   network_benchmark WEIGHTS MESH.obj [REPEATS]
+// Medians of REPEATS runs (the build machines are shared: medians, not minima),
+// and the encoder's GFLOP/s from its analytic FLOP count.
+#include <Eigen/Core>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <functional>
+#include <vector>
+
+#include "core/io/mesh_io.h"
+#include "core/model/network.h"
+#include "core/model/transfer.h"
+#include "core/preprocess/normalize.h"
+
+namespace {
+
+double MedianSeconds(const std::function<void()>& fn, int repeats) {
+  fn();
+  std::vector<double> times;
+  for (int r = 0; r < repeats; ++r) {
+    const auto start = std::chrono::steady_clock::now();
+    fn();
+    times.push_back(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+  std::sort(times.begin(), times.end());
+  return times[times.size() / 2];
+}
+
+// Multiply-adds ×2 of the encoder's GEMMs with the EdgeConv split.
+double EncoderFlops(const rigless::ModelConfig& c, double n, double e) {
+  double flops = 0;
+  int c_in = c.in_features;
+  for (int w : c.trunk_widths) {
+    flops += 2 * (2 * n * c_in * w) + 2 * e * w * w + 2 * n * w * w;
+    c_in = w;
+  }
+  flops += 2 * n * c.trunk_out() * c.encoder_local_width;
+  flops += 2 * n * c.num_parts * c.encoder_local_width;
+  return flops;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 3) {
+    std::fprintf(stderr, "usage: %s WEIGHTS MESH.obj [REPEATS]\n", argv[0]);
+    return 2;
+  }
+  Eigen::setNbThreads(1);
+  const int repeats = argc > 3 ? std::atoi(argv[3]) : 7;
+  auto net = rigless::PoseTransferNetwork::Load(argv[1]);
+  auto mesh = rigless::ReadMesh(argv[2]);
+  if (!net.ok() || !mesh.ok()) {
+    std::fprintf(stderr, "%s\n", (!net.ok() ? net.status() : mesh.status()).ToString().c_str());
+    return 1;
+  }
+  auto norm = rigless::ComputeNormalization(mesh->vertices);
+  auto input = rigless::MakeNetworkMesh(rigless::Normalize(mesh->vertices, *norm), mesh->faces);
+  if (!norm.ok() || !input.ok()) return 1;
+  rigless::Workspace ws;
+  const rigless::DenseWeights w = *net->PredictSkinning(input->features, input->graph, &ws);
+  const rigless::DenseWeights h = net->PartPoolingWeights(w);
+  const int k = net->num_parts();
+  const rigless::PartCodes z = rigless::PartCodes::Random(k, net->config().part_code_width);
+  rigless::PartTransformVectors t = rigless::PartTransformVectors::Zero(k, 7);
+  t.col(3).setOnes();
+  const double predictor = MedianSeconds(
+      [&] { (void)net->PredictSkinning(input->features, input->graph, &ws); }, repeats);
+  const double encoder =
+      MedianSeconds([&] { (void)net->Encode(input->features, input->graph, h, &ws); }, repeats);
+  const double decoder = MedianSeconds([&] { (void)net->Decode(z, z, t); }, repeats);
+  const double flops =
+      EncoderFlops(net->config(), input->vertices.rows(), input->graph.num_edges());
+  // The roofline reference: a plain Eigen GEMM of the dominant shape (one block
+  // of edge messages times the last GCU's lin1).
+  const int width = net->config().trunk_widths.back();
+  const rigless::RowMatrixXf a = rigless::RowMatrixXf::Random(rigless::kEdgeBlockRows, width);
+  const rigless::RowMatrixXf b = rigless::RowMatrixXf::Random(width, width);
+  rigless::RowMatrixXf c(a.rows(), width);
+  const double gemm = MedianSeconds([&] { c.noalias() = a * b; }, 51);
+  const double gemm_gflops = 2.0 * a.rows() * width * width * 1e-9 / gemm;
+  std::printf(
+      "{\"vertices\": %d, \"edges\": %d, \"predictor_s\": %.6f, \"encoder_s\": %.6f, "
+      "\"decoder_s\": %.6f, \"encoder_gflop\": %.3f, \"encoder_gflops\": %.2f, "
+      "\"gemm_gflops\": %.2f, \"roofline_ratio\": %.2f, \"workspace_mib\": %.1f}\n",
+      static_cast<int>(input->vertices.rows()), input->graph.num_edges(), predictor, encoder,
+      decoder, flops * 1e-9, flops * 1e-9 / encoder, gemm_gflops,
+      flops * 1e-9 / encoder / gemm_gflops, ws.bytes() / 1048576.0);
+  return 0;
+}

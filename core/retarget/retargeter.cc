@@ -1,0 +1,191 @@
+#include "core/retarget/retargeter.h"
+
+#include <chrono>
+#include <cmath>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "core/base/status_macros.h"
+#include "core/preprocess/features.h"
+
+namespace rigless {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+template <typename Matrix>
+size_t MatrixBytes(const Matrix& m) {
+  return static_cast<size_t>(m.size()) * sizeof(typename Matrix::Scalar);
+}
+
+// Adds `name` to the front of an error so that a caller serving many meshes
+// can tell which one failed.
+absl::Status Named(std::string_view name, const absl::Status& status) {
+  if (status.ok()) return status;
+  return absl::Status(status.code(),
+                      absl::StrCat(std::string(name), ": ", std::string(status.message())));
+}
+
+}  // namespace
+
+size_t PreparedMesh::ByteSize() const {
+  size_t bytes = sizeof(*this) + name.size();
+  bytes += MatrixBytes(mesh.vertices) + MatrixBytes(mesh.faces);
+  if (!proxy.identity) bytes += MatrixBytes(proxy.mesh.vertices) + MatrixBytes(proxy.mesh.faces);
+  bytes += proxy.triangle.size() * sizeof(int32_t) + MatrixBytes(proxy.barycentric);
+  bytes += proxy.source_vertex.size() * sizeof(int32_t);
+  bytes += MatrixBytes(proxy_rest.vertices) + MatrixBytes(proxy_rest.features);
+  bytes +=
+      (proxy_rest.graph.row_offsets.size() + proxy_rest.graph.neighbours.size()) * sizeof(int32_t);
+  bytes += MatrixBytes(proxy_weights) + MatrixBytes(proxy_pooling) + MatrixBytes(centres);
+  bytes += MatrixBytes(rest_codes) + MatrixBytes(weights.parts) + MatrixBytes(weights.weights);
+  bytes += MatrixBytes(normalized_vertices);
+  // The fitter keeps per-vertex part labels and per-part sums of the proxy.
+  bytes += static_cast<size_t>(proxy_rest.vertices.rows()) * (sizeof(int32_t) + 4 * sizeof(float));
+  return bytes;
+}
+
+std::vector<int32_t> PreparedMesh::PartIds() const {
+  std::vector<int32_t> ids(weights.parts.rows());
+  // TopK sorts each row by weight, largest first.
+  for (Eigen::Index i = 0; i < weights.parts.rows(); ++i) ids[i] = weights.parts(i, 0);
+  return ids;
+}
+
+absl::StatusOr<std::unique_ptr<Retargeter>> Retargeter::Create(
+    std::shared_ptr<const PoseTransferNetwork> network, const RetargeterOptions& options) {
+  if (network == nullptr) return absl::InvalidArgumentError("Retargeter needs a loaded network");
+  if (options.lbs_top_k < 1 || options.lbs_top_k > 8) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("RetargeterOptions.lbs_top_k is ", options.lbs_top_k, "; allowed 1..8"));
+  }
+  if (options.proxy_max_faces < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("RetargeterOptions.proxy_max_faces is ",
+                                                   options.proxy_max_faces,
+                                                   "; allowed 0 (model default) or more"));
+  }
+  const int budget =
+      options.proxy_max_faces > 0 ? options.proxy_max_faces : network->config().proxy_face_budget;
+  return std::unique_ptr<Retargeter>(new Retargeter(std::move(network), options, budget));
+}
+
+absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
+    Mesh mesh, std::string_view name) const {
+  auto prepared = std::make_shared<PreparedMesh>();
+  prepared->name = std::string(name);
+  absl::StatusOr<ValidationReport> report = ValidateMesh(name, mesh, options_.limits);
+  if (!report.ok()) return report.status();
+  prepared->degenerate_faces_dropped =
+      report->degenerate_faces_dropped + report->zero_area_faces_dropped;
+
+  absl::StatusOr<Normalization> normalization = ComputeNormalization(mesh.vertices);
+  if (!normalization.ok()) return Named(name, normalization.status());
+  prepared->normalization = *normalization;
+
+  absl::StatusOr<Proxy> proxy = BuildProxy(mesh, ProxyOptions{.max_faces = proxy_max_faces_});
+  if (!proxy.ok()) return Named(name, proxy.status());
+  prepared->proxy = *std::move(proxy);
+
+  const Vertices proxy_normalized = Normalize(prepared->proxy.mesh.vertices, *normalization);
+  absl::StatusOr<NetworkMesh> network_mesh =
+      MakeNetworkMesh(proxy_normalized, prepared->proxy.mesh.faces);
+  if (!network_mesh.ok()) return Named(name, network_mesh.status());
+  prepared->proxy_rest = *std::move(network_mesh);
+
+  Workspace workspace;
+  const NetworkMesh& rest = prepared->proxy_rest;
+  absl::StatusOr<DenseWeights> weights =
+      network_->PredictSkinning(rest.features, rest.graph, &workspace);
+  if (!weights.ok()) return Named(name, weights.status());
+  prepared->proxy_weights = *std::move(weights);
+  prepared->proxy_pooling = network_->PartPoolingWeights(prepared->proxy_weights);
+
+  absl::StatusOr<PartCentres> centres = ComputePartCentres(rest.vertices, prepared->proxy_weights);
+  if (!centres.ok()) return Named(name, centres.status());
+  prepared->centres = *std::move(centres);
+
+  absl::StatusOr<PartCodes> codes =
+      network_->Encode(rest.features, rest.graph, prepared->proxy_pooling, &workspace);
+  if (!codes.ok()) return Named(name, codes.status());
+  prepared->rest_codes = *std::move(codes);
+
+  absl::StatusOr<PartRigidFitter> fitter =
+      PartRigidFitter::Create(rest.vertices, prepared->proxy_weights);
+  if (!fitter.ok()) return Named(name, fitter.status());
+  prepared->fitter = std::make_unique<PartRigidFitter>(*std::move(fitter));
+
+  // Weights of every original vertex, barycentric from the proxy; the network
+  // never sees the full mesh, only LBS does.
+  const DenseWeights full_weights = TransferToOriginal(prepared->proxy, prepared->proxy_weights);
+  absl::StatusOr<SparseWeights> sparse = TopK(full_weights, options_.lbs_top_k);
+  if (!sparse.ok()) return Named(name, sparse.status());
+  prepared->weights = *std::move(sparse);
+
+  prepared->normalized_vertices = Normalize(mesh.vertices, *normalization);
+  prepared->mesh = std::move(mesh);
+  return std::shared_ptr<const PreparedMesh>(std::move(prepared));
+}
+
+absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
+                                              const Vertices& source_posed,
+                                              const PreparedMesh& target,
+                                              const TransferOptions& options,
+                                              TransferTimings* timings) const {
+  if (source_posed.rows() != source.mesh.num_vertices()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("posed frame of ", source.name, " has ", source_posed.rows(),
+                     " vertices, its rest mesh has ", source.mesh.num_vertices()));
+  }
+  TransferTimings local_timings;
+  TransferTimings& t = timings != nullptr ? *timings : local_timings;
+
+  Clock::time_point start = Clock::now();
+  const std::vector<int32_t>& gather = source.proxy.source_vertex;
+  Vertices posed_proxy(static_cast<Eigen::Index>(gather.size()), 3);
+  for (size_t p = 0; p < gather.size(); ++p) {
+    posed_proxy.row(static_cast<Eigen::Index>(p)) = source_posed.row(gather[p]);
+  }
+  for (Eigen::Index i = 0; i < source_posed.rows(); ++i) {
+    if (!source_posed.row(i).allFinite()) {
+      return absl::InvalidArgumentError(absl::StrCat("posed frame of ", source.name, ": vertex ", i,
+                                                     " has a non-finite coordinate"));
+    }
+  }
+  posed_proxy = Normalize(posed_proxy, source.normalization);
+  ASSIGN_OR_RETURN(VertexFeatureMatrix features,
+                   VertexFeatures(posed_proxy, source.proxy.mesh.faces, Normalization::Identity()));
+  t.features = SecondsSince(start);
+
+  PartTransforms transforms;
+  start = Clock::now();
+  ASSIGN_OR_RETURN(PartTransforms source_fit, source.fitter->Fit(posed_proxy));
+  t.kabsch = SecondsSince(start);
+  if (options.use_decoder) {
+    start = Clock::now();
+    Workspace workspace;
+    ASSIGN_OR_RETURN(PartCodes posed_codes, network_->Encode(features, source.proxy_rest.graph,
+                                                             source.proxy_pooling, &workspace));
+    t.encoder = SecondsSince(start);
+    start = Clock::now();
+    ASSIGN_OR_RETURN(DecoderOutput decoded,
+                     network_->Decode(posed_codes - source.rest_codes, target.rest_codes,
+                                      EncodePartTransforms(source_fit)));
+    ASSIGN_OR_RETURN(transforms, DecodePartTransforms(decoded.transforms));
+    t.decoder = SecondsSince(start);
+  } else {
+    transforms = std::move(source_fit);
+  }
+
+  start = Clock::now();
+  ASSIGN_OR_RETURN(Vertices posed_target,
+                   LbsTopK(target.normalized_vertices, target.weights, target.centres, transforms));
+  Vertices out = Denormalize(posed_target, target.normalization);
+  t.lbs = SecondsSince(start);
+  return out;
+}
+
+}  // namespace rigless

@@ -1,0 +1,115 @@
+// The one entry point of pose transfer (docs/ARCHITECTURE.md):
+//
+//   PrepareMesh(mesh) -> PreparedMesh       once per rest mesh; immutable, cacheable
+//   Transfer(source, posed frame, target)   per frame
+//
+// PrepareMesh validates the mesh, normalises it (bbox centre, Y height), builds
+// the network's proxy when the mesh exceeds the model's face budget, predicts
+// skinning weights W on the proxy, transfers them to every original vertex (top-k
+// for LBS), and encodes the rest mesh (part codes Z̄). Transfer runs only what
+// depends on the frame: the posed source proxy is gathered from the full frame,
+// its part codes Zˢ and analytic part transforms Tˢ are computed, the decoder
+// predicts the target's part transforms T̂, and LBS poses the full-resolution
+// target. Output vertices are in the target's units and original vertex order.
+#pragma once
+
+#include <cstddef>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "absl/status/statusor.h"
+#include "core/geometry/mesh.h"
+#include "core/geometry/proxy.h"
+#include "core/io/validate.h"
+#include "core/model/network.h"
+#include "core/model/transfer.h"
+#include "core/preprocess/normalize.h"
+#include "core/skinning/articulation.h"
+#include "core/skinning/rigid_fit.h"
+
+namespace rigless {
+
+struct RetargeterOptions {
+  // Limits every prepared mesh must satisfy (core/io/validate.h defaults).
+  MeshLimits limits;
+  // Proxy face budget; 0 (default) = the model's own budget (ModelConfig::
+  // proxy_face_budget, the size it was trained on). Changing it changes results.
+  int proxy_max_faces = 0;
+  // Parts blended per vertex in the final LBS, 1..8. Default 8: the error
+  // against all K parts is below 1e-3 of the height on realistic weights
+  // (core/skinning/articulation_test.cc) and the cost is K/8 lower.
+  int lbs_top_k = 8;
+};
+
+// Everything about one rest mesh that does not depend on a frame.
+// Immutable after PrepareMesh; share it between threads and requests freely.
+struct PreparedMesh {
+  std::string name;  // for error messages ("source rest mesh", a hash, ...)
+  Mesh mesh;         // validated rest mesh, original order, asset units
+  int degenerate_faces_dropped = 0;
+  Normalization normalization;              // of the rest mesh
+  Proxy proxy;                              // network-sized stand-in (identity when within budget)
+  NetworkMesh proxy_rest;                   // normalised proxy, its features and graph
+  DenseWeights proxy_weights;               // W on the proxy (N_proxy×K)
+  DenseWeights proxy_pooling;               // H on the proxy (column-normalised W)
+  PartCentres centres;                      // C (K×3), normalised frame, from the proxy
+  PartCodes rest_codes;                     // Z̄ (K×P)
+  SparseWeights weights;                    // top-k W on every ORIGINAL vertex, for LBS
+  Vertices normalized_vertices;             // mesh.vertices in the normalised frame (LBS input)
+  std::unique_ptr<PartRigidFitter> fitter;  // Tˢ of frames of this mesh as a source
+
+  // Approximate heap bytes held (for byte-bounded caches).
+  size_t ByteSize() const;
+  // Per original vertex: its most weighted part (for pictures and GetSkinning).
+  std::vector<int32_t> PartIds() const;
+};
+
+struct TransferOptions {
+  // false: the analytic baseline of docs/EVALUATION.md (T̂ = Tˢ, no decoder).
+  bool use_decoder = true;
+};
+
+// Wall-clock seconds of the stages of one Transfer (for metrics and benchmarks).
+struct TransferTimings {
+  double features = 0;  // gather + normalise the posed proxy, its normals
+  double encoder = 0;   // Zˢ
+  double kabsch = 0;    // Tˢ
+  double decoder = 0;   // T̂
+  double lbs = 0;       // full-resolution target
+};
+
+class Retargeter {
+ public:
+  // Errors: InvalidArgument for an option out of range (names the field).
+  static absl::StatusOr<std::unique_ptr<Retargeter>> Create(
+      std::shared_ptr<const PoseTransferNetwork> network, const RetargeterOptions& options = {});
+
+  // Errors: InvalidArgument naming `name` for a mesh that fails validation
+  // (empty, non-finite, bad face index, over a limit, zero height), and the
+  // errors of proxy building and the network. Thread-safe.
+  absl::StatusOr<std::shared_ptr<const PreparedMesh>> PrepareMesh(Mesh mesh,
+                                                                  std::string_view name) const;
+
+  // Reposes `target` like `source_posed`, a frame of `source` (N_source×3, same
+  // vertex order as source.mesh, its units). Returns N_target×3 in the target's
+  // units and vertex order. Errors: InvalidArgument if the frame has the wrong
+  // vertex count or a non-finite coordinate (names the vertex). Thread-safe.
+  absl::StatusOr<Vertices> Transfer(const PreparedMesh& source, const Vertices& source_posed,
+                                    const PreparedMesh& target, const TransferOptions& options = {},
+                                    TransferTimings* timings = nullptr) const;
+
+  const PoseTransferNetwork& network() const { return *network_; }
+  int proxy_max_faces() const { return proxy_max_faces_; }
+
+ private:
+  Retargeter(std::shared_ptr<const PoseTransferNetwork> network, const RetargeterOptions& options,
+             int proxy_max_faces)
+      : network_(std::move(network)), options_(options), proxy_max_faces_(proxy_max_faces) {}
+
+  std::shared_ptr<const PoseTransferNetwork> network_;
+  RetargeterOptions options_;
+  int proxy_max_faces_;
+};
+
+}  // namespace rigless

@@ -1,0 +1,194 @@
+#include "core/retarget/retargeter.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <memory>
+
+#include "core/skinning/rotation.h"
+#include "tests/testing/shared_assets.h"
+#include "tests/testing/test_meshes.h"
+
+namespace rigless {
+namespace {
+
+std::shared_ptr<const PoseTransferNetwork> TinyNetwork() {
+  static const std::shared_ptr<const PoseTransferNetwork> network = [] {
+    absl::StatusOr<PoseTransferNetwork> loaded =
+        PoseTransferNetwork::Load(testing::RepoDir() / "models/tiny/model.safetensors");
+    EXPECT_TRUE(loaded.ok()) << loaded.status();
+    return std::make_shared<const PoseTransferNetwork>(*std::move(loaded));
+  }();
+  return network;
+}
+
+std::unique_ptr<Retargeter> MakeRetargeter(RetargeterOptions options = {}) {
+  absl::StatusOr<std::unique_ptr<Retargeter>> r = Retargeter::Create(TinyNetwork(), options);
+  EXPECT_TRUE(r.ok()) << r.status();
+  return *std::move(r);
+}
+
+RetargeterOptions WithBudget(int faces) {
+  RetargeterOptions options;
+  options.proxy_max_faces = faces;
+  return options;
+}
+
+// A frame of `mesh`: the upper half bent about the X axis at mid-height.
+Vertices Bend(const Mesh& mesh, float angle) {
+  const Eigen::Matrix3f r = RotationVectorToMatrix(Eigen::Vector3f(angle, 0, 0));
+  const float pivot = 0.5f * (mesh.vertices.col(1).minCoeff() + mesh.vertices.col(1).maxCoeff());
+  Vertices v = mesh.vertices;
+  for (Eigen::Index i = 0; i < v.rows(); ++i) {
+    if (v(i, 1) > pivot) {
+      const Eigen::Vector3f p = v.row(i).transpose() - Eigen::Vector3f(0, pivot, 0);
+      v.row(i) = (r * p + Eigen::Vector3f(0, pivot, 0)).transpose();
+    }
+  }
+  return v;
+}
+
+float Height(const Mesh& m) { return m.vertices.col(1).maxCoeff() - m.vertices.col(1).minCoeff(); }
+
+TEST(RetargeterTest, PreparedMeshHasWeightsForEveryOriginalVertex) {
+  auto retargeter = MakeRetargeter(WithBudget(300));
+  const Mesh mesh = testing::StickFigure(2);
+  ASSERT_GT(mesh.num_faces(), 300);
+  absl::StatusOr<std::shared_ptr<const PreparedMesh>> prepared =
+      retargeter->PrepareMesh(mesh, "stick figure");
+  ASSERT_TRUE(prepared.ok()) << prepared.status();
+  const PreparedMesh& p = **prepared;
+  EXPECT_FALSE(p.proxy.identity);
+  EXPECT_LE(p.proxy.mesh.num_faces(), 300 + 7 * 8);
+  ASSERT_EQ(p.weights.num_vertices(), mesh.num_vertices());
+  for (int i = 0; i < p.weights.num_vertices(); ++i) {
+    ASSERT_NEAR(p.weights.weights.row(i).sum(), 1.0f, 1e-5f) << "vertex " << i;
+    ASSERT_GE(p.weights.weights.row(i).minCoeff(), 0.0f) << "vertex " << i;
+  }
+  EXPECT_EQ(p.PartIds().size(), static_cast<size_t>(mesh.num_vertices()));
+  EXPECT_EQ(p.centres.rows(), TinyNetwork()->num_parts());
+  EXPECT_GT(p.ByteSize(), static_cast<size_t>(mesh.num_vertices()) * 8 * 8);
+}
+
+TEST(RetargeterTest, RestFrameGivesTheTargetRestUnderTheAnalyticBaseline) {
+  auto retargeter = MakeRetargeter();
+  const Mesh source = testing::StickFigure(2);
+  Mesh target = testing::StickFigure(1);
+  target.vertices *= 3.0f;  // other units and resolution
+  auto s = retargeter->PrepareMesh(source, "source");
+  auto t = retargeter->PrepareMesh(target, "target");
+  ASSERT_TRUE(s.ok() && t.ok());
+  absl::StatusOr<Vertices> out =
+      retargeter->Transfer(**s, source.vertices, **t, {.use_decoder = false});
+  ASSERT_TRUE(out.ok()) << out.status();
+  EXPECT_LT((*out - target.vertices).cwiseAbs().maxCoeff(), 1e-4f * Height(target));
+}
+
+TEST(RetargeterTest, OutputKeepsTheTargetOrderAndUnitsThroughAProxy) {
+  auto retargeter = MakeRetargeter(WithBudget(200));
+  const Mesh source = testing::StickFigure(2);
+  Mesh target = testing::StickFigure(2);
+  target.vertices *= 100.0f;
+  auto s = retargeter->PrepareMesh(source, "source");
+  auto t = retargeter->PrepareMesh(target, "target");
+  ASSERT_TRUE(s.ok() && t.ok());
+  ASSERT_FALSE((*t)->proxy.identity);
+  TransferTimings timings;
+  absl::StatusOr<Vertices> out = retargeter->Transfer(**s, Bend(source, 0.6f), **t, {}, &timings);
+  ASSERT_TRUE(out.ok()) << out.status();
+  ASSERT_EQ(out->rows(), target.num_vertices());
+  EXPECT_TRUE(out->allFinite());
+  // Moved, but stays a figure of the target's size.
+  const float h = Height(target);
+  const float moved = (*out - target.vertices).rowwise().norm().maxCoeff();
+  EXPECT_GT(moved, 1e-3f * h);
+  EXPECT_LT(moved, 2.0f * h);
+  EXPECT_GT(timings.encoder, 0.0);
+  EXPECT_GT(timings.lbs, 0.0);
+}
+
+TEST(RetargeterTest, AgreesWithTheReferenceTransferWhenNoProxyIsNeeded) {
+  auto retargeter = MakeRetargeter();
+  const Mesh source = testing::StickFigure(1);
+  const Mesh target = testing::StickFigure(2);
+  auto s = retargeter->PrepareMesh(source, "source");
+  auto t = retargeter->PrepareMesh(target, "target");
+  ASSERT_TRUE(s.ok() && t.ok());
+  ASSERT_TRUE((*s)->proxy.identity && (*t)->proxy.identity);
+  const Vertices posed = Bend(source, 0.8f);
+  absl::StatusOr<Vertices> fast = retargeter->Transfer(**s, posed, **t);
+  ASSERT_TRUE(fast.ok()) << fast.status();
+
+  const Normalization ns = (*s)->normalization, nt = (*t)->normalization;
+  auto src = MakeNetworkMesh(Normalize(source.vertices, ns), source.faces);
+  auto src_posed = MakeNetworkMesh(Normalize(posed, ns), source.faces);
+  auto tgt = MakeNetworkMesh(Normalize(target.vertices, nt), target.faces);
+  ASSERT_TRUE(src.ok() && src_posed.ok() && tgt.ok());
+  absl::StatusOr<PoseTransferTrace> trace =
+      TransferPoseTrace(*TinyNetwork(), *src, *src_posed, *tgt);
+  ASSERT_TRUE(trace.ok()) << trace.status();
+  // Every cached stage equals the reference computed from scratch...
+  EXPECT_LT(((*t)->proxy_weights - trace->target_weights).cwiseAbs().maxCoeff(), 1e-6f);
+  EXPECT_LT(((*t)->centres - trace->target_centres).cwiseAbs().maxCoeff(), 1e-6f);
+  EXPECT_LT(((*s)->rest_codes - trace->source_rest_codes).cwiseAbs().maxCoeff(), 1e-5f);
+  EXPECT_LT(((*t)->rest_codes - trace->target_rest_codes).cwiseAbs().maxCoeff(), 1e-5f);
+  // ...and the frame's output is the reference LBS with the same top-k weights
+  // (the untrained tiny model spreads W over many parts, so top-k itself is
+  // compared with all K in core/skinning/articulation_test.cc instead).
+  DenseWeights topk = DenseWeights::Zero(target.num_vertices(), TinyNetwork()->num_parts());
+  const SparseWeights& sparse = (*t)->weights;
+  for (int i = 0; i < sparse.num_vertices(); ++i) {
+    for (int j = 0; j < sparse.influences(); ++j)
+      topk(i, sparse.parts(i, j)) = sparse.weights(i, j);
+  }
+  absl::StatusOr<PartTransforms> decoded = DecodePartTransforms(trace->decoder.transforms);
+  ASSERT_TRUE(decoded.ok());
+  absl::StatusOr<Vertices> reference =
+      LbsReference(Normalize(target.vertices, nt), topk, trace->target_centres, *decoded);
+  ASSERT_TRUE(reference.ok());
+  EXPECT_LT((*fast - Denormalize(*reference, nt)).cwiseAbs().maxCoeff(), 1e-4f * Height(target));
+}
+
+TEST(RetargeterTest, DecoderChangesTheAnalyticResult) {
+  auto retargeter = MakeRetargeter();
+  const Mesh mesh = testing::StickFigure(1);
+  auto s = retargeter->PrepareMesh(mesh, "source");
+  ASSERT_TRUE(s.ok());
+  const Vertices posed = Bend(mesh, 0.7f);
+  auto with = retargeter->Transfer(**s, posed, **s, {.use_decoder = true});
+  auto without = retargeter->Transfer(**s, posed, **s, {.use_decoder = false});
+  ASSERT_TRUE(with.ok() && without.ok());
+  EXPECT_GT((*with - *without).cwiseAbs().maxCoeff(), 1e-6f);
+}
+
+TEST(RetargeterTest, RejectsBadFramesAndMeshesWithNamedErrors) {
+  auto retargeter = MakeRetargeter();
+  const Mesh mesh = testing::StickFigure(1);
+  auto s = retargeter->PrepareMesh(mesh, "walk source");
+  ASSERT_TRUE(s.ok());
+  Vertices short_frame = mesh.vertices.topRows(mesh.num_vertices() - 1);
+  absl::Status st = retargeter->Transfer(**s, short_frame, **s).status();
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("walk source"), std::string_view::npos) << st;
+  EXPECT_NE(st.message().find(std::to_string(mesh.num_vertices() - 1)), std::string_view::npos);
+
+  Vertices nan_frame = mesh.vertices;
+  nan_frame(17, 1) = std::nanf("");
+  st = retargeter->Transfer(**s, nan_frame, **s).status();
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("vertex 17"), std::string_view::npos) << st;
+
+  Mesh flat = mesh;
+  flat.vertices.col(1).setZero();
+  st = retargeter->PrepareMesh(flat, "flat target").status();
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("flat target"), std::string_view::npos) << st;
+
+  RetargeterOptions too_many;
+  too_many.lbs_top_k = 9;
+  EXPECT_FALSE(Retargeter::Create(TinyNetwork(), too_many).ok());
+  EXPECT_FALSE(Retargeter::Create(nullptr).ok());
+}
+
+}  // namespace
+}  // namespace rigless
