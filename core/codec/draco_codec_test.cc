@@ -204,6 +204,17 @@ void ExpectRejected(std::string_view bytes, const std::string& what) {
   EXPECT_NE(out.status().message().find("Draco"), std::string::npos) << out.status();
 }
 
+// Damaged input either decodes to a mesh whose faces index its own vertices or
+// is rejected as InvalidArgument; nothing else (no crash, no other code).
+void ExpectIndexableOrRejected(const absl::StatusOr<Mesh>& out) {
+  if (out.ok()) {
+    EXPECT_TRUE((out->faces.array() >= 0).all() &&
+                (out->faces.array() < out->num_vertices()).all());
+  } else {
+    EXPECT_EQ(out.status().code(), absl::StatusCode::kInvalidArgument) << out.status();
+  }
+}
+
 TEST(DracoCodecTest, RejectsEmptyRandomAndTruncatedInput) {
   ExpectRejected("", "empty input");
   ExpectRejected("DRACO", "bare magic");
@@ -217,15 +228,8 @@ TEST(DracoCodecTest, RejectsEmptyRandomAndTruncatedInput) {
     const std::string good = *EncodeDraco(AwkwardMesh(), {.method = method});
     // Every prefix of the bitstream (every header field, every section boundary).
     for (size_t n = 0; n < good.size(); ++n) {
-      absl::StatusOr<Mesh> out = DecodeDraco(std::string_view(good).substr(0, n));
-      if (out.ok()) {
-        // Draco may tolerate a missing tail of the entropy-coded data; whatever
-        // comes back must still be an indexable mesh.
-        EXPECT_TRUE((out->faces.array() >= 0).all() &&
-                    (out->faces.array() < out->num_vertices()).all());
-      } else {
-        EXPECT_EQ(out.status().code(), absl::StatusCode::kInvalidArgument) << out.status();
-      }
+      // Draco may tolerate a missing tail of the entropy-coded data.
+      ExpectIndexableOrRejected(DecodeDraco(std::string_view(good).substr(0, n)));
     }
   }
 }
@@ -237,13 +241,7 @@ TEST(DracoCodecTest, CorruptedBytesNeverCrash) {
     std::string bad = good;
     const int flips = 1 + rng() % 4;
     for (int k = 0; k < flips; ++k) bad[rng() % bad.size()] ^= static_cast<char>(1 + rng() % 255);
-    absl::StatusOr<Mesh> out = DecodeDraco(bad);
-    if (out.ok()) {
-      EXPECT_TRUE((out->faces.array() >= 0).all() &&
-                  (out->faces.array() < out->num_vertices()).all());
-    } else {
-      EXPECT_EQ(out.status().code(), absl::StatusCode::kInvalidArgument) << out.status();
-    }
+    ExpectIndexableOrRejected(DecodeDraco(bad));
   }
 }
 

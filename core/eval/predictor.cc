@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
+#include "core/eval/model_predictor.h"
 #include "core/io/mesh_io.h"
 
 namespace rigless {
@@ -62,7 +63,8 @@ class PredictionsFolderPredictor final : public Predictor {
   std::filesystem::path folder_;
 };
 
-using Factory = std::function<std::unique_ptr<Predictor>(std::string_view argument)>;
+using Factory =
+    std::function<absl::StatusOr<std::unique_ptr<Predictor>>(std::string_view argument)>;
 
 struct Entry {
   PredictorKind kind;
@@ -72,11 +74,22 @@ struct Entry {
 const std::vector<Entry>& Table() {
   static const auto* const table = new std::vector<Entry>{
       {{"identity", "", "the target rest mesh unchanged (how much motion there is)"},
-       [](std::string_view) { return MakeIdentityPredictor(); }},
+       [](std::string_view) -> absl::StatusOr<std::unique_ptr<Predictor>> {
+         return MakeIdentityPredictor();
+       }},
       {{"predictions", "DIR",
         "OBJ files in DIR named by case id with '/' replaced by '__', plus .obj"},
-       [](std::string_view dir) {
+       [](std::string_view dir) -> absl::StatusOr<std::unique_ptr<Predictor>> {
          return MakePredictionsFolderPredictor(std::filesystem::path(dir));
+       }},
+      {{"model", "WEIGHTS", "the network in WEIGHTS (a .safetensors file), full method"},
+       [](std::string_view weights) {
+         return MakeModelPredictor(std::filesystem::path(weights), /*use_decoder=*/true);
+       }},
+      {{"analytic", "WEIGHTS",
+        "the parts predicted by WEIGHTS with the source's own part transforms (no decoder)"},
+       [](std::string_view weights) {
+         return MakeModelPredictor(std::filesystem::path(weights), /*use_decoder=*/false);
        }},
   };
   return *table;

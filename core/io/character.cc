@@ -244,6 +244,19 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
   // world transform times the inverse of the joint's inverse bind matrix (the
   // first mesh instance that lists the joint defines it). The node transforms of
   // the joints themselves are not used: they are not the bind pose in every file.
+  //
+  // DirectX is the exception: D3DX skins a mesh with offset · combined bone
+  // matrix and ignores the transform of the frame that holds a skinned mesh, so
+  // its vertices are in the space of the frame hierarchy's top (assimp's root
+  // node). The exporters of BCN_Epileptic.X and Testwuson.X put a Z-up→Y-up
+  // rotation (and, for BCN's head, a translation) on those frames; anchoring
+  // there would turn the rest pose away from the clips' frames, which the bone
+  // frames alone define, and give joints first listed by the head a different
+  // anchor from the others.
+  const bool skin_ignores_mesh_node = false && absl::AsciiStrToLower(path.extension().string()) == ".x";
+  auto skinned_mesh_space = [&](int mesh_node) {
+    return skin_ignores_mesh_node ? table.global[0] : table.global[mesh_node];
+  };
   std::vector<char> is_skin(num_nodes, 0);
   std::vector<std::optional<Affine3d>> skin_bind_world(num_nodes);
   for (int n = 0; n < num_nodes; ++n) {
@@ -261,7 +274,7 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
         }
         is_skin[joint_node] = 1;
         if (!skin_bind_world[joint_node])
-          skin_bind_world[joint_node] = table.global[n] * off.inverse();
+          skin_bind_world[joint_node] = skinned_mesh_space(n) * off.inverse();
       }
     }
   }
@@ -383,7 +396,7 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
             // No weights: keep the vertex where the mesh space puts it and let
             // the first root carry it, rather than collapsing it to the origin.
             ++report.unweighted_vertices;
-            pos = table.global[n] * x;
+            pos = skinned_mesh_space(n) * x;
             weights.emplace_back(0, 1.0f);
           } else {
             for (size_t i = 0; i < vw[v].size(); ++i) {

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/SVD>
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -47,6 +48,41 @@ Eigen::VectorXd NearestDistances(const Vertices& query, const Vertices& points) 
 }
 
 float HeightOf(const Vertices& v) { return v.col(1).maxCoeff() - v.col(1).minCoeff(); }
+
+Eigen::Vector3f ExtentsOf(const Vertices& v) {
+  return (v.colwise().maxCoeff() - v.colwise().minCoeff()).transpose();
+}
+
+// Angle in degrees of the rotation that best aligns `from` with `to` (same
+// vertices, centred; Kabsch): how far a posed frame is turned away from the rest
+// mesh as a whole, whatever its limbs do.
+double TurnDegrees(const Vertices& from, const Vertices& to) {
+  const Eigen::MatrixXd a = from.cast<double>().rowwise() - from.cast<double>().colwise().mean();
+  const Eigen::MatrixXd b = to.cast<double>().rowwise() - to.cast<double>().colwise().mean();
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(a.transpose() * b,
+                                              Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  d(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
+  const Eigen::Matrix3d r = svd.matrixV() * d * svd.matrixU().transpose();
+  return std::acos(std::clamp((r.trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+}
+
+// The rest mesh and the clip frames are in one frame: the skeleton's rest pose
+// skins the rest mesh onto itself, and the first frame of some clip is turned
+// by less than `max_turn_degrees` from the rest mesh (clips start near the rest
+// orientation; a few start lying or turned, hence "some clip"). Returns the
+// smallest turn over the clips (0 without clips).
+double ExpectRestInClipFrame(const Character& c, const std::string& file, double max_turn_degrees) {
+  const float size = ExtentsOf(c.rest.vertices).norm();
+  const Vertices rest = SkinVertices(c, WorldTransforms(c.skeleton, c.skeleton.rest_local));
+  EXPECT_LT((rest - c.rest.vertices).cwiseAbs().maxCoeff(), 1e-5f * size) << file;
+  double best = c.clips.empty() ? 0 : 180;
+  for (int k = 0; k < static_cast<int>(c.clips.size()); ++k) {
+    best = std::min(best, TurnDegrees(c.rest.vertices, PoseAtTime(c, k, c.clips[k].start_s)));
+  }
+  EXPECT_LT(best, max_turn_degrees) << file << ": no clip starts near the rest orientation";
+  return best;
+}
 
 fs::path AssetsDir() { return *testing::SharedDir() / "assets"; }
 fs::path EvalDir() { return *testing::SharedDir() / "eval" / "dev"; }
@@ -303,6 +339,11 @@ const AssetCase kAssets[] = {
 
 class AssetTest : public ::testing::TestWithParam<AssetCase> {};
 
+// Largest turn, in degrees, allowed between the rest mesh and the first frame of
+// the clip that starts closest to it (ExpectRestInClipFrame). A rest mesh in a
+// different frame from its clips is turned by 90 degrees or mirrored.
+constexpr double kMaxStartTurn = 30;
+
 TEST_P(AssetTest, LoadsInBindPoseWithNormalisedWeights) {
   RIGLESS_REQUIRE_SHARED();
   const AssetCase& a = GetParam();
@@ -393,6 +434,13 @@ TEST_P(AssetTest, ClipsAreContinuousAndUpright) {
   // none stretches the character beyond 2.5 times it.
   EXPECT_GT(min_extent, 0.1);
   EXPECT_LT(max_extent, 2.5);
+}
+
+TEST_P(AssetTest, RestMeshIsInTheClipsFrame) {
+  RIGLESS_REQUIRE_SHARED();
+  const AssetCase& a = GetParam();
+  const double turn = ExpectRestInClipFrame(Loaded(AssetsDir() / a.file), a.file, kMaxStartTurn);
+  std::printf("[ frame     ] %-48s smallest clip-start turn %.1f deg\n", a.file, turn);
 }
 
 std::string AssetName(const ::testing::TestParamInfo<AssetCase>& info) {
@@ -519,9 +567,7 @@ fs::path TestModels() { return "/usr/share/assimp/models"; }
 
 // The .X originals of two shared assets (the README demo's source and target)
 // load with their bone hierarchies (54 and 37 bones; the converted .glb files add
-// the mesh frames as joints) and clips, as characters a user can pose. Their
-// axes are assimp's reading of the left-handed file, not the converted files'
-// +Y up: see docs/assets-loading.md.
+// the mesh frames as joints) and clips, as characters a user can pose.
 TEST(OtherFormatsTest, DirectXOriginalsLoad) {
   struct Case {
     const char* file;
@@ -551,6 +597,42 @@ TEST(OtherFormatsTest, DirectXOriginalsLoad) {
     const Vertices a = PoseAtTime(*c, 0, mid), b = PoseAtTime(*c, 0, mid + 1.0 / 60);
     EXPECT_GT((a - c->rest.vertices).rowwise().norm().maxCoeff(), 1e-3f * size) << x.file;
     EXPECT_LT((b - a).rowwise().norm().maxCoeff(), 0.1f * size) << x.file;
+  }
+}
+
+// The .X originals come out like their .glb conversions: rest mesh in the clips'
+// frame, upright (+Y up) with the same extents per axis. D3DX ignores the
+// transform of a skinned mesh's frame, which in both files turns Y up into Z up
+// (and moves BCN's head mesh): the loader must too.
+TEST(OtherFormatsTest, DirectXOriginalsAreUprightLikeTheirConversions) {
+  RIGLESS_REQUIRE_SHARED();
+  for (const char* name : {"BCN_Epileptic", "Testwuson"}) {
+    const fs::path x = TestModels() / "X" / (std::string(name) + ".X");
+    if (!fs::exists(x)) {
+      if (testing::RunningUnderCi()) FAIL() << "assimp-testmodels missing: " << x;
+      GTEST_SKIP() << "Debian package assimp-testmodels not installed";
+    }
+    const Character& c = Loaded(x);
+    const Character& glb =
+        Loaded(AssetsDir() / "assimp-rigged-misc" / (std::string(name) + ".glb"));
+    ASSERT_GT(c.rest.num_vertices(), 0);
+    ASSERT_GT(glb.rest.num_vertices(), 0);
+    const double turn = ExpectRestInClipFrame(c, x.string(), kMaxStartTurn);
+    const Eigen::Vector3f ours = ExtentsOf(c.rest.vertices), theirs = ExtentsOf(glb.rest.vertices);
+    const float h = theirs.y();
+    const double worst = NearestDistances(glb.rest.vertices, c.rest.vertices).maxCoeff() / h;
+    std::printf(
+        "[ x upright ] %s: extents %.4f %.4f %.4f, .glb %.4f %.4f %.4f; clip-start turn %.1f deg;"
+        " .glb rest vertex to ours worst %.2e h\n",
+        name, ours.x(), ours.y(), ours.z(), theirs.x(), theirs.y(), theirs.z(), turn, worst);
+    if (std::string(name) == "BCN_Epileptic") {
+      // A standing human: tallest along Y.
+      EXPECT_GE(ours.y(), ours.maxCoeff()) << name;
+    }
+    // Per axis, which is stricter than comparing the sorted extents.
+    for (int axis = 0; axis < 3; ++axis) {
+      EXPECT_NEAR(ours[axis], theirs[axis], 0.02f * theirs[axis]) << name << " axis " << axis;
+    }
   }
 }
 

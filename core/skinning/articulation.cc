@@ -41,17 +41,14 @@ absl::StatusOr<PartCentres> ComputePartCentres(const Vertices& rest, const Dense
   Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> weighted_sum =
       Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>::Zero(k, 3);
   Eigen::VectorXd mass = Eigen::VectorXd::Zero(k);
-  Eigen::RowVector3d mean = Eigen::RowVector3d::Zero();
   for (int i = 0; i < n; ++i) {
     const Eigen::RowVector3d v = rest.row(i).cast<double>();
-    mean += v;
     for (int p = 0; p < k; ++p) {
       const double w = weights(i, p);
       weighted_sum.row(p) += w * v;
       mass[p] += w;
     }
   }
-  mean /= n;
   PartCentres centres(k, 3);
   for (int p = 0; p < k; ++p) {
     const Eigen::RowVector3d c = weighted_sum.row(p) / (mass[p] + kPartWeightEpsilon);

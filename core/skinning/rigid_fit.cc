@@ -47,28 +47,6 @@ int ArgmaxPart(const float* row, int num_parts) {
   return best;
 }
 
-// Soft centres Σ_i W_ik v_i / (Σ_i W_ik + ε) in double, straight loops.
-RowVectors3d SoftCentresReference(const Vertices& v, const DenseWeights& w) {
-  const int n = static_cast<int>(v.rows());
-  const int k = static_cast<int>(w.cols());
-  RowVectors3d sum = RowVectors3d::Zero(k, 3);
-  Eigen::VectorXd mass = Eigen::VectorXd::Zero(k);
-  Eigen::RowVector3d mean = Eigen::RowVector3d::Zero();
-  for (int i = 0; i < n; ++i) {
-    const Eigen::RowVector3d vi = v.row(i).cast<double>();
-    mean += vi;
-    for (int p = 0; p < k; ++p) {
-      sum.row(p) += double{w(i, p)} * vi;
-      mass[p] += w(i, p);
-    }
-  }
-  mean /= n;
-  for (int p = 0; p < k; ++p) {
-    sum.row(p) /= mass[p] + kPartWeightEpsilon;
-  }
-  return sum;
-}
-
 }  // namespace
 
 Eigen::Matrix3f KabschRotation(const Eigen::Matrix3d& cross_covariance, double degenerate_ratio) {
@@ -90,8 +68,12 @@ absl::StatusOr<PartTransforms> FitPartTransformsReference(const Vertices& rest,
   const int k = static_cast<int>(weights.cols());
   RETURN_IF_ERROR(CheckInputs(n, weights, options));
   RETURN_IF_ERROR(CheckPosed(n, static_cast<int>(posed.rows())));
-  const RowVectors3d rest_centres = SoftCentresReference(rest, weights);
-  const RowVectors3d posed_centres = SoftCentresReference(posed, weights);
+  // ComputePartCentres is the straight-loop double sum; its float rounding is
+  // far below the tolerances a reference is compared with.
+  ASSIGN_OR_RETURN(const PartCentres rest_centres_f, ComputePartCentres(rest, weights));
+  ASSIGN_OR_RETURN(const PartCentres posed_centres_f, ComputePartCentres(posed, weights));
+  const RowVectors3d rest_centres = rest_centres_f.cast<double>();
+  const RowVectors3d posed_centres = posed_centres_f.cast<double>();
 
   std::vector<Eigen::Matrix3d> covariance(k, Eigen::Matrix3d::Zero());
   std::vector<int> count(k, 0);

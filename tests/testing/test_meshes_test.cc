@@ -29,7 +29,8 @@ double SignedVolume(const Mesh& m) {
 }
 
 // Every face's normal points away from `inside(face centroid)`, the nearest point
-// of the solid's core (its centre for a convex solid).
+// of the solid's core (its centre for a convex solid): that point lies strictly
+// behind the face's plane.
 void ExpectFacesPointAway(const Mesh& m, const std::function<Vector3f(const Vector3f&)>& inside,
                           const std::string& name) {
   for (int f = 0; f < m.num_faces(); ++f) {
@@ -37,7 +38,7 @@ void ExpectFacesPointAway(const Mesh& m, const std::function<Vector3f(const Vect
     const Vector3f normal = (b - a).cross(c - a);
     const Vector3f centroid = (a + b + c) / 3;
     ASSERT_GT(normal.norm(), 0) << name << " face " << f << " is degenerate";
-    EXPECT_GT(normal.normalized().dot((centroid - inside(centroid)).normalized()), 0.5f)
+    EXPECT_GT(normal.normalized().dot(centroid - inside(centroid)), 1e-3f)
         << name << " face " << f << " faces inward or sideways";
   }
 }

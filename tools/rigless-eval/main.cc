@@ -1,5 +1,6 @@
 // rigless-eval: scores a pose-transfer method on an evaluation manifest
 // (docs/evaluation.md) and prints the per-group table.
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -13,6 +14,7 @@
 #include "core/eval/manifest.h"
 #include "core/eval/predictor.h"
 #include "core/eval/runner.h"
+#include "core/io/mesh_io.h"
 
 namespace {
 
@@ -20,15 +22,18 @@ struct Args {
   std::string manifest;
   std::optional<std::string> predictions;
   std::optional<std::string> baseline;
+  std::optional<std::string> model;
   std::string json;
+  std::string write_predictions;
   rigless::EvalOptions options;
   bool help = false;
 };
 
 std::string Usage() {
   std::string usage =
-      "usage: rigless-eval --manifest FILE (--predictions DIR | --baseline NAME)\n"
-      "                    [--json OUT.json] [--limit N] [--group PREFIX]\n"
+      "usage: rigless-eval --manifest FILE (--predictions DIR | --model WEIGHTS |\n"
+      "                    --baseline NAME [--model WEIGHTS]) [--json OUT.json] [--limit N]\n"
+      "                    [--group PREFIX]\n"
       "\n"
       "Scores predicted posed targets against the ground truth of an evaluation set\n"
       "(manifest.jsonl) and prints MVE x100, PMD x1000, edge error and part consistency\n"
@@ -36,13 +41,18 @@ std::string Usage() {
       "\n"
       "  --manifest FILE     the set's manifest.jsonl (paths in it are relative to it)\n"
       "  --predictions DIR   read predictions from DIR: <case id with / -> __>.obj\n"
-      "  --baseline NAME     run a built-in predictor instead; NAME is one of:\n";
+      "  --model WEIGHTS     run the network in WEIGHTS (e.g. models/default/model.safetensors)\n"
+      "  --baseline NAME     run a baseline instead; NAME is one of:\n";
   for (const rigless::PredictorKind& kind : rigless::PredictorKinds()) {
-    if (!kind.argument.empty()) continue;  // those need their own flag
-    absl::StrAppend(&usage, "                        ", kind.name, ": ", kind.help, "\n");
+    if (kind.name == "predictions" || kind.name == "model") continue;  // their own flags
+    absl::StrAppend(&usage, "                        ", kind.name, ": ", kind.help,
+                    kind.argument.empty() ? "" : " (give --model)", "\n");
   }
   absl::StrAppend(&usage,
                   "  --json OUT.json     also write groups, overall and every case as JSON\n"
+                  "  --write-predictions DIR\n"
+                  "                      also write every prediction as an OBJ into DIR (named as\n"
+                  "                      --predictions reads them; for pictures: rigless-render)\n"
                   "  --limit N           only the first N cases (after --group); 0 = all\n"
                   "  --group PREFIX      only cases whose group starts with PREFIX\n"
                   "  --help              this text\n");
@@ -64,7 +74,8 @@ std::string ParseArgs(int argc, char** argv, Args& args) {
       value = std::string(arg.substr(eq + 1));
     }
     const bool known = name == "--manifest" || name == "--predictions" || name == "--baseline" ||
-                       name == "--json" || name == "--limit" || name == "--group";
+                       name == "--model" || name == "--json" || name == "--write-predictions" ||
+                       name == "--limit" || name == "--group";
     if (!known) return absl::StrCat("unknown argument \"", arg, "\"");
     if (!value) {
       if (i + 1 >= argc) return absl::StrCat(name, " needs a value");
@@ -76,8 +87,12 @@ std::string ParseArgs(int argc, char** argv, Args& args) {
       args.predictions = *value;
     } else if (name == "--baseline") {
       args.baseline = *value;
+    } else if (name == "--model") {
+      args.model = *value;
     } else if (name == "--json") {
       args.json = *value;
+    } else if (name == "--write-predictions") {
+      args.write_predictions = *value;
     } else if (name == "--group") {
       args.options.group_prefix = *value;
     } else if (name == "--limit") {
@@ -88,12 +103,45 @@ std::string ParseArgs(int argc, char** argv, Args& args) {
   }
   if (args.help) return "";
   if (args.manifest.empty()) return "--manifest is required";
-  if (args.predictions.has_value() == args.baseline.has_value()) {
-    return "give exactly one of --predictions DIR or --baseline NAME";
+  if (args.predictions.has_value() + args.baseline.has_value() +
+          (args.model.has_value() && !args.baseline) !=
+      1) {
+    return "give exactly one of --predictions DIR, --model WEIGHTS or --baseline NAME";
   }
   if (args.predictions && args.predictions->empty()) return "--predictions needs a folder";
   return "";
 }
+
+// Passes predictions through and writes each one as an OBJ (the target rest
+// mesh's faces with the predicted vertices).
+class WritingPredictor : public rigless::Predictor {
+ public:
+  WritingPredictor(std::unique_ptr<rigless::Predictor> inner, std::filesystem::path folder)
+      : inner_(std::move(inner)), folder_(std::move(folder)) {}
+  std::string name() const override { return inner_->name(); }
+  absl::Status CheckCases(absl::Span<const rigless::EvalCase> cases) override {
+    std::error_code error;
+    std::filesystem::create_directories(folder_, error);
+    if (error) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("cannot create ", folder_.string(), ": ", error.message()));
+    }
+    return inner_->CheckCases(cases);
+  }
+  absl::StatusOr<rigless::Prediction> Predict(const rigless::PredictionRequest& request) override {
+    absl::StatusOr<rigless::Prediction> prediction = inner_->Predict(request);
+    if (!prediction.ok()) return prediction;
+    rigless::Mesh mesh{prediction->target_posed, request.target_rest.faces};
+    absl::Status written =
+        rigless::WriteMesh(folder_ / rigless::PredictionFileName(request.eval_case.id), mesh);
+    if (!written.ok()) return written;
+    return prediction;
+  }
+
+ private:
+  std::unique_ptr<rigless::Predictor> inner_;
+  std::filesystem::path folder_;
+};
 
 }  // namespace
 
@@ -109,10 +157,15 @@ int main(int argc, char** argv) {
   }
 
   auto predictor = args.predictions ? rigless::CreatePredictor("predictions", *args.predictions)
-                                    : rigless::CreatePredictor(*args.baseline, "");
+                   : args.baseline
+                       ? rigless::CreatePredictor(*args.baseline, args.model.value_or(""))
+                       : rigless::CreatePredictor("model", *args.model);
   if (!predictor.ok()) {
     std::cerr << "rigless-eval: " << predictor.status().message() << "\n";
     return 2;
+  }
+  if (!args.write_predictions.empty()) {
+    *predictor = std::make_unique<WritingPredictor>(*std::move(predictor), args.write_predictions);
   }
   auto cases = rigless::ReadManifest(args.manifest);
   if (!cases.ok()) {

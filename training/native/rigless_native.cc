@@ -452,14 +452,11 @@ void DefineModule(py::module_& m) {
       "N×6 float32 [normalised position, unit normal of this frame]");
 
   py::class_<Proxy>(m, "Proxy", "A decimated proxy and its map back to the original mesh")
-      .def_property_readonly("vertices",
-                             [](const Proxy& p) { return ToArray(p.mesh.vertices); })
-      .def_property_readonly("faces",
-                             [](const Proxy& p) { return ToArray(p.mesh.faces); })
+      .def_property_readonly("vertices", [](const Proxy& p) { return ToArray(p.mesh.vertices); })
+      .def_property_readonly("faces", [](const Proxy& p) { return ToArray(p.mesh.faces); })
       .def_property_readonly("identity", [](const Proxy& p) { return p.identity; })
       .def_property_readonly(
-          "triangle",
-          [](const Proxy& p) { return py::array_t<int32_t>(py::cast(p.triangle)); },
+          "triangle", [](const Proxy& p) { return py::array_t<int32_t>(py::cast(p.triangle)); },
           "N_original int32: the proxy triangle each original vertex maps to")
       .def_property_readonly(
           "barycentric", [](const Proxy& p) { return ToArray(p.barycentric); },
@@ -468,18 +465,16 @@ void DefineModule(py::module_& m) {
           "to_original",
           [](const Proxy& p) { return py::array_t<int32_t>(py::cast(p.source_vertex)); },
           "N_proxy int32: the original vertex each proxy vertex sits on (Proxy::source_vertex)")
-      .def_property_readonly("refused_faces",
-                             [](const Proxy& p) { return p.refused_faces; })
-      .def_property_readonly("num_components",
-                             [](const Proxy& p) { return p.num_components; })
+      .def_property_readonly("refused_faces", [](const Proxy& p) { return p.refused_faces; })
+      .def_property_readonly("num_components", [](const Proxy& p) { return p.num_components; })
       .def(
           "transfer_to_original",
           [](const Proxy& p, const FloatArray& values) {
             CheckMatrix(values, -1, "proxy values");
             if (values.shape(0) != p.mesh.num_vertices()) {
               throw py::value_error(absl::StrCat("proxy values have ", values.shape(0),
-                                                 " rows, the proxy has ",
-                                                 p.mesh.num_vertices(), " vertices"));
+                                                 " rows, the proxy has ", p.mesh.num_vertices(),
+                                                 " vertices"));
             }
             const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> v =
                 Eigen::Map<

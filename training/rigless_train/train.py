@@ -69,6 +69,10 @@ class TrainConfig:
     warm_start: Optional[str] = None
     # Resume from out_dir/checkpoint.pt when it exists.
     resume: bool = True
+    # Gradients are rescaled to at most this global L2 norm (0 disables). The first default
+    # run diverged at lr 3e-4 without it: a few fragmented-part batches gave huge edge-loss
+    # gradients that threw the skinning predictor off.
+    grad_clip_norm: float = 1.0
 
 
 def load_config(path: str | os.PathLike[str]) -> TrainConfig:
@@ -231,6 +235,8 @@ class Trainer:
         losses = compute_losses(self.model, batch, self.loss_cfg)
         self.optimizer.zero_grad(set_to_none=True)
         losses["total"].backward()
+        if self.cfg.grad_clip_norm > 0:
+            torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip_norm)
         self.optimizer.step()
         self.iteration += 1
         return {k: float(v.detach()) for k, v in losses.items()}
@@ -400,12 +406,26 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--config", required=True, help="JSON TrainConfig")
     parser.add_argument("--out-dir", help="overrides out_dir of the config")
     parser.add_argument("--iterations", type=int, help="overrides iterations of the config")
+    parser.add_argument(
+        "--export-only",
+        metavar="WEIGHTS",
+        help="do not train: export the run's latest checkpoint to WEIGHTS (.safetensors)",
+    )
     args = parser.parse_args(argv)
     cfg = load_config(args.config)
     if args.out_dir:
         cfg.out_dir = args.out_dir
     if args.iterations is not None:
         cfg.iterations = args.iterations
+    if args.export_only:
+        cfg.resume = True
+        trainer = Trainer(cfg)
+        if not trainer.checkpoint_path.exists():
+            print(f"no checkpoint at {trainer.checkpoint_path}", file=sys.stderr)
+            return 1
+        path = trainer.export(Path(args.export_only))
+        print(f"exported iteration {trainer.iteration} to {path}")
+        return 0
     Trainer(cfg).run()
     return 0
 
