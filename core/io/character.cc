@@ -253,7 +253,7 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
   // there would turn the rest pose away from the clips' frames, which the bone
   // frames alone define, and give joints first listed by the head a different
   // anchor from the others.
-  const bool skin_ignores_mesh_node = false && absl::AsciiStrToLower(path.extension().string()) == ".x";
+  const bool skin_ignores_mesh_node = absl::AsciiStrToLower(path.extension().string()) == ".x";
   auto skinned_mesh_space = [&](int mesh_node) {
     return skin_ignores_mesh_node ? table.global[0] : table.global[mesh_node];
   };

@@ -154,9 +154,11 @@ struct CharacterLoadOptions {
 // Success: see Character. Every mesh of the file's scene is used: skinned ones
 // are put in the bind pose, unskinned ones under a joint are bound rigidly to
 // that joint (weight 1) in its bind pose, and unskinned ones elsewhere are bound
-// to joint 0 at their static world position. Joints = the nodes the skins list,
-// plus nodes that lie between two of them. Clips keep the file's order.
-// Errors (messages name the file):
+// to joint 0 at their static world position. The rest mesh is in the frame of
+// the clips (a clip keyed at the bind pose reproduces it); for DirectX (.x) the
+// transform of a skinned mesh's own frame is ignored, as D3DX skinning does. Joints = the nodes the
+// skins list, plus nodes that lie between two of them. Clips keep the file's order. Errors
+// (messages name the file):
 //   NOT_FOUND         the file does not exist;
 //   INVALID_ARGUMENT  assimp cannot read it (its message is included), the scene
 //                     has no triangles, no mesh is skinned, a bone names a node

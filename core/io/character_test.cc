@@ -633,6 +633,9 @@ TEST(OtherFormatsTest, DirectXOriginalsAreUprightLikeTheirConversions) {
     for (int axis = 0; axis < 3; ++axis) {
       EXPECT_NEAR(ours[axis], theirs[axis], 0.02f * theirs[axis]) << name << " axis " << axis;
     }
+    // And vertex by vertex: the conversion mirrored the left-handed file's Z,
+    // as assimp does (1.7e-6 h measured).
+    EXPECT_LT(worst, 1e-4) << name;
   }
 }
 
