@@ -7,6 +7,8 @@ drawn with its configured probability (docs/training-data.md):
   random_pair   two characters of one group in the same random pose (rotation vectors
                 ~ N(0, σ²) per axis in local frames below the anchor joint);
   proportions   a character (or a copy) and a copy with changed bone lengths, same pose;
+  mocap_pair    two humanoid characters posed by the same BVH frame (rigless_train.mocap: joint
+                roles, world-rotation deltas; off by default);
 and every target (and the unpaired character) may additionally get the part-scaling
 augmentation of docs/MODEL.md. The unpaired character is any character. Meshes are the proxies
 (C++ BuildProxy at proxy_face_budget) normalised by their full rest mesh (C++); posed frames use
@@ -26,7 +28,7 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
-from rigless_train import native
+from rigless_train import mocap, native
 from rigless_train.articulation import farthest_point_sampling
 from rigless_train.assets import PreparedCharacter, character_files, load_prepared
 from rigless_train.data_types import Character, TrainingSample
@@ -35,7 +37,9 @@ from rigless_train.poses import (AUGMENT_RANGES, PROPORTION_RANGES, Rig, anchor_
                                  scaled_rig, skin)
 
 REPO = Path(__file__).resolve().parents[2]
-DEFAULT_PAIR_KINDS = {"clip_pair": 0.45, "random_pair": 0.2, "proportions": 0.35}
+# mocap_pair is off by default (docs/training-data.md: BVH motion); > 0 loads the BVH files.
+DEFAULT_PAIR_KINDS = {"clip_pair": 0.45, "random_pair": 0.2, "proportions": 0.35,
+                      "mocap_pair": 0.0}
 # Files skipped by default, with the reason (reported).
 DEFAULT_EXCLUDE = {
     "quaternius-creatures/Wasp.glb": "faces +X (assets README); the network expects +Z",
@@ -77,6 +81,9 @@ class AssetDataset:
         out_dir: Optional[str] = None,
         unpaired: bool = True,
         verbose: bool = True,
+        mocap_dir: Optional[str] = None,
+        mocap_fps: float = 30.0,
+        mocap_align_rest: bool = True,
     ) -> None:
         t0 = time.perf_counter()
         native.load()
@@ -129,8 +136,17 @@ class AssetDataset:
                             if any(self.entries[i].prepared.clips for i in groups[g])]
         self.scalable = [i for i, e in enumerate(self.entries)
                          if any(g is not None for g in e.prepared.joint_groups)]
+        self.mocap_align_rest = mocap_align_rest
+        self.motions: list[mocap.Motion] = []
+        self.mocap_rigs: list[tuple[int, dict[str, int]]] = []  # (entry, roles)
+        self.mocap_alignment: dict[tuple[int, int], dict[str, np.ndarray]] = {}
+        self.mocap_skipped: list[dict[str, str]] = []
+        if kinds.get("mocap_pair", 0) > 0:
+            self._load_mocap(Path(mocap_dir) if mocap_dir else self.assets_dir / "mocap-bvh",
+                             mocap_fps)
         available = {"clip_pair": bool(self.clip_groups), "random_pair": bool(self.paired_groups),
-                     "proportions": bool(self.scalable)}  # fmt: skip
+                     "proportions": bool(self.scalable),
+                     "mocap_pair": bool(self.motions) and len(self.mocap_rigs) >= 2}  # fmt: skip
         self.dropped_kinds = sorted(k for k in kinds if not available[k] and kinds[k] > 0)
         kinds = {k: p for k, p in kinds.items() if available[k] and p > 0}
         total = sum(kinds.values())
@@ -179,6 +195,27 @@ class AssetDataset:
             j = rig.parents[j]
         return _Entry(prepared, char, fps, bone_directions(rig), rotated)
 
+    def _load_mocap(self, folder: Path, fps: float) -> None:
+        """BVH files of `folder` and the humanoid entries their roles map onto (others listed in
+        mocap_skipped with the reason)."""
+        for path in sorted(folder.glob("*.bvh")):
+            try:
+                self.motions.append(mocap.load_motion(path, fps))
+            except (ValueError, RuntimeError) as e:
+                self.mocap_skipped.append({"file": path.name, "reason": str(e)})
+        for i, e in enumerate(self.entries):
+            if e.prepared.kind != "humanoid":
+                self.mocap_skipped.append({"file": e.prepared.key,
+                                           "reason": f"not humanoid ({e.prepared.kind})"})
+                continue
+            roles, reason = mocap.rig_roles(e.prepared.rig)
+            if roles is None:
+                self.mocap_skipped.append({"file": e.prepared.key, "reason": reason})
+                continue
+            self.mocap_rigs.append((i, roles))
+            for m, motion in enumerate(self.motions):
+                self.mocap_alignment[(i, m)] = mocap.rest_alignment(e.prepared.rig, roles, motion)
+
     # -- PoseDataset -------------------------------------------------------------------------
 
     def __len__(self) -> int:
@@ -203,6 +240,8 @@ class AssetDataset:
         kind = kinds[int(rng.choice(len(kinds), p=[self.pair_kinds[k] for k in kinds]))]
         if kind == "proportions":
             sample = self._proportions(rng)
+        elif kind == "mocap_pair":
+            sample = self._mocap_pair(rng)
         else:
             sample = self._paired(rng, kind)
         if self.unpaired:
@@ -235,6 +274,13 @@ class AssetDataset:
             donor = self.entries[pose[1]]
             frame = donor.prepared.clips[pose[2]].local[pose[3]]
             local = clip_locals(rig, donor.prepared.rig, frame)
+        elif pose[0] == "mocap":  # ("mocap", entry, roles, motion, frame)
+            _, i, roles, m, f = pose
+            motion = self.motions[m]
+            # Bone-length copies keep the character's rest rotations: same alignment.
+            local = mocap.retarget_locals(rig, roles, motion, motion.world[f],
+                                          self.mocap_align_rest,
+                                          alignment=self.mocap_alignment.get((i, m)))
         else:
             local = random_locals(rig, pose[1], entry.rotated)
         posed = skin(rig, anchor_locals(rig, local))
@@ -274,6 +320,22 @@ class AssetDataset:
         return TrainingSample(
             source=src.character, source_posed=self._posed(src, p.rig, pose, p.centre, p.scale),
             target=tgt_char, target_posed=self._posed(tgt, tgt_rig, pose, tgt_centre, tgt_scale),
+        )
+
+    def _mocap_pair(self, rng: np.random.Generator) -> TrainingSample:
+        m = int(rng.integers(len(self.motions)))
+        f = int(rng.integers(self.motions[m].num_frames))
+        a, b = rng.choice(len(self.mocap_rigs), size=2, replace=False)
+        (s, s_roles), (t, t_roles) = self.mocap_rigs[int(a)], self.mocap_rigs[int(b)]
+        src, tgt = self.entries[s], self.entries[t]
+        tgt_char, tgt_rig, tgt_centre, tgt_scale = self._maybe_augmented(rng, t)
+        p = src.prepared
+        return TrainingSample(
+            source=src.character,
+            source_posed=self._posed(src, p.rig, ("mocap", s, s_roles, m, f), p.centre, p.scale),
+            target=tgt_char,
+            target_posed=self._posed(tgt, tgt_rig, ("mocap", t, t_roles, m, f), tgt_centre,
+                                     tgt_scale),
         )
 
     def _proportions(self, rng: np.random.Generator) -> TrainingSample:
@@ -321,7 +383,14 @@ class AssetDataset:
             "augment_probability": self.augment_probability,
             "unpaired": self.unpaired,
             "skipped": self.skipped,
-            "not_used": {"mocap-bvh": "BVH motion is not sampled yet (docs/training-data.md)"},
+            "mocap": {
+                "motions": {m.name: m.num_frames for m in self.motions},
+                "align_rest": self.mocap_align_rest,
+                "characters": [self.entries[i].prepared.key for i, _ in self.mocap_rigs],
+                "skipped": self.mocap_skipped,
+            },
+            "not_used": ({} if self.motions else
+                         {"mocap-bvh": "mocap_pair probability 0 (docs/training-data.md)"}),
         }
 
     def report_text(self) -> str:
@@ -337,6 +406,13 @@ class AssetDataset:
                          f"({c['group_size']}), {c['kind']}")
         for s in r["skipped"]:
             lines.append(f"  SKIPPED {s['file']}: {s['reason']}")
+        if r["mocap"]["motions"]:
+            lines.append("  mocap: " + ", ".join(f"{k} ({v} frames)"
+                                                 for k, v in r["mocap"]["motions"].items())
+                         + f" on {len(r['mocap']['characters'])} humanoids")
+            for s in r["mocap"]["skipped"]:
+                if not s["reason"].startswith("not humanoid"):
+                    lines.append(f"  MOCAP SKIPPED {s['file']}: {s['reason']}")
         return "\n".join(lines)
 
 
