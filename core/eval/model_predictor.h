@@ -15,8 +15,13 @@ namespace rigless {
 
 // Loads the weights at `weights` (errors: those of PoseTransferNetwork::Load).
 // Prepared rest meshes are cached by file path for the predictor's lifetime, so
-// a character shared by many cases is prepared once.
+// a character shared by many cases is prepared once. `refine_iterations` > 0
+// refines the part transforms on the target proxy before LBS
+// (TransferOptions::refine, core/retarget/refine.h, its other options at their
+// defaults); the name then reads "model+refineN:WEIGHTS". InvalidArgument
+// when refine_iterations < 0.
 absl::StatusOr<std::unique_ptr<Predictor>> MakeModelPredictor(const std::filesystem::path& weights,
-                                                              bool use_decoder);
+                                                              bool use_decoder,
+                                                              int refine_iterations = 0);
 
 }  // namespace rigless

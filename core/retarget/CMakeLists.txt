@@ -1,2 +1,3 @@
-target_sources(rigless_core PRIVATE retargeter.cc)
+target_sources(rigless_core PRIVATE refine.cc retargeter.cc)
 rigless_add_test(retargeter_test SOURCES retargeter_test.cc LIBS rigless_core)
+rigless_add_test(refine_test SOURCES refine_test.cc LIBS rigless_core)

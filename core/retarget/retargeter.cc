@@ -180,6 +180,26 @@ absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
     transforms = std::move(source_fit);
   }
 
+  if (options.refine.iterations > 0) {
+    // Proxy vertices sit on original vertices (Proxy::source_vertex), so their
+    // rows of the full mesh's LBS weights are the proxy's LBS weights: the
+    // refinement optimises the same blend that poses the output.
+    const std::vector<int32_t>& on_original = target.proxy.source_vertex;
+    SparseWeights proxy_weights;
+    proxy_weights.num_parts = target.weights.num_parts;
+    proxy_weights.parts.resize(static_cast<Eigen::Index>(on_original.size()),
+                               target.weights.influences());
+    proxy_weights.weights.resize(proxy_weights.parts.rows(), proxy_weights.parts.cols());
+    for (size_t p = 0; p < on_original.size(); ++p) {
+      const auto row = static_cast<Eigen::Index>(p);
+      proxy_weights.parts.row(row) = target.weights.parts.row(on_original[p]);
+      proxy_weights.weights.row(row) = target.weights.weights.row(on_original[p]);
+    }
+    ASSIGN_OR_RETURN(transforms, RefinePartTransforms(target.proxy_rest.vertices,
+                                                      target.proxy.mesh.faces, proxy_weights,
+                                                      target.centres, transforms, options.refine));
+  }
+
   start = Clock::now();
   ASSIGN_OR_RETURN(Vertices posed_target,
                    LbsTopK(target.normalized_vertices, target.weights, target.centres, transforms));

@@ -25,6 +25,7 @@
 #include "core/model/network.h"
 #include "core/model/transfer.h"
 #include "core/preprocess/normalize.h"
+#include "core/retarget/refine.h"
 #include "core/skinning/articulation.h"
 #include "core/skinning/rigid_fit.h"
 
@@ -68,6 +69,10 @@ struct PreparedMesh {
 struct TransferOptions {
   // false: the analytic baseline of docs/EVALUATION.md (T̂ = Tˢ, no decoder).
   bool use_decoder = true;
+  // Inference-time refinement of the part transforms on the target's proxy
+  // (core/retarget/refine.h) before the full-resolution LBS. Default
+  // iterations 0: off. Applies to the analytic transforms too.
+  RefineOptions refine = {};
 };
 
 // Wall-clock seconds of the stages of one Transfer (for metrics and benchmarks).

@@ -12,6 +12,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "core/eval/manifest.h"
+#include "core/eval/model_predictor.h"
 #include "core/eval/predictor.h"
 #include "core/eval/runner.h"
 #include "core/io/mesh_io.h"
@@ -25,6 +26,7 @@ struct Args {
   std::optional<std::string> model;
   std::string json;
   std::string write_predictions;
+  int refine = 0;
   rigless::EvalOptions options;
   bool help = false;
 };
@@ -33,7 +35,7 @@ std::string Usage() {
   std::string usage =
       "usage: rigless-eval --manifest FILE (--predictions DIR | --model WEIGHTS |\n"
       "                    --baseline NAME [--model WEIGHTS]) [--json OUT.json] [--limit N]\n"
-      "                    [--group PREFIX]\n"
+      "                    [--group PREFIX] [--refine N]\n"
       "\n"
       "Scores predicted posed targets against the ground truth of an evaluation set\n"
       "(manifest.jsonl) and prints MVE x100, PMD x1000, edge error and part consistency\n"
@@ -55,6 +57,10 @@ std::string Usage() {
                   "                      --predictions reads them; for pictures: rigless-render)\n"
                   "  --limit N           only the first N cases (after --group); 0 = all\n"
                   "  --group PREFIX      only cases whose group starts with PREFIX\n"
+                  "  --refine N          with --model or --baseline analytic: refine the part\n"
+                  "                      transforms on the target proxy by N Levenberg-Marquardt\n"
+                  "                      steps of the edge-length objective before LBS\n"
+                  "                      (core/retarget/refine.h); 0 = off (default)\n"
                   "  --help              this text\n");
   return usage;
 }
@@ -75,7 +81,7 @@ std::string ParseArgs(int argc, char** argv, Args& args) {
     }
     const bool known = name == "--manifest" || name == "--predictions" || name == "--baseline" ||
                        name == "--model" || name == "--json" || name == "--write-predictions" ||
-                       name == "--limit" || name == "--group";
+                       name == "--limit" || name == "--group" || name == "--refine";
     if (!known) return absl::StrCat("unknown argument \"", arg, "\"");
     if (!value) {
       if (i + 1 >= argc) return absl::StrCat(name, " needs a value");
@@ -95,6 +101,10 @@ std::string ParseArgs(int argc, char** argv, Args& args) {
       args.write_predictions = *value;
     } else if (name == "--group") {
       args.options.group_prefix = *value;
+    } else if (name == "--refine") {
+      if (!absl::SimpleAtoi(*value, &args.refine) || args.refine < 0) {
+        return absl::StrCat("--refine must be an integer >= 0, got \"", *value, "\"");
+      }
     } else if (name == "--limit") {
       if (!absl::SimpleAtoi(*value, &args.options.limit) || args.options.limit < 0) {
         return absl::StrCat("--limit must be an integer >= 0, got \"", *value, "\"");
@@ -109,6 +119,9 @@ std::string ParseArgs(int argc, char** argv, Args& args) {
     return "give exactly one of --predictions DIR, --model WEIGHTS or --baseline NAME";
   }
   if (args.predictions && args.predictions->empty()) return "--predictions needs a folder";
+  if (args.refine > 0 && (!args.model || (args.baseline && *args.baseline != "analytic"))) {
+    return "--refine needs --model WEIGHTS (alone or with --baseline analytic)";
+  }
   return "";
 }
 
@@ -156,10 +169,14 @@ int main(int argc, char** argv) {
     return 0;
   }
 
-  auto predictor = args.predictions ? rigless::CreatePredictor("predictions", *args.predictions)
-                   : args.baseline
-                       ? rigless::CreatePredictor(*args.baseline, args.model.value_or(""))
-                       : rigless::CreatePredictor("model", *args.model);
+  // Refinement is an option of the model predictors, not a predictor kind of
+  // its own, so it bypasses the by-name table.
+  auto predictor =
+      args.refine > 0
+          ? rigless::MakeModelPredictor(*args.model, /*use_decoder=*/!args.baseline, args.refine)
+      : args.predictions ? rigless::CreatePredictor("predictions", *args.predictions)
+      : args.baseline    ? rigless::CreatePredictor(*args.baseline, args.model.value_or(""))
+                         : rigless::CreatePredictor("model", *args.model);
   if (!predictor.ok()) {
     std::cerr << "rigless-eval: " << predictor.status().message() << "\n";
     return 2;
