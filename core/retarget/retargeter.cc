@@ -125,6 +125,25 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   if (!sparse.ok()) return Named(name, sparse.status());
   prepared->weights = *std::move(sparse);
 
+  // Proxy vertices sit on original vertices (Proxy::source_vertex), so their
+  // rows of the full mesh's LBS weights are the proxy's LBS weights: the
+  // refinement optimises the same blend that poses the output.
+  const std::vector<int32_t>& on_original = prepared->proxy.source_vertex;
+  SparseWeights proxy_lbs;
+  proxy_lbs.num_parts = prepared->weights.num_parts;
+  proxy_lbs.parts.resize(static_cast<Eigen::Index>(on_original.size()),
+                         prepared->weights.influences());
+  proxy_lbs.weights.resize(proxy_lbs.parts.rows(), proxy_lbs.parts.cols());
+  for (size_t p = 0; p < on_original.size(); ++p) {
+    const auto row = static_cast<Eigen::Index>(p);
+    proxy_lbs.parts.row(row) = prepared->weights.parts.row(on_original[p]);
+    proxy_lbs.weights.row(row) = prepared->weights.weights.row(on_original[p]);
+  }
+  absl::StatusOr<RefineProblem> refine = RefineProblem::Create(
+      rest.vertices, prepared->proxy.mesh.faces, proxy_lbs, prepared->centres);
+  if (!refine.ok()) return Named(name, refine.status());
+  prepared->refine_problem = std::make_unique<const RefineProblem>(*std::move(refine));
+
   prepared->normalized_vertices = Normalize(mesh.vertices, *normalization);
   prepared->mesh = std::move(mesh);
   return std::shared_ptr<const PreparedMesh>(std::move(prepared));
@@ -181,23 +200,9 @@ absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
   }
 
   if (options.refine.iterations > 0) {
-    // Proxy vertices sit on original vertices (Proxy::source_vertex), so their
-    // rows of the full mesh's LBS weights are the proxy's LBS weights: the
-    // refinement optimises the same blend that poses the output.
-    const std::vector<int32_t>& on_original = target.proxy.source_vertex;
-    SparseWeights proxy_weights;
-    proxy_weights.num_parts = target.weights.num_parts;
-    proxy_weights.parts.resize(static_cast<Eigen::Index>(on_original.size()),
-                               target.weights.influences());
-    proxy_weights.weights.resize(proxy_weights.parts.rows(), proxy_weights.parts.cols());
-    for (size_t p = 0; p < on_original.size(); ++p) {
-      const auto row = static_cast<Eigen::Index>(p);
-      proxy_weights.parts.row(row) = target.weights.parts.row(on_original[p]);
-      proxy_weights.weights.row(row) = target.weights.weights.row(on_original[p]);
-    }
-    ASSIGN_OR_RETURN(transforms, RefinePartTransforms(target.proxy_rest.vertices,
-                                                      target.proxy.mesh.faces, proxy_weights,
-                                                      target.centres, transforms, options.refine));
+    start = Clock::now();
+    ASSIGN_OR_RETURN(transforms, target.refine_problem->Refine(transforms, options.refine));
+    t.refine = SecondsSince(start);
   }
 
   start = Clock::now();

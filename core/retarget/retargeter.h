@@ -59,6 +59,8 @@ struct PreparedMesh {
   SparseWeights weights;                    // top-k W on every ORIGINAL vertex, for LBS
   Vertices normalized_vertices;             // mesh.vertices in the normalised frame (LBS input)
   std::unique_ptr<PartRigidFitter> fitter;  // Tˢ of frames of this mesh as a source
+  // Edge-length refinement of T̂ on the proxy, for frames of this mesh as a target.
+  std::unique_ptr<const RefineProblem> refine_problem;
 
   // Approximate heap bytes held (for byte-bounded caches).
   size_t ByteSize() const;
@@ -81,6 +83,7 @@ struct TransferTimings {
   double encoder = 0;   // Zˢ
   double kabsch = 0;    // Tˢ
   double decoder = 0;   // T̂
+  double refine = 0;    // TransferOptions::refine (0 when off)
   double lbs = 0;       // full-resolution target
 };
 
