@@ -85,7 +85,16 @@ SMALL = ModelConfig(
     part_code_width=64,
     decoder_widths=(128, 64, 64),
 )
-PRESETS: dict[str, ModelConfig] = {"paper": PAPER, "small": SMALL}
+# The committed test model (models/tiny/): small widths, the paper's K.
+TINY = ModelConfig(
+    trunk_widths=(8, 16, 32),
+    predictor_widths=(32, 32, 16),
+    encoder_local_width=32,
+    encoder_global_width=32,
+    part_code_width=16,
+    decoder_widths=(32, 16, 16),
+)
+PRESETS: dict[str, ModelConfig] = {"paper": PAPER, "small": SMALL, "tiny": TINY}
 
 
 def model_config_from_spec(spec: Any) -> ModelConfig:

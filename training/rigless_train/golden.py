@@ -33,16 +33,6 @@ from rigless_train.model import PoseTransferModel
 from rigless_train.safetensors_io import write_safetensors
 from rigless_train.synthetic import SyntheticDataset
 
-# The committed test model (models/tiny/): small widths, the paper's K.
-TINY = ModelConfig(
-    trunk_widths=(8, 16, 32),
-    predictor_widths=(32, 32, 16),
-    encoder_local_width=32,
-    encoder_global_width=32,
-    part_code_width=16,
-    decoder_widths=(32, 16, 16),
-)
-MODEL_PRESETS = dict(PRESETS, tiny=TINY)
 
 
 def read_obj(path: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
@@ -182,11 +172,11 @@ def main(argv: list[str]) -> int:
     args_in = argv[1:] if command != "golden" else argv
     parser = argparse.ArgumentParser(prog=f"rigless_train.golden {command}")
     if command == "make-model":
-        parser.add_argument("--preset", choices=sorted(MODEL_PRESETS), required=True)
+        parser.add_argument("--preset", choices=sorted(PRESETS), required=True)
         parser.add_argument("--seed", type=int, default=0)
         parser.add_argument("--out", required=True)
         a = parser.parse_args(args_in)
-        export_model(MODEL_PRESETS[a.preset], a.seed, a.out, a.preset)
+        export_model(PRESETS[a.preset], a.seed, a.out, a.preset)
     elif command == "synthetic-meshes":
         parser.add_argument("--out-dir", required=True)
         parser.add_argument("--seed", type=int, default=0)
