@@ -32,11 +32,12 @@ def main() -> int:
     repo = Path(args.repo)
     sys.path.insert(0, str(repo / "training"))
     from rigless_train import export, golden  # noqa: E402  (needs the path above)
+    from rigless_train.config import PRESETS  # noqa: E402
 
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     models = {"tiny": repo / "models" / "tiny" / "model.safetensors", "paper": out / "paper.safetensors"}
-    golden.export_model(golden.MODEL_PRESETS["paper"], PAPER_SEED, models["paper"], "paper")
+    golden.export_model(PRESETS["paper"], PAPER_SEED, models["paper"], "paper")
 
     triples = {"synthetic": golden.synthetic_meshes(out / "synthetic")}
     shared = Path(os.environ.get("RIGLESS_SHARED") or args.shared_default)
