@@ -1,4 +1,4 @@
-add_library(rigless_testing STATIC shared_assets.cc test_meshes.cc)
+add_library(rigless_testing STATIC shared_assets.cc test_meshes.cc run_tool.cc)
 target_include_directories(rigless_testing PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(rigless_testing PRIVATE
   RIGLESS_SHARED_DIR="${RIGLESS_SHARED_DIR}" RIGLESS_REPO_DIR="${CMAKE_SOURCE_DIR}")

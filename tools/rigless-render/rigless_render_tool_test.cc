@@ -1,43 +1,26 @@
 // Runs the rigless-render binary as a user would.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <string>
 #include <utility>
 
 #include "core/eval/manifest.h"
 #include "stb_image.h"
+#include "tests/testing/run_tool.h"
 #include "tests/testing/shared_assets.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
+using Result = rigless::testing::ToolResult;
 
 Result RunTool(const std::string& args) {
-  const fs::path log = fs::temp_directory_path() /
-                       ("rigless_render_tool_test_" + std::to_string(::getpid()) + ".log");
-  const std::string cmd =
-      std::string(RIGLESS_RENDER_BIN) + " " + args + " >" + log.string() + " 2>&1";
-  const int status = std::system(cmd.c_str());
-  Result r;
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream in(log);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  r.output = ss.str();
-  fs::remove(log);
-  return r;
+  return rigless::testing::RunTool(RIGLESS_RENDER_BIN, args);
 }
 
 fs::path OutPath(const std::string& name) {

@@ -2,10 +2,13 @@
 //
 // Training must see exactly the meshes serving sees (docs/ARCHITECTURE.md: preprocessing is
 // implemented once), so loading, posing, normalisation, normals, graph edges, features and
-// proxies are the core's functions, exposed here with numpy arrays:
+// proxies are the core's functions, exposed here with numpy arrays; so is the articulation
+// model (part centres, LBS, the analytic part fits T^s of core/skinning) that serving uses,
+// for parity tests against rigless_train.articulation:
 //   * float arrays are float32, index arrays int32 (graph edges int64, the dtype torch's
 //     index ops take), all C-contiguous;
 //   * transforms are J×4×4 float32 arrays of homogeneous matrices (last row 0 0 0 1);
+//     part transforms are K×7 float32 rows [t_x, t_y, t_z, q_w, q_x, q_y, q_z];
 //   * errors of the core (absl::Status) are raised as ValueError (INVALID_ARGUMENT,
 //     OUT_OF_RANGE), FileNotFoundError (NOT_FOUND) or RuntimeError, with the core's message.
 // Results are copies (the core returns Eigen values; a mesh is at most a few MB), so no
@@ -38,6 +41,8 @@
 #include "core/preprocess/graph.h"
 #include "core/preprocess/normalize.h"
 #include "core/preprocess/normals.h"
+#include "core/skinning/articulation.h"
+#include "core/skinning/rigid_fit.h"
 
 namespace py = pybind11;
 
@@ -90,6 +95,22 @@ Vertices ToVertices(const FloatArray& array, const char* what) {
 Faces ToFaces(const IntArray& array, const char* what) {
   CheckMatrix(array, 3, what);
   return Eigen::Map<const Faces>(array.data(), array.shape(0), 3);
+}
+
+DenseWeights ToWeights(const FloatArray& array) {
+  CheckMatrix(array, -1, "weights");
+  return Eigen::Map<const DenseWeights>(array.data(), array.shape(0), array.shape(1));
+}
+
+PartCentres ToCentres(const FloatArray& array) {
+  CheckMatrix(array, 3, "part centres");
+  return Eigen::Map<const PartCentres>(array.data(), array.shape(0), 3);
+}
+
+PartTransforms ToPartTransforms(const FloatArray& array) {
+  CheckMatrix(array, 7, "part transforms");
+  return Value(DecodePartTransforms(
+      Eigen::Map<const PartTransformVectors>(array.data(), array.shape(0), 7)));
 }
 
 template <typename Matrix>
@@ -208,7 +229,8 @@ Proxy ProxyFromState(const py::tuple& t) {
 }
 
 void DefineModule(py::module_& m) {
-  m.doc() = "rigless core bindings for training: loading, posing, preprocessing, proxies";
+  m.doc() =
+      "rigless core bindings for training: loading, posing, preprocessing, proxies, articulation";
 
   py::class_<Character, CharacterPtr>(m, "Character",
                                       "A loaded character (immutable; see core/io/character.h).")
@@ -450,6 +472,52 @@ void DefineModule(py::module_& m) {
       },
       py::arg("vertices"), py::arg("faces"), py::arg("centre"), py::arg("scale"),
       "N×6 float32 [normalised position, unit normal of this frame]");
+
+  m.def(
+      "part_centres",
+      [](const FloatArray& rest, const FloatArray& weights) {
+        return ToArray(
+            Value(ComputePartCentres(ToVertices(rest, "rest vertices"), ToWeights(weights))));
+      },
+      py::arg("rest"), py::arg("weights"),
+      "K×3 part centres C_k = Σ_i W_ik v̄_i / (Σ_i W_ik + 1e-8) of rest vertices (N×3) under "
+      "weights (N×K) (ComputePartCentres)");
+
+  m.def(
+      "lbs",
+      [](const FloatArray& rest, const FloatArray& weights, const FloatArray& centres,
+         const FloatArray& transforms) {
+        return ToArray(Value(LbsReference(ToVertices(rest, "rest vertices"), ToWeights(weights),
+                                          ToCentres(centres), ToPartTransforms(transforms))));
+      },
+      py::arg("rest"), py::arg("weights"), py::arg("centres"), py::arg("transforms"),
+      "N×3 v_i = Σ_k W_ik (R_k (v̄_i − C_k) + C_k + t_k) with all K weights as given "
+      "(LbsReference); transforms K×7 [t, q wxyz], q normalised");
+
+  m.def(
+      "lbs_topk",
+      [](const FloatArray& rest, const FloatArray& weights, const FloatArray& centres,
+         const FloatArray& transforms, int k) {
+        const SparseWeights sparse = Value(TopK(ToWeights(weights), k));
+        return ToArray(Value(LbsTopK(ToVertices(rest, "rest vertices"), sparse, ToCentres(centres),
+                                     ToPartTransforms(transforms))));
+      },
+      py::arg("rest"), py::arg("weights"), py::arg("centres"), py::arg("transforms"), py::arg("k"),
+      "N×3 LBS with each vertex's k largest weights renormalised to sum to 1 (TopK + LbsTopK, "
+      "the serving path); k in [1, 8]");
+
+  m.def(
+      "fit_part_transforms",
+      [](const FloatArray& rest, const FloatArray& posed, const FloatArray& weights) {
+        const PartRigidFitter fitter =
+            Value(PartRigidFitter::Create(ToVertices(rest, "rest vertices"), ToWeights(weights)));
+        return ToArray(
+            EncodePartTransforms(Value(fitter.Fit(ToVertices(posed, "posed vertices")))));
+      },
+      py::arg("rest"), py::arg("posed"), py::arg("weights"),
+      "K×7 analytic part transforms T^s [t, q wxyz, w ≥ 0] of a posed frame (N×3) of rest "
+      "(N×3) under weights (N×K): soft-centre translation, Kabsch rotation over each part's "
+      "argmax vertices (PartRigidFitter, default options)");
 
   py::class_<Proxy>(m, "Proxy", "A decimated proxy and its map back to the original mesh")
       .def_property_readonly("vertices", [](const Proxy& p) { return ToArray(p.mesh.vertices); })
