@@ -53,7 +53,9 @@ Eigen::Matrix3f KabschRotation(const Eigen::Matrix3d& cross_covariance, double d
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(cross_covariance,
                                               Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Eigen::Vector3d& s = svd.singularValues();  // decreasing
-  if (!(s[1] > degenerate_ratio * s[0])) return Eigen::Matrix3f::Identity();
+  if (!(s[0] > kKabschMinSingularValue) || !(s[1] > degenerate_ratio * s[0])) {
+    return Eigen::Matrix3f::Identity();
+  }
   const Eigen::Matrix3d& u = svd.matrixU();
   const Eigen::Matrix3d& v = svd.matrixV();
   Eigen::Vector3d d(1, 1, (u * v.transpose()).determinant() < 0 ? -1 : 1);

@@ -51,9 +51,16 @@ struct RigidFitOptions {
   double degenerate_ratio = 1e-6;
 };
 
+// Below this largest singular value of the cross-covariance (squared units of
+// the frame; normalised meshes have height 1) a part is too small to define a
+// rotation: float noise would pick one. The same absolute limit as training
+// (KABSCH_ABS_EPS in training/rigless_train/articulation.py).
+inline constexpr double kKabschMinSingularValue = 1e-12;
+
 // The Kabsch rotation for a cross-covariance M = Σ ω (y − ȳ)(x − x̄)ᵀ (y posed,
 // x rest): R = U diag(1, 1, det(U Vᵀ)) Vᵀ from M = U S Vᵀ, so det R = +1; the
-// identity when σ₂ ≤ degenerate_ratio · σ₁ (including M = 0).
+// identity when σ₁ ≤ kKabschMinSingularValue or σ₂ ≤ degenerate_ratio · σ₁
+// (including M = 0).
 Eigen::Matrix3f KabschRotation(const Eigen::Matrix3d& cross_covariance, double degenerate_ratio);
 
 // Reference implementation: straight loops in double over all N×K weights.

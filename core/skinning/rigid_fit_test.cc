@@ -69,6 +69,19 @@ TEST(RigidFitTest, RecoversKnownRotationsAndTranslations) {
   }
 }
 
+TEST(RigidFitTest, TinyPartGetsIdentityRotationNotFloatNoise) {
+  // Four vertices 2e-7 apart (far below float resolution of a unit-height mesh),
+  // rotated by 0.7 rad: their cross-covariance is noise, so the identity.
+  Eigen::Matrix3d m = Eigen::Matrix3d::Zero();
+  const Eigen::Matrix3d r = RotationVectorToMatrix(Eigen::Vector3f(0, 0, 0.7f)).cast<double>();
+  const double e = 2e-7;
+  const Eigen::Vector3d x[4] = {{e, 0, 0}, {0, e, 0}, {0, 0, e}, {-e, -e, -e}};
+  for (const Eigen::Vector3d& p : x) m += (r * p) * p.transpose();
+  EXPECT_TRUE(KabschRotation(m, 1e-6).isIdentity(0.0f));
+  // The same shape at a visible size is fitted.
+  EXPECT_LT((KabschRotation(m * 1e12, 1e-6).cast<double>() - r).cwiseAbs().maxCoeff(), 1e-5);
+}
+
 TEST(RigidFitTest, PlanarPartIsStillDetermined) {
   std::mt19937 rng(2);
   Vertices rest = RandomPoints(40, rng);
