@@ -310,7 +310,13 @@ absl::Status WriteMesh(const std::filesystem::path& path, const Mesh& mesh) {
   bool written = false;
   {
     std::lock_guard<std::mutex> lock(OpenMeshIoMutex());
+    // OpenMesh's writers announce every file on its info log ("[OBJWriter] :
+    // write file"), which buries a tool's own progress output; its error log
+    // (omerr) stays on. Restored afterwards, under the same lock.
+    const bool log_was_enabled = omlog().is_enabled();
+    omlog().disable();
     written = omio::IOManager().write(path.string(), exporter, options, kFloatDigits);
+    if (log_was_enabled) omlog().enable();
   }
   if (!written) {
     return absl::InternalError(absl::StrCat(path.string(), ": OpenMesh's ", *ext,
