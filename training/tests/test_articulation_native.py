@@ -9,19 +9,14 @@ model.py calls them for one mesh (batch all zeros, offsets [0, N]).
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from rigless_train import articulation as art
-from rigless_train import native
+from requirements import require_native, require_shared
 
-SHARED = Path(os.environ.get("RIGLESS_SHARED", Path(__file__).resolve().parents[3] / "shared"))
-CI = os.environ.get("CI") == "true"
-DEV = SHARED / "eval" / "dev"
 REST_MESH = "kaykit__Knight.obj"
 POSED_MESHES = [
     "kaykit__Knight__Block_t1.067.obj",
@@ -36,27 +31,11 @@ EMPTY = 39  # an all-zero column: centre at the origin, no translation
 TWO_VERTEX = 35  # the argmax part of exactly two vertices: identity rotation
 
 
-def _require_native():
-    if not native.available():
-        if CI:
-            pytest.fail(f"rigless_native missing under CI; {native.BUILD_HINT}")
-        pytest.skip(f"rigless_native not built; {native.BUILD_HINT}")
-    return native.load()
-
-
-def _require_dev() -> Path:
-    if not (DEV / "meshes" / REST_MESH).is_file():
-        if CI:
-            pytest.fail(f"dev set {DEV} missing under CI (set RIGLESS_SHARED)")
-        pytest.skip(f"dev set {DEV} missing (set RIGLESS_SHARED)")
-    return DEV
-
-
 @pytest.fixture(scope="module")
 def knight():
     """(native module, normalised rest N×3, weights N×K, {name: normalised posed N×3})."""
-    n = _require_native()
-    dev = _require_dev()
+    n = require_native()
+    dev = require_shared("eval/dev/meshes/" + REST_MESH).parents[1]
     rest, _ = n.read_mesh(str(dev / "meshes" / REST_MESH))
     centre, scale = n.compute_normalization(rest)
     rest = n.normalize(rest, centre, scale)
@@ -242,7 +221,7 @@ def _rigid_motion(points: np.ndarray) -> np.ndarray:
 
 
 def test_degenerate_parts_get_identity_rotation_in_both():
-    n = _require_native()
+    n = require_native()
     rng = np.random.default_rng(11)
     cloud = rng.uniform(-0.5, 0.5, size=(60, 3))
     line = np.stack([np.linspace(-0.3, 0.3, 6), np.full(6, 0.25), np.full(6, -0.125)], 1)
@@ -267,7 +246,7 @@ def test_degenerate_parts_get_identity_rotation_in_both():
 
 
 def test_tiny_part_gets_identity_rotation_in_both():
-    n = _require_native()
+    n = require_native()
     rng = np.random.default_rng(12)
     tiny = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]) * 2e-7  # S₀ ~ 1e-13
     rest = np.concatenate([tiny, rng.uniform(-0.5, 0.5, size=(50, 3))]).astype(np.float32)
@@ -282,7 +261,7 @@ def test_tiny_part_gets_identity_rotation_in_both():
 
 
 def test_errors_are_value_errors_with_the_core_message():
-    n = _require_native()
+    n = require_native()
     rest = np.zeros((5, 3), np.float32)
     weights = np.full((5, 2), 0.5, np.float32)
     centres = np.zeros((2, 3), np.float32)

@@ -10,12 +10,11 @@ import numpy as np
 import pytest
 import torch
 
-from rigless_train import native
-from rigless_train.data import AssetDataset, shared_dir
+from rigless_train.data import AssetDataset
 from rigless_train.data_types import PoseDataset, collate
 from rigless_train.poses import anchor_locals, clip_locals, random_locals
+from requirements import require_native, require_shared
 
-CI = os.environ.get("CI") == "true"
 # A small but representative subset: a clip-sharing humanoid group (KayKit), a quadruped group
 # with re-parented IK feet (Quaternius horses), a single character and a fish group.
 SUBSET = ["kaykit-adventurers/*", "quaternius-animals/Horse*.glb", "quaternius-animals/Donkey.glb",
@@ -25,14 +24,8 @@ SUBSET = ["kaykit-adventurers/*", "quaternius-animals/Horse*.glb", "quaternius-a
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> AssetDataset:
-    if not native.available():
-        if CI:
-            pytest.fail(f"rigless_native missing under CI; {native.BUILD_HINT}")
-        pytest.skip(f"rigless_native not built; {native.BUILD_HINT}")
-    if not (shared_dir() / "assets").is_dir():
-        if CI:
-            pytest.fail(f"shared data {shared_dir()} missing under CI (set RIGLESS_SHARED)")
-        pytest.skip(f"shared data {shared_dir()} missing (set RIGLESS_SHARED)")
+    require_native()
+    require_shared()
     out = tmp_path_factory.mktemp("run")
     cache = os.environ.get("RIGLESS_TEST_CACHE", str(Path.home() / ".cache" / "rigless"))
     return AssetDataset(include=SUBSET, proxy_face_budget=1000, length=1000, cache_dir=cache,

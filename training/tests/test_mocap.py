@@ -11,8 +11,8 @@ import pytest
 from rigless_train import mocap, native
 from rigless_train.data import AssetDataset, shared_dir
 from rigless_train.poses import anchor_locals, skin
+from requirements import require_native, require_shared
 
-CI = os.environ.get("CI") == "true"
 CMU = "01_01.bvh"
 SUBSET = ["kaykit-adventurers/Knight.glb", "kaykit-adventurers/Mage.glb",
           "kenney-mini-characters/character-male-a.glb", "zeroad-units/m_naked.glb",
@@ -20,15 +20,8 @@ SUBSET = ["kaykit-adventurers/Knight.glb", "kaykit-adventurers/Mage.glb",
 
 
 def _require() -> Path:
-    if not native.available():
-        if CI:
-            pytest.fail(f"rigless_native missing under CI; {native.BUILD_HINT}")
-        pytest.skip(f"rigless_native not built; {native.BUILD_HINT}")
-    if not (shared_dir() / "assets" / "mocap-bvh" / CMU).is_file():
-        if CI:
-            pytest.fail(f"shared data {shared_dir()} missing under CI (set RIGLESS_SHARED)")
-        pytest.skip(f"shared data {shared_dir()} missing (set RIGLESS_SHARED)")
-    return shared_dir() / "assets"
+    require_native()
+    return require_shared("assets/mocap-bvh/" + CMU).parents[1]
 
 
 @pytest.fixture(scope="module")

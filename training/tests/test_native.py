@@ -2,39 +2,17 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from rigless_train import native
 from rigless_train.graph import reference_one_ring_edges, reference_vertex_normals
-
-SHARED = Path(os.environ.get("RIGLESS_SHARED", Path(__file__).resolve().parents[3] / "shared"))
-CI = os.environ.get("CI") == "true"
-
-
-def _require_native():
-    if not native.available():
-        if CI:
-            pytest.fail(f"rigless_native missing under CI; {native.BUILD_HINT}")
-        pytest.skip(f"rigless_native not built; {native.BUILD_HINT}")
-    return native.load()
-
-
-def _require_shared() -> Path:
-    if not (SHARED / "assets").is_dir():
-        if CI:
-            pytest.fail(f"shared data {SHARED} missing under CI (set RIGLESS_SHARED)")
-        pytest.skip(f"shared data {SHARED} missing (set RIGLESS_SHARED)")
-    return SHARED
-
+from requirements import require_native, require_shared
 
 def test_lbs_of_clip_frame_equals_pose_at_time():
-    n = _require_native()
-    c = n.load_character(str(_require_shared() / "assets/kaykit-adventurers/Knight.glb"))
+    n = require_native()
+    c = n.load_character(str(require_shared() / "kaykit-adventurers/Knight.glb"))
     assert c.weights.shape == (len(c.rest_vertices), len(c.joint_names))
     clip = c.find_clip("Walking_A")
     assert clip >= 0
@@ -53,7 +31,7 @@ def test_lbs_of_clip_frame_equals_pose_at_time():
 
 
 def test_errors_name_the_problem():
-    n = _require_native()
+    n = require_native()
     with pytest.raises(FileNotFoundError, match="nope.glb"):
         n.load_character("/nonexistent/nope.glb")
     with pytest.raises(ValueError, match="3 columns"):
@@ -63,8 +41,8 @@ def test_errors_name_the_problem():
 @pytest.mark.parametrize("asset", ["kaykit-adventurers/Mage.glb", "quaternius-animals/Fox.glb",
                                    "zeroad-units/horse.glb", "ogre-ninja/ninja.glb"])
 def test_normals_and_edges_match_torch_reference(asset):
-    n = _require_native()
-    c = n.load_character(str(_require_shared() / "assets" / asset))
+    n = require_native()
+    c = n.load_character(str(require_shared() / asset))
     v, f = c.rest_vertices, c.faces
     centre, scale = n.compute_normalization(v)
     vn = n.normalize(v, centre, scale)
@@ -83,8 +61,8 @@ def test_normals_and_edges_match_torch_reference(asset):
 
 
 def test_proxy_maps_back_to_original_vertices():
-    n = _require_native()
-    c = n.load_character(str(_require_shared() / "assets/kaykit-adventurers/Knight.glb"))
+    n = require_native()
+    c = n.load_character(str(require_shared() / "kaykit-adventurers/Knight.glb"))
     proxy = n.build_proxy(c.rest_vertices, c.faces, max_faces=1000)
     assert not proxy.identity and len(proxy.faces) <= 1100
     idx = proxy.to_original
@@ -100,8 +78,8 @@ def test_proxy_maps_back_to_original_vertices():
 
 
 def test_read_bvh_forward_kinematics():
-    n = _require_native()
-    bvh = n.read_bvh(str(_require_shared() / "assets/mocap-bvh/01_01.bvh"))
+    n = require_native()
+    bvh = n.read_bvh(str(require_shared() / "mocap-bvh/01_01.bvh"))
     assert len(bvh["joint_names"]) == 31 and bvh["world"].shape[1:] == (31, 4, 4)
     assert bvh["world"].shape[0] == bvh["num_frames"] == 2752
     # A child's world position is its parent's world transform applied to its offset.
