@@ -204,6 +204,9 @@ absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
     ASSIGN_OR_RETURN(transforms, target.refine_problem->Refine(transforms, options.refine));
     t.refine = SecondsSince(start);
   }
+  if (options.filter != nullptr) {
+    ASSIGN_OR_RETURN(transforms, options.filter->Apply(transforms));
+  }
 
   start = Clock::now();
   ASSIGN_OR_RETURN(Vertices posed_target,

@@ -26,6 +26,7 @@
 #include "core/model/transfer.h"
 #include "core/preprocess/normalize.h"
 #include "core/retarget/refine.h"
+#include "core/retarget/temporal_filter.h"
 #include "core/skinning/articulation.h"
 #include "core/skinning/rigid_fit.h"
 
@@ -75,6 +76,9 @@ struct TransferOptions {
   // (core/retarget/refine.h) before the full-resolution LBS. Default
   // iterations 0: off. Applies to the analytic transforms too.
   RefineOptions refine = {};
+  // Per-stream temporal smoothing of the final part transforms (after refinement),
+  // owned by the caller and updated by every Transfer that gets it. Default null: off.
+  PartTransformFilter* filter = nullptr;
 };
 
 // Wall-clock seconds of the stages of one Transfer (for metrics and benchmarks).

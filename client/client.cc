@@ -1,0 +1,445 @@
+#include "client/client.h"
+
+#include <grpcpp/grpcpp.h>
+
+#include <algorithm>
+#include <condition_variable>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "core/base/status_macros.h"
+#include "core/codec/content_hash.h"
+#include "core/codec/draco_codec.h"
+#include "core/codec/frame_codec.h"
+#include "rigless/v1/rigless.grpc.pb.h"
+#include "wire/wire.h"
+
+namespace rigless {
+namespace {
+
+using Clock = std::chrono::system_clock;
+
+absl::Status ToAbsl(const grpc::Status& status, const std::string& what) {
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
+                      absl::StrCat(what, ": ", status.error_message()));
+}
+
+// Errors the service made carry an ErrorDetail; those without one come from the transport
+// or a proxy (a replica lost mid-call), and are worth another attempt.
+bool Retryable(const grpc::Status& status) {
+  v1::ErrorDetail detail;
+  const bool ours = wire::ErrorDetailOf(status, &detail);
+  switch (status.error_code()) {
+    case grpc::StatusCode::UNAVAILABLE:
+    case grpc::StatusCode::ABORTED:
+      return true;
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return !ours || detail.reason() == "QUEUE_FULL" ||
+             (detail.reason() == "LIMIT_EXCEEDED" &&
+              status.error_message().find("streams") != std::string::npos);
+    case grpc::StatusCode::NOT_FOUND:
+      return ours && detail.reason() == "MESH_NOT_FOUND";
+    case grpc::StatusCode::INTERNAL:
+    case grpc::StatusCode::UNKNOWN:
+    case grpc::StatusCode::CANCELLED:
+      return !ours;
+    default:
+      return false;
+  }
+}
+
+std::vector<std::string> MissingIds(const grpc::Status& status) {
+  v1::ErrorDetail detail;
+  std::vector<std::string> ids;
+  if (status.error_code() == grpc::StatusCode::NOT_FOUND && wire::ErrorDetailOf(status, &detail)) {
+    ids.assign(detail.missing_mesh_ids().begin(), detail.missing_mesh_ids().end());
+  }
+  return ids;
+}
+
+}  // namespace
+
+struct Client::Impl {
+  ClientOptions options;
+  std::shared_ptr<grpc::Channel> channel;
+  std::unique_ptr<v1::Retarget::Stub> stub;
+
+  void Setup(grpc::ClientContext* context, std::chrono::milliseconds timeout,
+             const std::string& affinity_id) const {
+    context->set_deadline(Clock::now() + timeout);
+    if (!affinity_id.empty()) context->AddMetadata("x-rigless-target", affinity_id);
+    if (!options.auth_token.empty()) {
+      context->AddMetadata("authorization", "Bearer " + options.auth_token);
+    }
+  }
+
+  void Backoff(int attempt) const {
+    const auto wait = std::min<std::chrono::milliseconds>(
+        options.backoff * (1 << std::min(attempt, 10)), std::chrono::milliseconds(2000));
+    std::this_thread::sleep_for(wait);
+  }
+
+  grpc::Status Upload(const MeshRef& mesh, const std::string& affinity_id) const {
+    grpc::ClientContext context;
+    Setup(&context, options.call_timeout, affinity_id);
+    v1::UploadMeshResponse response;
+    std::unique_ptr<grpc::ClientWriter<v1::UploadMeshRequest>> writer =
+        stub->UploadMesh(&context, &response);
+    v1::UploadMeshRequest request;
+    v1::UploadHeader* header = request.mutable_header();
+    header->set_mesh_id(mesh.id);
+    header->set_total_bytes(mesh.draco.size());
+    header->set_name(mesh.name);
+    // A failed Write means the server already answered (e.g. it had the mesh): Finish says.
+    if (writer->Write(request)) {
+      for (size_t offset = 0; offset < mesh.draco.size(); offset += options.chunk_bytes) {
+        v1::UploadMeshRequest chunk;
+        chunk.set_chunk(mesh.draco.substr(offset, options.chunk_bytes));
+        if (!writer->Write(chunk)) break;
+      }
+      writer->WritesDone();
+    }
+    return writer->Finish();
+  }
+
+  // HasMeshes + uploads of the missing ones; one attempt.
+  grpc::Status Ensure(const std::vector<const MeshRef*>& meshes, const std::string& affinity_id,
+                      int* uploaded) const {
+    grpc::ClientContext context;
+    Setup(&context, options.call_timeout, affinity_id);
+    v1::HasMeshesRequest request;
+    for (const MeshRef* m : meshes) request.add_mesh_ids(m->id);
+    v1::HasMeshesResponse response;
+    grpc::Status status = stub->HasMeshes(&context, request, &response);
+    if (!status.ok()) return status;
+    for (const std::string& id : response.missing_mesh_ids()) {
+      for (const MeshRef* m : meshes) {
+        if (m->id != id) continue;
+        status = Upload(*m, affinity_id);
+        if (!status.ok()) return status;
+        ++*uploaded;
+        break;
+      }
+    }
+    return grpc::Status::OK;
+  }
+
+  // Uploads the meshes a NOT_FOUND named (all of `meshes` if it named none).
+  grpc::Status Reupload(const grpc::Status& not_found, const std::vector<const MeshRef*>& meshes,
+                        const std::string& affinity_id, uint64_t* count) const {
+    const std::vector<std::string> missing = MissingIds(not_found);
+    for (const MeshRef* m : meshes) {
+      if (!missing.empty() && std::find(missing.begin(), missing.end(), m->id) == missing.end()) {
+        continue;
+      }
+      grpc::Status status = Upload(*m, affinity_id);
+      if (!status.ok()) return status;
+      if (count != nullptr) ++*count;
+    }
+    return grpc::Status::OK;
+  }
+};
+
+Client::Client(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Client::~Client() = default;
+
+absl::StatusOr<std::unique_ptr<Client>> Client::Create(const ClientOptions& options) {
+  if (options.address.empty()) return absl::InvalidArgumentError("ClientOptions.address is empty");
+  if (options.max_attempts < 1) {
+    return absl::InvalidArgumentError("ClientOptions.max_attempts must be at least 1");
+  }
+  if (options.window < 1) return absl::InvalidArgumentError("ClientOptions.window must be ≥ 1");
+  if (options.chunk_bytes < 1024 || options.chunk_bytes > (size_t{1} << 20)) {
+    return absl::InvalidArgumentError("ClientOptions.chunk_bytes must be in [1 KiB, 1 MiB]");
+  }
+  if (options.frame_bits < 8 || options.frame_bits > 24) {
+    return absl::InvalidArgumentError("ClientOptions.frame_bits must be in 8..24");
+  }
+  auto impl = std::make_unique<Impl>();
+  impl->options = options;
+  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(64 << 20);
+  args.SetMaxSendMessageSize(64 << 20);
+  if (options.tls) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = options.tls_root_ca;
+    ssl.pem_cert_chain = options.tls_client_cert;
+    ssl.pem_private_key = options.tls_client_key;
+    credentials = grpc::SslCredentials(ssl);
+    if (!options.tls_server_name.empty()) {
+      args.SetSslTargetNameOverride(options.tls_server_name);
+    }
+  }
+  impl->channel = grpc::CreateCustomChannel(options.address, credentials, args);
+  impl->stub = v1::Retarget::NewStub(impl->channel);
+  return std::unique_ptr<Client>(new Client(std::move(impl)));
+}
+
+absl::StatusOr<MeshRef> Client::PrepareMesh(const Mesh& rest, const std::string& name,
+                                            int draco_bits) {
+  MeshRef ref;
+  ref.name = name;
+  DracoOptions draco;
+  draco.position_quantization_bits = draco_bits;
+  absl::StatusOr<std::string> bytes = EncodeDraco(rest, draco);
+  if (!bytes.ok()) {
+    return absl::Status(bytes.status().code(), absl::StrCat(name, ": ", bytes.status().message()));
+  }
+  ref.draco = *std::move(bytes);
+  ref.id = Sha256Hex(ref.draco);
+  ASSIGN_OR_RETURN(ref.mesh, DecodeDraco(ref.draco));
+  return ref;
+}
+
+absl::StatusOr<int> Client::EnsureMeshes(const std::vector<const MeshRef*>& meshes,
+                                         const std::string& affinity_id) {
+  grpc::Status status;
+  for (int attempt = 0; attempt < impl_->options.max_attempts; ++attempt) {
+    int uploaded = 0;
+    status = impl_->Ensure(meshes, affinity_id, &uploaded);
+    if (status.ok()) return uploaded;
+    if (!Retryable(status)) break;
+    impl_->Backoff(attempt);
+  }
+  return ToAbsl(status, "uploading meshes");
+}
+
+absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices& posed,
+                                          const MeshRef& target,
+                                          const v1::TransferOptions& options) {
+  const std::vector<const MeshRef*> meshes = {&source, &target};
+  ASSIGN_OR_RETURN(int uploaded, EnsureMeshes(meshes, target.id));
+  (void)uploaded;
+  const QuantizationBox source_box = BoxAround(source.mesh.vertices);
+  FrameCodecOptions coding;
+  coding.bits = impl_->options.frame_bits;
+  coding.delta = false;
+  ASSIGN_OR_RETURN(FrameEncoder encoder, FrameEncoder::Create(source_box, coding));
+  ASSIGN_OR_RETURN(EncodedFrame frame, encoder.Encode(posed));
+
+  v1::TransferRequest request;
+  request.set_source_mesh_id(source.id);
+  request.set_target_mesh_id(target.id);
+  *request.mutable_options() = options;
+  wire::FrameToProto(frame, request.mutable_source_positions());
+  wire::BoxToProto(source_box, request.mutable_source_box());
+  wire::CodingToProto(coding, request.mutable_source_coding());
+
+  grpc::Status status;
+  v1::TransferResponse response;
+  for (int attempt = 0; attempt < impl_->options.max_attempts; ++attempt) {
+    grpc::ClientContext context;
+    impl_->Setup(&context, impl_->options.call_timeout, target.id);
+    response.Clear();
+    status = impl_->stub->Transfer(&context, request, &response);
+    if (status.ok()) break;
+    if (!Retryable(status)) return ToAbsl(status, "Transfer");
+    if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
+      grpc::Status up = impl_->Reupload(status, meshes, target.id, nullptr);
+      if (!up.ok() && !Retryable(up)) return ToAbsl(up, "re-uploading meshes");
+    } else {
+      impl_->Backoff(attempt);
+    }
+  }
+  if (!status.ok()) return ToAbsl(status, "Transfer");
+  ASSIGN_OR_RETURN(QuantizationBox box, wire::BoxFromProto(response.target_box(), "target_box"));
+  FrameCodecOptions out_coding;
+  out_coding.bits =
+      static_cast<int>(options.output_coding().bits() == 0 ? 16 : options.output_coding().bits());
+  ASSIGN_OR_RETURN(FrameDecoder decoder, FrameDecoder::Create(box, out_coding));
+  ASSIGN_OR_RETURN(EncodedFrame result, wire::FrameFromProto(response.target_positions()));
+  return decoder.Decode(result);
+}
+
+absl::Status Client::Stream(
+    const MeshRef& source, const MeshRef& target, const FrameSource& frames,
+    const v1::TransferOptions& options,
+    const std::function<absl::Status(uint64_t index, Vertices vertices)>& on_frame,
+    StreamStats* stats) {
+  StreamStats local;
+  StreamStats& st = stats != nullptr ? *stats : local;
+  const std::vector<const MeshRef*> meshes = {&source, &target};
+  ASSIGN_OR_RETURN(int uploaded, EnsureMeshes(meshes, target.id));
+  (void)uploaded;
+  const QuantizationBox source_box = BoxAround(source.mesh.vertices);
+  FrameCodecOptions source_coding;
+  source_coding.bits = impl_->options.frame_bits;
+
+  uint64_t next = 0;  // first frame not delivered yet
+  int failures = 0;
+  grpc::Status last_error;
+  while (next < frames.count) {
+    if (failures >= impl_->options.max_attempts) {
+      return ToAbsl(last_error, absl::StrCat("StreamTransfer (frame ", next, " of ", frames.count,
+                                             ", after ", failures, " attempts)"));
+    }
+    grpc::ClientContext context;
+    impl_->Setup(&context, impl_->options.stream_timeout, target.id);
+    std::unique_ptr<grpc::ClientReaderWriter<v1::StreamTransferRequest, v1::StreamTransferResponse>>
+        call = impl_->stub->StreamTransfer(&context);
+
+    v1::StreamTransferRequest header_message;
+    v1::StreamHeader* header = header_message.mutable_header();
+    header->set_source_mesh_id(source.id);
+    header->set_target_mesh_id(target.id);
+    *header->mutable_options() = options;
+    wire::BoxToProto(source_box, header->mutable_source_box());
+    wire::CodingToProto(source_coding, header->mutable_source_coding());
+    header->set_first_frame_index(next);
+    header->set_frame_count(frames.count - next);
+    call->Write(header_message);
+
+    v1::StreamTransferResponse response;
+    std::optional<FrameDecoder> decoder;
+    if (call->Read(&response) && response.has_started()) {
+      st.replicas.push_back(response.started().replica());
+      absl::StatusOr<QuantizationBox> box =
+          wire::BoxFromProto(response.started().target_box(), "started.target_box");
+      absl::StatusOr<FrameCodecOptions> coding =
+          wire::CodingFromProto(response.started().target_coding(), "started.target_coding");
+      if (!box.ok() || !coding.ok()) {
+        context.TryCancel();
+        call->Finish();
+        return !box.ok() ? box.status() : coding.status();
+      }
+      ASSIGN_OR_RETURN(FrameDecoder d, FrameDecoder::Create(*box, *coding));
+      decoder.emplace(std::move(d));
+    }
+
+    // The writer thread keeps up to `window` frames ahead of the answers.
+    std::mutex mutex;
+    std::condition_variable answered;
+    uint64_t acknowledged = next;
+    bool stop_writing = !decoder.has_value();
+    absl::Status source_error;
+    const uint64_t first = next;
+    std::thread writer([&] {
+      absl::StatusOr<FrameEncoder> encoder = FrameEncoder::Create(source_box, source_coding);
+      if (!encoder.ok()) {
+        std::lock_guard<std::mutex> lock(mutex);
+        source_error = encoder.status();
+        stop_writing = true;
+      }
+      for (uint64_t i = first; i < frames.count; ++i) {
+        {
+          std::unique_lock<std::mutex> lock(mutex);
+          answered.wait(lock, [&] {
+            return stop_writing || i < acknowledged + static_cast<uint64_t>(impl_->options.window);
+          });
+          if (stop_writing) break;
+        }
+        absl::StatusOr<Vertices> posed = frames.frame(i);
+        absl::StatusOr<EncodedFrame> encoded =
+            posed.ok() ? encoder->Encode(*posed) : absl::StatusOr<EncodedFrame>(posed.status());
+        if (!encoded.ok()) {
+          std::lock_guard<std::mutex> lock(mutex);
+          source_error =
+              absl::Status(encoded.status().code(),
+                           absl::StrCat("source frame ", i, ": ", encoded.status().message()));
+          stop_writing = true;
+          context.TryCancel();
+          break;
+        }
+        v1::StreamTransferRequest message;
+        message.mutable_frame()->set_index(i);
+        wire::FrameToProto(*encoded, message.mutable_frame()->mutable_positions());
+        {
+          std::lock_guard<std::mutex> lock(mutex);
+          st.bytes_sent += encoded->bytes.size();
+        }
+        if (!call->Write(message)) break;
+      }
+      call->WritesDone();
+    });
+
+    absl::Status callback_error;
+    while (decoder.has_value() && call->Read(&response)) {
+      if (!response.has_frame() || response.frame().index() != next) {
+        callback_error = absl::InternalError(absl::StrCat(
+            "server answered frame ", response.frame().index(), " while ", next, " was due"));
+        break;
+      }
+      absl::StatusOr<EncodedFrame> encoded = wire::FrameFromProto(response.frame().positions());
+      absl::StatusOr<Vertices> vertices =
+          encoded.ok() ? decoder->Decode(*encoded) : absl::StatusOr<Vertices>(encoded.status());
+      if (!vertices.ok()) {
+        callback_error =
+            absl::Status(vertices.status().code(),
+                         absl::StrCat("result frame ", next, ": ", vertices.status().message()));
+        break;
+      }
+      st.bytes_received += encoded->bytes.size();
+      callback_error = on_frame(next, *std::move(vertices));
+      if (!callback_error.ok()) break;
+      ++st.frames;
+      failures = 0;  // progress: the next failure starts a fresh count
+      std::lock_guard<std::mutex> lock(mutex);
+      acknowledged = ++next;
+      answered.notify_all();
+    }
+    if (!callback_error.ok()) context.TryCancel();
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      stop_writing = true;
+      answered.notify_all();
+    }
+    writer.join();
+    const grpc::Status status = call->Finish();
+    if (!callback_error.ok()) return callback_error;
+    if (!source_error.ok()) return source_error;
+    if (next >= frames.count) break;
+    if (status.ok()) {
+      return absl::InternalError(
+          absl::StrCat("server ended the stream at frame ", next, " of ", frames.count));
+    }
+    if (!Retryable(status)) {
+      return ToAbsl(status, absl::StrCat("StreamTransfer (frame ", next, ")"));
+    }
+    last_error = status;
+    ++failures;
+    ++st.resumes;
+    if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
+      grpc::Status up = impl_->Reupload(status, meshes, target.id, &st.reuploads);
+      if (!up.ok() && !Retryable(up)) return ToAbsl(up, "re-uploading meshes");
+    } else {
+      impl_->Backoff(failures - 1);
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<v1::ModelInfo> Client::ModelInfo() {
+  grpc::ClientContext context;
+  impl_->Setup(&context, impl_->options.call_timeout, "");
+  v1::ModelInfo info;
+  grpc::Status status = impl_->stub->GetModelInfo(&context, v1::GetModelInfoRequest(), &info);
+  if (!status.ok()) return ToAbsl(status, "GetModelInfo");
+  return info;
+}
+
+absl::StatusOr<v1::GetSkinningResponse> Client::Skinning(const MeshRef& mesh) {
+  ASSIGN_OR_RETURN(int uploaded, EnsureMeshes({&mesh}, mesh.id));
+  (void)uploaded;
+  grpc::Status status;
+  for (int attempt = 0; attempt < impl_->options.max_attempts; ++attempt) {
+    grpc::ClientContext context;
+    impl_->Setup(&context, impl_->options.call_timeout, mesh.id);
+    v1::GetSkinningRequest request;
+    request.set_mesh_id(mesh.id);
+    v1::GetSkinningResponse response;
+    status = impl_->stub->GetSkinning(&context, request, &response);
+    if (status.ok()) return response;
+    if (!Retryable(status)) break;
+    if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
+      impl_->Reupload(status, {&mesh}, mesh.id, nullptr);
+    } else {
+      impl_->Backoff(attempt);
+    }
+  }
+  return ToAbsl(status, "GetSkinning");
+}
+
+}  // namespace rigless

@@ -1,0 +1,129 @@
+// rigless::Client — the C++ client library of the rigless service.
+//
+//   rigless::ClientOptions options;
+//   options.address = "localhost:50051";
+//   auto client = rigless::Client::Create(options).value();
+//   auto source = rigless::Client::PrepareMesh(source_rest, "walk.glb").value();
+//   auto target = rigless::Client::PrepareMesh(target_rest, "knight.obj").value();
+//   client->Stream(source, target, {frames.size(), [&](uint64_t i) { return frames[i]; }},
+//                  {}, [&](uint64_t i, rigless::Vertices v) { ...; return absl::OkStatus(); });
+//
+// What it does for the caller: meshes are Draco-encoded and named by content (SHA-256),
+// uploaded only when a replica lacks them; every call has a deadline; every call carries
+// `x-rigless-target: <target mesh id>` so an L7 proxy can route a target's work to the
+// replica that has it cached; NOT_FOUND (a replica without the mesh: restarted, evicted,
+// or a different replica after failover) is answered by re-uploading and retrying;
+// UNAVAILABLE / QUEUE_FULL are retried with exponential backoff; a stream that breaks is
+// resumed on a new call from the first frame not yet answered, so the callback sees every
+// frame exactly once, in order.
+//
+// Thread-safety: a Client may be used from several threads at once (one gRPC channel).
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/geometry/mesh.h"
+#include "rigless/v1/rigless.pb.h"
+
+namespace rigless {
+
+struct ClientOptions {
+  // host:port of a server or proxy. Required.
+  std::string address;
+  // Deadline of each unary call and upload. Default 60 s.
+  std::chrono::milliseconds call_timeout{60'000};
+  // Deadline of one StreamTransfer call (a resumed stream gets a new one). Default 1 h.
+  std::chrono::milliseconds stream_timeout{3'600'000};
+  // Attempts per operation (first try included) on retryable errors. Default 6.
+  int max_attempts = 6;
+  // First backoff between attempts, doubled each time (capped at 2 s). Default 50 ms.
+  std::chrono::milliseconds backoff{50};
+  // Frames sent ahead of the last answer (flow control). Default 4.
+  int window = 4;
+  // Draco position bits of uploads. Default 14 (error ≤ height / 16384).
+  int draco_bits = 14;
+  // Bits per coordinate of source frames on the wire. Default 16.
+  int frame_bits = 16;
+  // Upload chunk size. Default 256 KiB.
+  size_t chunk_bytes = 256 << 10;
+  // Bearer token sent as `authorization: Bearer <token>`; empty = none.
+  std::string auth_token;
+  // TLS: use it when true; PEM contents (not paths) of the CA that signed the server
+  // certificate (empty: system roots) and, for mTLS, the client certificate and key.
+  bool tls = false;
+  std::string tls_root_ca;
+  std::string tls_client_cert;
+  std::string tls_client_key;
+  // TLS only: check the server certificate against this name instead of the host part of
+  // `address` (tests, proxies).
+  std::string tls_server_name;
+};
+
+// A mesh as the service knows it: its Draco bytes and id. The mesh the server works on is
+// the Draco-decoded one (`mesh`), which differs from the input by the quantisation step.
+struct MeshRef {
+  std::string id;     // hex SHA-256 of `draco`
+  std::string draco;  // upload bytes
+  std::string name;   // for messages ("knight.obj")
+  Mesh mesh;          // decoded, as the server sees it (same vertex order as the input)
+};
+
+// Where the frames of a stream come from: `count` frames, produced on demand (a resumed
+// stream asks for some again). Frame i is a posed source, N_source×3 in source units.
+struct FrameSource {
+  uint64_t count = 0;
+  std::function<absl::StatusOr<Vertices>(uint64_t index)> frame;
+};
+
+struct StreamStats {
+  uint64_t frames = 0;                // answered frames delivered to the callback
+  uint64_t resumes = 0;               // calls reopened after a failure
+  uint64_t reuploads = 0;             // meshes uploaded again after NOT_FOUND
+  uint64_t bytes_sent = 0;            // frame payload bytes, source side
+  uint64_t bytes_received = 0;        // frame payload bytes, target side
+  std::vector<std::string> replicas;  // replica of each call, in order
+};
+
+class Client {
+ public:
+  // Errors: InvalidArgument for options out of range (names the field).
+  static absl::StatusOr<std::unique_ptr<Client>> Create(const ClientOptions& options);
+  ~Client();
+
+  // Encodes a rest mesh for upload (no RPC). Errors: those of EncodeDraco/DecodeDraco.
+  static absl::StatusOr<MeshRef> PrepareMesh(const Mesh& rest, const std::string& name,
+                                             int draco_bits = 14);
+
+  // Uploads those of `meshes` the replica behind `affinity_id` lacks. Returns how many
+  // were uploaded.
+  absl::StatusOr<int> EnsureMeshes(const std::vector<const MeshRef*>& meshes,
+                                   const std::string& affinity_id);
+
+  // One pose: `posed` is N_source×3 in the source's vertex order. Returns N_target×3.
+  absl::StatusOr<Vertices> Transfer(const MeshRef& source, const Vertices& posed,
+                                    const MeshRef& target, const v1::TransferOptions& options = {});
+
+  // An animation: calls on_frame(index, vertices) for every frame in order, exactly once
+  // each, resuming across failures. Stops at the first error of on_frame or the source.
+  absl::Status Stream(
+      const MeshRef& source, const MeshRef& target, const FrameSource& frames,
+      const v1::TransferOptions& options,
+      const std::function<absl::Status(uint64_t index, Vertices vertices)>& on_frame,
+      StreamStats* stats = nullptr);
+
+  absl::StatusOr<v1::ModelInfo> ModelInfo();
+  absl::StatusOr<v1::GetSkinningResponse> Skinning(const MeshRef& mesh);
+
+ private:
+  struct Impl;
+  explicit Client(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace rigless

@@ -1,0 +1,22 @@
+# rigless_server: the gRPC service over rigless_core (docs/ARCHITECTURE.md), and the
+# rigless-server binary. Metrics are our own Prometheus client (server/metrics/):
+# prometheus-cpp is not packaged in Debian 12.
+add_subdirectory(metrics)
+
+add_library(rigless_server STATIC
+  errors.cc flags.cc log.cc mesh_cache.cc server.cc service.cc service_metrics.cc worker_pool.cc)
+target_link_libraries(rigless_server
+  PUBLIC rigless_core rigless_proto rigless_wire rigless_metrics gRPC::grpc++
+  PRIVATE gRPC::grpc++_reflection OpenSSL::Crypto)
+rigless_target_warnings(rigless_server)
+
+add_executable(rigless-server main.cc)
+target_link_libraries(rigless-server PRIVATE rigless_server)
+rigless_target_warnings(rigless-server)
+
+if(RIGLESS_BUILD_TESTS)
+  rigless_add_test(mesh_cache_test SOURCES mesh_cache_test.cc LIBS rigless_server)
+  rigless_add_test(worker_pool_test SOURCES worker_pool_test.cc LIBS rigless_server)
+  rigless_add_test(flags_test SOURCES flags_test.cc LIBS rigless_server)
+  rigless_add_test(service_test SOURCES service_test.cc LIBS rigless_server rigless_client)
+endif()

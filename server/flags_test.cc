@@ -1,0 +1,65 @@
+#include "server/flags.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+
+namespace rigless::server {
+namespace {
+
+TEST(ServerFlagsTest, FlagsOverrideEnvironmentOverrideDefaults) {
+  setenv("RIGLESS_THREADS", "3", 1);
+  setenv("RIGLESS_MAX_STREAMS", "5", 1);
+  absl::StatusOr<ServerCommandLine> parsed =
+      ParseServerFlags({"--max-streams=7", "--listen", "127.0.0.1:0", "--grace=2.5"});
+  unsetenv("RIGLESS_THREADS");
+  unsetenv("RIGLESS_MAX_STREAMS");
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  EXPECT_EQ(parsed->options.threads, 3);
+  EXPECT_EQ(parsed->options.service.max_concurrent_streams, 7);
+  EXPECT_EQ(parsed->options.listen, "127.0.0.1:0");
+  EXPECT_EQ(parsed->options.grace.count(), 2500);
+  EXPECT_EQ(parsed->options.queue_capacity, ServerOptions().queue_capacity);
+}
+
+TEST(ServerFlagsTest, ErrorsNameTheFlagOrVariable) {
+  absl::StatusOr<ServerCommandLine> unknown = ParseServerFlags({"--colour=red"});
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_NE(unknown.status().message().find("--colour"), std::string::npos);
+
+  absl::StatusOr<ServerCommandLine> bad = ParseServerFlags({"--threads=many"});
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("--threads='many'"), std::string::npos);
+
+  setenv("RIGLESS_QUEUE", "-4", 1);
+  absl::StatusOr<ServerCommandLine> env = ParseServerFlags({});
+  unsetenv("RIGLESS_QUEUE");
+  ASSERT_FALSE(env.ok());
+  EXPECT_NE(env.status().message().find("RIGLESS_QUEUE"), std::string::npos);
+
+  EXPECT_FALSE(ParseServerFlags({"--model"}).ok());  // missing value
+}
+
+TEST(ServerFlagsTest, TokenComesFromAFileAndIsTrimmed) {
+  const std::string path = ::testing::TempDir() + "/token";
+  std::ofstream(path) << "  s3cret\n";
+  absl::StatusOr<ServerCommandLine> parsed = ParseServerFlags({"--auth-token-file=" + path});
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  EXPECT_EQ(parsed->options.service.auth_token, "s3cret");
+  EXPECT_FALSE(ParseServerFlags({"--auth-token-file=/nonexistent/token"}).ok());
+}
+
+TEST(ServerFlagsTest, HelpListsEveryFlagWithItsVariable) {
+  const std::string help = ServerFlagsHelp("rigless-server");
+  for (const char* needle : {"--listen", "RIGLESS_LISTEN", "--metrics-listen", "--tls-client-ca",
+                             "--auth-token-file", "RIGLESS_CACHE_PREPARED_MIB", "--grace"}) {
+    EXPECT_NE(help.find(needle), std::string::npos) << needle;
+  }
+  absl::StatusOr<ServerCommandLine> parsed = ParseServerFlags({"--help"});
+  ASSERT_TRUE(parsed.ok());
+  EXPECT_TRUE(parsed->help);
+}
+
+}  // namespace
+}  // namespace rigless::server

@@ -1,0 +1,221 @@
+#include "server/mesh_cache.h"
+
+#include <future>
+#include <list>
+#include <mutex>
+#include <unordered_map>
+
+#include "absl/strings/str_cat.h"
+
+namespace rigless::server {
+
+using BuildResult = absl::StatusOr<std::shared_ptr<const PreparedMesh>>;
+
+struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
+  struct Entry {
+    std::string upload;  // empty once evicted
+    bool has_upload = false;
+    std::shared_ptr<const PreparedMesh> prepared;
+    size_t prepared_bytes = 0;
+    int pins = 0;
+    std::list<std::string>::iterator upload_lru;    // valid iff has_upload
+    std::list<std::string>::iterator prepared_lru;  // valid iff prepared
+    std::shared_future<BuildResult> building;       // valid while a build runs
+  };
+
+  MeshCacheOptions options;
+  Builder builder;
+  mutable std::mutex mutex;
+  std::unordered_map<std::string, Entry> entries;
+  std::list<std::string> upload_lru;    // front = most recently used
+  std::list<std::string> prepared_lru;  // front = most recently used
+  MeshCacheStats stats;
+
+  void TouchPrepared(Entry& e) {
+    prepared_lru.splice(prepared_lru.begin(), prepared_lru, e.prepared_lru);
+  }
+  void TouchUpload(Entry& e) { upload_lru.splice(upload_lru.begin(), upload_lru, e.upload_lru); }
+
+  void MaybeErase(const std::string& id) {
+    auto it = entries.find(id);
+    if (it == entries.end()) return;
+    const Entry& e = it->second;
+    if (!e.has_upload && e.prepared == nullptr && e.pins == 0 && !e.building.valid()) {
+      entries.erase(it);
+    }
+  }
+
+  void DropUpload(Entry& e) {
+    stats.upload_bytes -= e.upload.size();
+    upload_lru.erase(e.upload_lru);
+    e.upload = std::string();
+    e.has_upload = false;
+  }
+
+  void DropPrepared(Entry& e) {
+    stats.prepared_bytes -= e.prepared_bytes;
+    --stats.prepared_entries;
+    prepared_lru.erase(e.prepared_lru);
+    e.prepared.reset();
+    e.prepared_bytes = 0;
+  }
+
+  // Evicts least recently used unpinned entries until both budgets hold (or only pinned
+  // entries are left). Called with the mutex held.
+  void Enforce() {
+    auto it = prepared_lru.end();
+    while (stats.prepared_bytes > options.prepared_budget_bytes && it != prepared_lru.begin()) {
+      auto victim = std::prev(it);
+      Entry& e = entries.at(*victim);
+      if (e.pins > 0) {
+        it = victim;
+        continue;
+      }
+      const std::string id = *victim;
+      DropPrepared(e);  // erases `victim` only; `it` stays valid
+      ++stats.evictions;
+      MaybeErase(id);
+    }
+    while (stats.upload_bytes > options.upload_budget_bytes && !upload_lru.empty()) {
+      const std::string id = upload_lru.back();
+      DropUpload(entries.at(id));
+      ++stats.evictions;
+      MaybeErase(id);
+    }
+  }
+
+  void StorePrepared(Entry& e, std::shared_ptr<const PreparedMesh> prepared,
+                     const std::string& id) {
+    if (e.prepared != nullptr) return;
+    e.prepared = std::move(prepared);
+    e.prepared_bytes = e.prepared->ByteSize();
+    stats.prepared_bytes += e.prepared_bytes;
+    ++stats.prepared_entries;
+    prepared_lru.push_front(id);
+    e.prepared_lru = prepared_lru.begin();
+  }
+
+  PreparedHandle Pin(Entry& e, const std::string& id) {
+    if (e.pins++ == 0) ++stats.pinned_entries;
+    std::weak_ptr<State> weak = weak_from_this();
+    std::shared_ptr<const PreparedMesh> keep = e.prepared;
+    const PreparedMesh* raw = keep.get();
+    return PreparedHandle(raw, [weak, id, keep = std::move(keep)](const PreparedMesh*) {
+      if (std::shared_ptr<State> state = weak.lock()) state->Unpin(id);
+    });
+  }
+
+  void Unpin(const std::string& id) {
+    std::lock_guard<std::mutex> lock(mutex);
+    auto it = entries.find(id);
+    if (it == entries.end()) return;
+    if (--it->second.pins == 0) --stats.pinned_entries;
+    Enforce();
+    MaybeErase(id);
+  }
+
+  // Returns the pinned prepared mesh, building it from `upload` (or the cached upload)
+  // once per id. `upload` non-null: an Insert.
+  absl::StatusOr<PreparedHandle> Acquire(const std::string& id, std::string* upload) {
+    std::unique_lock<std::mutex> lock(mutex);
+    for (;;) {
+      auto it = entries.find(id);
+      if (it != entries.end() && it->second.prepared != nullptr) {
+        Entry& e = it->second;
+        if (upload == nullptr) ++stats.hits;
+        TouchPrepared(e);
+        if (upload != nullptr && !e.has_upload) StoreUpload(e, id, std::move(*upload));
+        PreparedHandle handle = Pin(e, id);
+        Enforce();
+        return handle;
+      }
+      if (it != entries.end() && it->second.building.valid()) {
+        std::shared_future<BuildResult> pending = it->second.building;
+        lock.unlock();
+        const BuildResult& result = pending.get();
+        lock.lock();
+        if (!result.ok()) return result.status();
+        continue;  // stored by the builder: pin it on the next pass (or rebuild if evicted)
+      }
+      if (upload == nullptr) {
+        ++stats.misses;
+        if (it == entries.end() || !it->second.has_upload) {
+          return absl::NotFoundError(absl::StrCat("mesh ", id, " is not cached"));
+        }
+      }
+      Entry& e = entries[id];
+      std::string bytes = upload != nullptr ? *upload : e.upload;
+      std::promise<BuildResult> promise;
+      e.building = promise.get_future().share();
+      ++stats.builds;
+      lock.unlock();
+      BuildResult built = builder(id, bytes);
+      lock.lock();
+      Entry& after = entries[id];
+      after.building = std::shared_future<BuildResult>();
+      if (built.ok()) {
+        StorePrepared(after, *built, id);
+        if (upload != nullptr && !after.has_upload) StoreUpload(after, id, std::move(bytes));
+      }
+      promise.set_value(built);
+      if (!built.ok()) {
+        MaybeErase(id);
+        return built.status();
+      }
+      PreparedHandle handle = Pin(after, id);
+      Enforce();
+      return handle;
+    }
+  }
+
+  void StoreUpload(Entry& e, const std::string& id, std::string bytes) {
+    stats.upload_bytes += bytes.size();
+    e.upload = std::move(bytes);
+    e.has_upload = true;
+    upload_lru.push_front(id);
+    e.upload_lru = upload_lru.begin();
+  }
+};
+
+MeshCache::MeshCache(const MeshCacheOptions& options, Builder builder)
+    : state_(std::make_shared<State>()) {
+  state_->options = options;
+  state_->builder = std::move(builder);
+}
+
+MeshCache::~MeshCache() = default;
+
+bool MeshCache::Contains(const std::string& id) const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  auto it = state_->entries.find(id);
+  return it != state_->entries.end() &&
+         (it->second.has_upload || it->second.prepared != nullptr || it->second.building.valid());
+}
+
+absl::StatusOr<PreparedHandle> MeshCache::Insert(const std::string& id, std::string draco_bytes) {
+  return state_->Acquire(id, &draco_bytes);
+}
+
+absl::StatusOr<PreparedHandle> MeshCache::Get(const std::string& id) {
+  return state_->Acquire(id, nullptr);
+}
+
+void MeshCache::Clear() {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  std::vector<std::string> ids;
+  for (auto& [id, e] : state_->entries) ids.push_back(id);
+  for (const std::string& id : ids) {
+    State::Entry& e = state_->entries.at(id);
+    if (e.pins > 0) continue;
+    if (e.prepared != nullptr) state_->DropPrepared(e);
+    if (e.has_upload) state_->DropUpload(e);
+    state_->MaybeErase(id);
+  }
+}
+
+MeshCacheStats MeshCache::stats() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return state_->stats;
+}
+
+}  // namespace rigless::server

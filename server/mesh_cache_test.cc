@@ -1,0 +1,136 @@
+#include "server/mesh_cache.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <thread>
+#include <vector>
+
+namespace rigless::server {
+namespace {
+
+// A builder that makes a PreparedMesh whose size is set by the upload's length, so the
+// tests control ByteSize() without running the network.
+struct FakeBuilder {
+  std::atomic<int> calls{0};
+  int delay_ms = 0;
+  MeshCache::Builder Make() {
+    return [this](const std::string& id,
+                  const std::string& bytes) -> absl::StatusOr<std::shared_ptr<const PreparedMesh>> {
+      ++calls;
+      if (delay_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+      if (bytes == "bad") return absl::InvalidArgumentError("mesh " + id + " is invalid");
+      auto mesh = std::make_shared<PreparedMesh>();
+      mesh->name = id;
+      mesh->mesh.vertices.resize(static_cast<Eigen::Index>(bytes.size()), 3);
+      return mesh;
+    };
+  }
+};
+
+std::string Bytes(size_t n) { return std::string(n, 'x'); }
+
+TEST(MeshCacheTest, InsertThenGetHits) {
+  FakeBuilder builder;
+  MeshCache cache({}, builder.Make());
+  EXPECT_FALSE(cache.Contains("a"));
+  ASSERT_TRUE(cache.Insert("a", Bytes(10)).ok());
+  EXPECT_TRUE(cache.Contains("a"));
+  absl::StatusOr<PreparedHandle> got = cache.Get("a");
+  ASSERT_TRUE(got.ok());
+  EXPECT_EQ((*got)->name, "a");
+  EXPECT_EQ(cache.stats().hits, 1u);
+  EXPECT_EQ(builder.calls.load(), 1);
+}
+
+TEST(MeshCacheTest, UnknownIdIsNotFound) {
+  FakeBuilder builder;
+  MeshCache cache({}, builder.Make());
+  absl::StatusOr<PreparedHandle> got = cache.Get("nope");
+  ASSERT_FALSE(got.ok());
+  EXPECT_TRUE(absl::IsNotFound(got.status()));
+  EXPECT_NE(got.status().message().find("nope"), std::string::npos);
+}
+
+TEST(MeshCacheTest, BuildErrorsStoreNothing) {
+  FakeBuilder builder;
+  MeshCache cache({}, builder.Make());
+  EXPECT_FALSE(cache.Insert("a", "bad").ok());
+  EXPECT_FALSE(cache.Contains("a"));
+}
+
+TEST(MeshCacheTest, EvictsLeastRecentlyUsedButRebuildsFromTheUpload) {
+  FakeBuilder builder;
+  const size_t one = [&] {
+    MeshCache probe({}, builder.Make());
+    return (*probe.Insert("p", Bytes(1000)))->ByteSize();
+  }();
+  MeshCacheOptions options;
+  options.prepared_budget_bytes = 2 * one + one / 2;  // room for two prepared meshes
+  MeshCache cache(options, builder.Make());
+  ASSERT_TRUE(cache.Insert("a", Bytes(1000)).ok());
+  ASSERT_TRUE(cache.Insert("b", Bytes(1000)).ok());
+  ASSERT_TRUE(cache.Get("a").ok());  // a is now more recent than b
+  ASSERT_TRUE(cache.Insert("c", Bytes(1000)).ok());
+  const MeshCacheStats s = cache.stats();
+  EXPECT_EQ(s.prepared_entries, 2u);
+  EXPECT_GE(s.evictions, 1u);
+  EXPECT_LE(s.prepared_bytes, options.prepared_budget_bytes);
+  // b lost its prepared form but keeps its upload: Get rebuilds it (a miss, not an error).
+  EXPECT_TRUE(cache.Contains("b"));
+  const int before = builder.calls.load();
+  ASSERT_TRUE(cache.Get("b").ok());
+  EXPECT_EQ(builder.calls.load(), before + 1);
+  EXPECT_GE(cache.stats().misses, 1u);
+}
+
+TEST(MeshCacheTest, NeverEvictsPinnedEntries) {
+  FakeBuilder builder;
+  MeshCacheOptions options;
+  options.prepared_budget_bytes = 1;  // everything is over budget
+  options.upload_budget_bytes = 1;
+  MeshCache cache(options, builder.Make());
+  absl::StatusOr<PreparedHandle> a = cache.Insert("a", Bytes(100));
+  absl::StatusOr<PreparedHandle> b = cache.Insert("b", Bytes(100));
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(cache.stats().prepared_entries, 2u);  // both in use: kept over budget
+  EXPECT_EQ(cache.stats().pinned_entries, 2u);
+  cache.Clear();
+  EXPECT_EQ(cache.stats().prepared_entries, 2u);  // Clear also spares pinned entries
+  a->reset();
+  EXPECT_EQ(cache.stats().prepared_entries, 1u);  // unpinned and over budget: evicted
+  EXPECT_EQ((*b)->name, "b");
+}
+
+TEST(MeshCacheTest, ConcurrentMissesBuildOnce) {
+  FakeBuilder builder;
+  builder.delay_ms = 100;
+  MeshCacheOptions options;
+  options.prepared_budget_bytes = 1;  // a is evicted at once after the insert
+  MeshCache cache(options, builder.Make());
+  ASSERT_TRUE(cache.Insert("a", Bytes(10)).ok());
+  ASSERT_EQ(cache.stats().prepared_entries, 0u);
+  const int before = builder.calls.load();
+  std::vector<std::thread> threads;
+  std::vector<PreparedHandle> handles(8);
+  for (int i = 0; i < 8; ++i) {
+    threads.emplace_back([&, i] { handles[i] = *cache.Get("a"); });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(builder.calls.load(), before + 1);
+  for (const PreparedHandle& h : handles) EXPECT_EQ(h.get(), handles[0].get());
+}
+
+TEST(MeshCacheTest, HandlesMayOutliveTheCache) {
+  FakeBuilder builder;
+  PreparedHandle handle;
+  {
+    MeshCache cache({}, builder.Make());
+    handle = *cache.Insert("a", Bytes(5));
+  }
+  EXPECT_EQ(handle->name, "a");
+}
+
+}  // namespace
+}  // namespace rigless::server

@@ -1,0 +1,205 @@
+#include "server/server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <unistd.h>
+
+#include <fstream>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "core/base/status_macros.h"
+#include "core/base/version.h"
+#include "core/codec/content_hash.h"
+#include "core/codec/draco_codec.h"
+#include "core/model/weights.h"
+#include "server/log.h"
+#include "server/metrics/http_exposer.h"
+#include "server/metrics/registry.h"
+
+namespace rigless::server {
+namespace {
+
+absl::StatusOr<std::string> ReadFile(const std::string& path, const std::string& what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", what, " '", path, "'"));
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  return buffer.str();
+}
+
+std::string HostName() {
+  char name[256] = {};
+  if (gethostname(name, sizeof(name) - 1) != 0) return "rigless";
+  return name;
+}
+
+}  // namespace
+
+struct RiglessServer::Parts {
+  std::unique_ptr<Retargeter> retargeter;
+  std::unique_ptr<WorkerPool> pool;
+  std::unique_ptr<MeshCache> cache;
+  metrics::Registry registry;
+  std::unique_ptr<ServiceMetrics> metrics;
+  std::unique_ptr<RetargetService> service;
+  std::unique_ptr<grpc::Server> server;
+  std::unique_ptr<metrics::Exposer> exposer;
+  std::mutex shutdown_mutex;
+  bool shut_down = false;
+};
+
+RiglessServer::RiglessServer(ServerOptions options)
+    : options_(std::move(options)), parts_(std::make_unique<Parts>()) {}
+
+RiglessServer::~RiglessServer() { Shutdown(); }
+
+int RiglessServer::metrics_port() const {
+  return parts_->exposer != nullptr ? parts_->exposer->port() : 0;
+}
+
+absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const ServerOptions& options) {
+  std::unique_ptr<RiglessServer> self(new RiglessServer(options));
+  Parts& p = *self->parts_;
+  ServerOptions& o = self->options_;
+  if (o.service.replica.empty()) o.service.replica = HostName();
+
+  // The model first: a server with a bad model never listens, so health is never SERVING.
+  ASSIGN_OR_RETURN(std::string weights_bytes, ReadFile(o.model, "model"));
+  absl::StatusOr<PoseTransferNetwork> network = PoseTransferNetwork::Load(o.model);
+  if (!network.ok()) {
+    return absl::Status(network.status().code(),
+                        absl::StrCat("model '", o.model, "': ", network.status().message()));
+  }
+  auto shared_network = std::make_shared<const PoseTransferNetwork>(*std::move(network));
+  RetargeterOptions retargeter_options;
+  retargeter_options.limits = o.mesh_limits;
+  ASSIGN_OR_RETURN(p.retargeter, Retargeter::Create(shared_network, retargeter_options));
+
+  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+  p.pool = std::make_unique<WorkerPool>(o.threads > 0 ? o.threads : static_cast<int>(cores),
+                                        o.queue_capacity);
+  const Retargeter* retargeter = p.retargeter.get();
+  const MeshLimits limits = o.mesh_limits;
+  p.cache = std::make_unique<MeshCache>(
+      o.cache,
+      [retargeter, limits](const std::string& id, const std::string& bytes)
+          -> absl::StatusOr<std::shared_ptr<const PreparedMesh>> {
+        ASSIGN_OR_RETURN(Mesh mesh, DecodeDraco(bytes));
+        const std::string name = absl::StrCat("mesh ", id.substr(0, 12));
+        if (mesh.num_vertices() > limits.max_vertices || mesh.num_faces() > limits.max_faces) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(name, " has ", mesh.num_vertices(), " vertices and ", mesh.num_faces(),
+                           " faces; this server accepts at most ", limits.max_vertices, " and ",
+                           limits.max_faces));
+        }
+        return retargeter->PrepareMesh(std::move(mesh), name);
+      });
+
+  const std::string weights_sha = Sha256Hex(weights_bytes);
+  p.metrics = std::make_unique<ServiceMetrics>(
+      &p.registry, ModelLabels{kVersion, weights_sha, std::string(kWeightsFormatVersion)},
+      p.cache.get(), p.pool.get());
+
+  v1::ModelInfo info;
+  info.set_server_version(kVersion);
+  info.set_weights_format(std::string(kWeightsFormatVersion));
+  info.set_weights_sha256(weights_sha);
+  info.set_model_config_json(ModelConfigToJson(shared_network->config()));
+  info.set_num_parts(static_cast<uint32_t>(shared_network->num_parts()));
+  info.set_proxy_face_budget(static_cast<uint32_t>(p.retargeter->proxy_max_faces()));
+  v1::Limits* l = info.mutable_limits();
+  l->set_max_vertices(static_cast<uint32_t>(o.mesh_limits.max_vertices));
+  l->set_max_faces(static_cast<uint32_t>(o.mesh_limits.max_faces));
+  l->set_max_upload_bytes(o.service.max_upload_bytes);
+  l->set_max_frames_per_stream(o.service.max_frames_per_stream);
+  l->set_max_concurrent_streams(static_cast<uint32_t>(o.service.max_concurrent_streams));
+  info.set_replica(o.service.replica);
+  p.service = std::make_unique<RetargetService>(p.retargeter.get(), p.cache.get(), p.pool.get(),
+                                                p.metrics.get(), o.service, info);
+
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  if (!o.tls_cert.empty() || !o.tls_key.empty()) {
+    if (o.tls_cert.empty() || o.tls_key.empty()) {
+      return absl::InvalidArgumentError("TLS needs both --tls-cert and --tls-key");
+    }
+    grpc::SslServerCredentialsOptions ssl;
+    grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+    ASSIGN_OR_RETURN(pair.cert_chain, ReadFile(o.tls_cert, "TLS certificate"));
+    ASSIGN_OR_RETURN(pair.private_key, ReadFile(o.tls_key, "TLS key"));
+    ssl.pem_key_cert_pairs.push_back(pair);
+    if (!o.tls_client_ca.empty()) {
+      ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadFile(o.tls_client_ca, "TLS client CA"));
+      ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+    }
+    credentials = grpc::SslServerCredentials(ssl);
+  } else if (!o.tls_client_ca.empty()) {
+    return absl::InvalidArgumentError("--tls-client-ca needs --tls-cert and --tls-key");
+  }
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(o.listen, credentials, &self->port_);
+  builder.RegisterService(p.service.get());
+  // Uploads are chunked at ≤ 1 MiB; frames of a 2M-vertex mesh in float32 reach 24 MB.
+  builder.SetMaxReceiveMessageSize(64 << 20);
+  builder.SetMaxSendMessageSize(64 << 20);
+  if (o.max_connection_age.count() > 0) {
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS,
+                               static_cast<int>(o.max_connection_age.count()));
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS,
+                               static_cast<int>(o.grace.count()));
+  }
+  p.server = builder.BuildAndStart();
+  if (p.server == nullptr || self->port_ == 0) {
+    return absl::UnavailableError(absl::StrCat("cannot listen on '", o.listen, "'"));
+  }
+  if (!o.metrics_listen.empty()) {
+    absl::StatusOr<std::unique_ptr<metrics::Exposer>> exposer =
+        metrics::Exposer::Start(o.metrics_listen, p.registry);
+    if (!exposer.ok()) {
+      p.server->Shutdown();
+      return exposer.status();
+    }
+    p.exposer = *std::move(exposer);
+  }
+  p.server->GetHealthCheckService()->SetServingStatus(true);
+  self->cache_ = p.cache.get();
+  self->service_ = p.service.get();
+  Log(LogLevel::kInfo, "serving",
+      {{"port", self->port_},
+       {"metrics_port", self->metrics_port()},
+       {"model", o.model},
+       {"weights_sha256", weights_sha},
+       {"threads", p.pool->threads()},
+       {"tls", !o.tls_cert.empty()},
+       {"mtls", !o.tls_client_ca.empty()},
+       {"auth", !o.service.auth_token.empty()},
+       {"replica", o.service.replica},
+       {"version", kVersion}});
+  return self;
+}
+
+void RiglessServer::Shutdown(std::chrono::milliseconds grace) {
+  Parts& p = *parts_;
+  std::lock_guard<std::mutex> lock(p.shutdown_mutex);
+  if (p.shut_down || p.server == nullptr) return;
+  p.shut_down = true;
+  p.server->GetHealthCheckService()->SetServingStatus(false);
+  Log(LogLevel::kInfo, "draining",
+      {{"streams_in_flight", p.service->streams_in_flight()},
+       {"grace_seconds", static_cast<double>(grace.count()) / 1000}});
+  p.server->Shutdown(std::chrono::system_clock::now() + grace);
+  p.server->Wait();
+  p.exposer.reset();
+  Log(LogLevel::kInfo, "stopped", {});
+}
+
+void RiglessServer::Wait() {
+  if (parts_->server != nullptr) parts_->server->Wait();
+}
+
+}  // namespace rigless::server

@@ -1,0 +1,730 @@
+#include "server/service.h"
+
+#include <openssl/crypto.h>
+
+#include <chrono>
+#include <optional>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "core/codec/content_hash.h"
+#include "core/codec/frame_codec.h"
+#include "server/errors.h"
+#include "server/log.h"
+#include "wire/wire.h"
+
+namespace rigless::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// Upload chunks above this are rejected: it keeps every message far below gRPC's 4 MiB.
+constexpr size_t kMaxChunkBytes = size_t{1} << 20;
+
+std::string ShortId(const std::string& id) { return id.substr(0, 12); }
+
+grpc::Status InvalidRequest(const std::string& message, const std::string& field) {
+  v1::ErrorDetail detail = Detail(kInvalidRequest);
+  detail.set_field(field);
+  return MakeError(grpc::StatusCode::INVALID_ARGUMENT, message, std::move(detail));
+}
+
+grpc::Status LimitExceeded(const std::string& message, uint64_t limit) {
+  v1::ErrorDetail detail = Detail(kLimitExceeded);
+  detail.set_limit(limit);
+  return MakeError(grpc::StatusCode::RESOURCE_EXHAUSTED, message, std::move(detail));
+}
+
+grpc::Status QueueFull(uint64_t resume_index) {
+  v1::ErrorDetail detail = Detail(kQueueFull);
+  detail.set_last_frame_index(resume_index);
+  return MakeError(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                   "every worker is busy and the queue is full; retry with backoff or on "
+                   "another replica",
+                   std::move(detail));
+}
+
+grpc::Status CheckMeshId(const std::string& id, const std::string& field) {
+  if (!IsSha256Hex(id)) {
+    return InvalidRequest(
+        absl::StrCat(field, " '", id.substr(0, 80),
+                     "' is not a mesh id (64 lower-case hex digits: SHA-256 of the Draco bytes)"),
+        field);
+  }
+  return grpc::Status::OK;
+}
+
+// Prepared source and target of a transfer; NOT_FOUND names every id that is missing.
+grpc::Status LookUpPair(MeshCache& cache, const std::string& source_id,
+                        const std::string& target_id, PreparedHandle* source,
+                        PreparedHandle* target) {
+  if (grpc::Status s = CheckMeshId(source_id, "source_mesh_id"); !s.ok()) return s;
+  if (grpc::Status s = CheckMeshId(target_id, "target_mesh_id"); !s.ok()) return s;
+  std::vector<std::string> missing;
+  for (auto [id, handle] : {std::pair{&source_id, source}, std::pair{&target_id, target}}) {
+    absl::StatusOr<PreparedHandle> got = cache.Get(*id);
+    if (got.ok()) {
+      *handle = *std::move(got);
+    } else if (absl::IsNotFound(got.status())) {
+      if (missing.empty() || missing.back() != *id) missing.push_back(*id);
+    } else {
+      return FromAbsl(got.status(), Detail(kInvalidMesh));
+    }
+  }
+  if (!missing.empty()) return MeshNotFound(missing);
+  return grpc::Status::OK;
+}
+
+grpc::Status ToTransferOptions(const v1::TransferOptions& in, int max_refine_iterations,
+                               TransferOptions* out) {
+  if (in.refine_iterations() > static_cast<uint32_t>(max_refine_iterations)) {
+    return InvalidRequest(absl::StrCat("options.refine_iterations is ", in.refine_iterations(),
+                                       "; at most ", max_refine_iterations),
+                          "options.refine_iterations");
+  }
+  if (!(in.temporal_smoothing() >= 0 && in.temporal_smoothing() <= 0.95f)) {
+    return InvalidRequest(absl::StrCat("options.temporal_smoothing is ", in.temporal_smoothing(),
+                                       "; it must be in [0, 0.95]"),
+                          "options.temporal_smoothing");
+  }
+  out->use_decoder = !in.analytic();
+  out->refine.iterations = static_cast<int>(in.refine_iterations());
+  return grpc::Status::OK;
+}
+
+// The stream box of a target: fixed from its rest mesh so delta coding works across
+// frames; a pose far outside it is sent raw, never clamped.
+QuantizationBox TargetBox(const PreparedMesh& target) { return BoxAround(target.mesh.vertices); }
+
+void CopyTimings(const TransferTimings& t, double queue, double decode, double encode,
+                 v1::StageTimings* out) {
+  out->set_queue(queue);
+  out->set_decode(decode);
+  out->set_encoder(t.encoder);
+  out->set_kabsch(t.kabsch);
+  out->set_decoder(t.decoder);
+  out->set_lbs(t.lbs + t.refine + t.features);
+  out->set_encode(encode);
+}
+
+// One frame through decode → Retargeter::Transfer → encode. `index` names the frame in
+// errors (and in the detail, so a client can resume).
+grpc::Status RunFrame(RetargetService& service, const PreparedMesh& source,
+                      const PreparedMesh& target, const TransferOptions& options,
+                      const v1::EncodedPositions& positions, uint64_t index, FrameDecoder& decoder,
+                      FrameEncoder& encoder, double queue_seconds, v1::EncodedPositions* out,
+                      v1::StageTimings* timings) {
+  auto frame_error = [&](const std::string& message) {
+    v1::ErrorDetail detail = Detail(kInvalidFrame);
+    detail.set_frame_index(index);
+    detail.set_last_frame_index(index);
+    return MakeError(grpc::StatusCode::INVALID_ARGUMENT, message, std::move(detail));
+  };
+  Clock::time_point start = Clock::now();
+  absl::StatusOr<EncodedFrame> encoded = wire::FrameFromProto(positions);
+  if (!encoded.ok())
+    return frame_error(absl::StrCat("frame ", index, ": ", encoded.status().message()));
+  if (encoded->vertex_count != source.mesh.num_vertices()) {
+    return frame_error(absl::StrCat("frame ", index, " has ", encoded->vertex_count,
+                                    " vertices; source mesh ", source.name, " has ",
+                                    source.mesh.num_vertices()));
+  }
+  absl::StatusOr<Vertices> posed = decoder.Decode(*encoded);
+  if (!posed.ok())
+    return frame_error(absl::StrCat("frame ", index, ": ", posed.status().message()));
+  const double decode_seconds = Since(start);
+
+  TransferTimings t;
+  absl::StatusOr<Vertices> result =
+      service.retargeter().Transfer(source, *posed, target, options, &t);
+  if (!result.ok()) {
+    return frame_error(absl::StrCat("frame ", index, ": ", result.status().message()));
+  }
+  start = Clock::now();
+  absl::StatusOr<EncodedFrame> coded = encoder.Encode(*result);
+  if (!coded.ok()) {
+    v1::ErrorDetail detail = Detail(kInternal);
+    detail.set_frame_index(index);
+    return MakeError(grpc::StatusCode::INTERNAL,
+                     absl::StrCat("frame ", index, ": result encoding: ", coded.status().message()),
+                     std::move(detail));
+  }
+  wire::FrameToProto(*coded, out);
+  const double encode_seconds = Since(start);
+
+  CopyTimings(t, queue_seconds, decode_seconds, encode_seconds, timings);
+  ServiceMetrics& m = service.metrics();
+  m.Stage("decode", decode_seconds);
+  m.Stage("encoder", t.encoder);
+  m.Stage("kabsch", t.kabsch);
+  m.Stage("decoder", t.decoder);
+  if (options.refine.iterations > 0) m.Stage("refine", t.refine);
+  m.Stage("lbs", t.lbs + t.features);
+  m.Stage("codec", encode_seconds);
+  m.Frame();
+  return grpc::Status::OK;
+}
+
+// A decoder for source frames: quantised frames need the request's box; raw ones any box.
+grpc::Status MakeSourceDecoder(const v1::QuantizationBox& box, bool box_required,
+                               const FrameCodecOptions& coding, std::optional<FrameDecoder>* out) {
+  QuantizationBox b{Eigen::Vector3f(-1, -1, -1), Eigen::Vector3f(1, 1, 1)};
+  if (box_required || box.min_size() > 0) {
+    absl::StatusOr<QuantizationBox> parsed = wire::BoxFromProto(box, "source_box");
+    if (!parsed.ok()) return InvalidRequest(std::string(parsed.status().message()), "source_box");
+    b = *parsed;
+  }
+  absl::StatusOr<FrameDecoder> decoder = FrameDecoder::Create(b, coding);
+  if (!decoder.ok()) return InvalidRequest(std::string(decoder.status().message()), "source_box");
+  out->emplace(*std::move(decoder));
+  return grpc::Status::OK;
+}
+
+grpc::Status MakeTargetEncoder(const PreparedMesh& target, const v1::TransferOptions& options,
+                               bool allow_delta, std::optional<FrameEncoder>* out,
+                               v1::QuantizationBox* box_out, v1::FrameCoding* coding_out) {
+  absl::StatusOr<FrameCodecOptions> coding = wire::CodingFromProto(
+      options.has_output_coding() ? options.output_coding() : wire::DefaultCoding(),
+      "options.output_coding");
+  if (!coding.ok()) {
+    return InvalidRequest(std::string(coding.status().message()), "options.output_coding");
+  }
+  if (!allow_delta) coding->delta = false;
+  const QuantizationBox box = TargetBox(target);
+  absl::StatusOr<FrameEncoder> encoder = FrameEncoder::Create(box, *coding);
+  if (!encoder.ok()) return FromAbsl(encoder.status(), Detail(kInternal));
+  out->emplace(*std::move(encoder));
+  wire::BoxToProto(box, box_out);
+  if (coding_out != nullptr) wire::CodingToProto(*coding, coding_out);
+  return grpc::Status::OK;
+}
+
+// Finishes a unary call and counts it.
+void FinishUnary(RetargetService& service, grpc::ServerUnaryReactor* reactor,
+                 std::string_view method, const grpc::Status& status, size_t response_bytes) {
+  service.metrics().Request(method, status.error_code());
+  if (status.ok()) service.metrics().Sent(response_bytes);
+  reactor->Finish(status);
+}
+
+// ---------------------------------------------------------------------------------------
+// UploadMesh
+
+class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest> {
+ public:
+  UploadReactor(RetargetService* service, grpc::CallbackServerContext* context,
+                v1::UploadMeshResponse* response)
+      : service_(*service), context_(context), response_(response) {
+    if (grpc::Status auth = service_.Authorize(context); !auth.ok()) {
+      Done(auth);
+      return;
+    }
+    StartRead(&request_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {
+      if (context_->IsCancelled()) return Done(grpc::Status::CANCELLED);
+      return EndOfUpload();
+    }
+    service_.metrics().Received(request_.ByteSizeLong());
+    if (!have_header_) {
+      if (!request_.has_header()) {
+        return Done(InvalidRequest("the first UploadMesh message must be a header", "header"));
+      }
+      header_ = request_.header();
+      have_header_ = true;
+      if (grpc::Status s = CheckMeshId(header_.mesh_id(), "header.mesh_id"); !s.ok())
+        return Done(s);
+      if (header_.total_bytes() == 0) {
+        return Done(InvalidRequest("header.total_bytes is 0", "header.total_bytes"));
+      }
+      if (header_.total_bytes() > service_.options().max_upload_bytes) {
+        return Done(LimitExceeded(
+            absl::StrCat("upload of ", Name(), " is ", header_.total_bytes(),
+                         " bytes; the limit is ", service_.options().max_upload_bytes),
+            service_.options().max_upload_bytes));
+      }
+      if (service_.cache().Contains(header_.mesh_id())) {
+        // The bytes are not needed: answer now (the client stops sending).
+        return Prepare(/*bytes=*/std::nullopt);
+      }
+      bytes_.reserve(header_.total_bytes());
+      StartRead(&request_);
+      return;
+    }
+    if (!request_.has_chunk()) {
+      return Done(InvalidRequest("after the header, UploadMesh messages must be chunks", "chunk"));
+    }
+    if (request_.chunk().size() > kMaxChunkBytes) {
+      return Done(LimitExceeded(absl::StrCat("upload chunk of ", request_.chunk().size(),
+                                             " bytes; chunks are at most ", kMaxChunkBytes),
+                                kMaxChunkBytes));
+    }
+    if (bytes_.size() + request_.chunk().size() > header_.total_bytes()) {
+      return Done(InvalidRequest(absl::StrCat("upload of ", Name(), " sent more than the ",
+                                              header_.total_bytes(), " bytes its header announced"),
+                                 "chunk"));
+    }
+    bytes_.append(request_.chunk());
+    StartRead(&request_);
+  }
+
+  void OnDone() override { delete this; }
+
+ private:
+  std::string Name() const {
+    return header_.name().empty() ? ShortId(header_.mesh_id())
+                                  : absl::StrCat("'", header_.name().substr(0, 80), "' (",
+                                                 ShortId(header_.mesh_id()), ")");
+  }
+
+  void EndOfUpload() {
+    if (!have_header_) return Done(InvalidRequest("UploadMesh ended before its header", "header"));
+    if (bytes_.size() != header_.total_bytes()) {
+      return Done(InvalidRequest(absl::StrCat("upload of ", Name(), " ended after ", bytes_.size(),
+                                              " of ", header_.total_bytes(), " bytes"),
+                                 "chunk"));
+    }
+    const std::string actual = Sha256Hex(bytes_);
+    if (actual != header_.mesh_id()) {
+      v1::ErrorDetail detail = Detail(kHashMismatch);
+      detail.set_field("header.mesh_id");
+      return Done(MakeError(grpc::StatusCode::INVALID_ARGUMENT,
+                            absl::StrCat("upload of ", Name(), ": the bytes hash to ", actual,
+                                         ", not to the mesh id ", header_.mesh_id()),
+                            std::move(detail)));
+    }
+    Prepare(std::move(bytes_));
+  }
+
+  // Decoding and preparation (~0.1-1 s) run on a worker, never on gRPC's threads.
+  void Prepare(std::optional<std::string> bytes) {
+    const Clock::time_point queued = Clock::now();
+    auto task = [this, queued, bytes = std::move(bytes)]() mutable {
+      service_.metrics().Queue(Since(queued));
+      const bool already = !bytes.has_value();
+      absl::StatusOr<PreparedHandle> prepared =
+          already ? service_.cache().Get(header_.mesh_id())
+                  : service_.cache().Insert(header_.mesh_id(), std::move(*bytes));
+      if (!prepared.ok()) {
+        if (absl::IsNotFound(prepared.status())) return Done(MeshNotFound({header_.mesh_id()}));
+        return Done(FromAbsl(prepared.status(), Detail(kInvalidMesh)));
+      }
+      const PreparedMesh& mesh = **prepared;
+      response_->set_mesh_id(header_.mesh_id());
+      response_->set_vertex_count(static_cast<uint32_t>(mesh.mesh.num_vertices()));
+      response_->set_face_count(static_cast<uint32_t>(mesh.mesh.num_faces()));
+      response_->set_degenerate_faces_dropped(static_cast<uint32_t>(mesh.degenerate_faces_dropped));
+      response_->set_proxy_vertex_count(static_cast<uint32_t>(mesh.proxy.mesh.num_vertices()));
+      response_->set_already_present(already);
+      Log(LogLevel::kInfo, "mesh_uploaded",
+          {{"mesh", ShortId(header_.mesh_id())},
+           {"name", header_.name().substr(0, 80)},
+           {"vertices", mesh.mesh.num_vertices()},
+           {"already_present", already}});
+      Done(grpc::Status::OK);
+    };
+    if (!service_.pool().TrySubmit(std::move(task))) Done(QueueFull(0));
+  }
+
+  void Done(const grpc::Status& status) {
+    service_.metrics().Request("UploadMesh", status.error_code());
+    if (status.ok()) service_.metrics().Sent(response_->ByteSizeLong());
+    Finish(status);
+  }
+
+  RetargetService& service_;
+  grpc::CallbackServerContext* context_;
+  v1::UploadMeshResponse* response_;
+  v1::UploadMeshRequest request_;
+  v1::UploadHeader header_;
+  bool have_header_ = false;
+  std::string bytes_;
+};
+
+// ---------------------------------------------------------------------------------------
+// StreamTransfer
+
+class StreamReactor final
+    : public grpc::ServerBidiReactor<v1::StreamTransferRequest, v1::StreamTransferResponse> {
+ public:
+  StreamReactor(RetargetService* service, grpc::CallbackServerContext* context)
+      : service_(*service), context_(context), opened_(Clock::now()) {
+    if (grpc::Status auth = service_.Authorize(context); !auth.ok()) {
+      Done(auth);
+      return;
+    }
+    if (!service_.TryOpenStream()) {
+      const int limit = service_.options().max_concurrent_streams;
+      Done(LimitExceeded(absl::StrCat("this replica already serves ", limit,
+                                      " streams (its limit); retry later or elsewhere"),
+                         static_cast<uint64_t>(limit)));
+      return;
+    }
+    holds_slot_ = true;
+    service_.metrics().StreamsInFlight(1);
+    StartRead(&request_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {
+      if (context_->IsCancelled()) return Done(grpc::Status::CANCELLED);
+      if (!started_) return Done(InvalidRequest("stream closed before its header", "header"));
+      return Done(grpc::Status::OK);  // the client half-closed after its last frame
+    }
+    service_.metrics().Received(request_.ByteSizeLong());
+    if (!started_) {
+      if (!request_.has_header()) {
+        return Done(InvalidRequest("the first StreamTransfer message must be a header", "header"));
+      }
+      return Submit([this] { return Start(request_.header()); });
+    }
+    if (!request_.has_frame()) {
+      return Done(
+          InvalidRequest("after the header, StreamTransfer messages must be frames", "frame"));
+    }
+    const uint64_t index = request_.frame().index();
+    if (index != next_index_) {
+      v1::ErrorDetail detail = Detail(kFrameOutOfOrder);
+      detail.set_frame_index(index);
+      detail.set_last_frame_index(next_index_);
+      return Done(
+          MakeError(grpc::StatusCode::INVALID_ARGUMENT,
+                    absl::StrCat("frame index ", index, " received, expected ", next_index_,
+                                 index < next_index_ ? " (a duplicate)" : " (frames were skipped)"),
+                    std::move(detail)));
+    }
+    if (frames_ >= service_.options().max_frames_per_stream) {
+      return Done(LimitExceeded(absl::StrCat("stream reached its limit of ",
+                                             service_.options().max_frames_per_stream, " frames"),
+                                service_.options().max_frames_per_stream));
+    }
+    service_.metrics().FramesInFlight(1);
+    frame_in_flight_ = true;
+    Submit([this] { return Compute(); });
+  }
+
+  void OnWriteDone(bool ok) override {
+    if (!ok) return Done(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+    StartRead(&request_);
+  }
+
+  void OnCancel() override { cancelled_.store(true); }
+
+  void OnDone() override {
+    if (holds_slot_) {
+      service_.CloseStream();
+      service_.metrics().StreamsInFlight(-1);
+    }
+    Log(LogLevel::kInfo, "stream_done",
+        {{"source", ShortId(header_.source_mesh_id())},
+         {"target", ShortId(header_.target_mesh_id())},
+         {"frames", static_cast<unsigned long long>(frames_)},
+         {"seconds", Since(opened_)},
+         {"code", std::string(StatusCodeName(final_code_))}});
+    delete this;
+  }
+
+ private:
+  // Runs `work` on a worker; it fills response_ and returns OK to have it written.
+  template <typename Work>
+  void Submit(Work work) {
+    const Clock::time_point queued = Clock::now();
+    const bool accepted = service_.pool().TrySubmit([this, queued, work]() {
+      queue_seconds_ = Since(queued);
+      service_.metrics().Queue(queue_seconds_);
+      if (cancelled_.load()) return Done(grpc::Status::CANCELLED);
+      grpc::Status status = work();
+      if (!status.ok()) return Done(status);
+      if (frame_in_flight_) {
+        frame_in_flight_ = false;
+        service_.metrics().FramesInFlight(-1);
+      }
+      service_.metrics().Sent(response_.ByteSizeLong());
+      StartWrite(&response_);
+    });
+    if (!accepted) Done(QueueFull(next_index_));
+  }
+
+  grpc::Status Start(const v1::StreamHeader& header) {
+    header_ = header;
+    if (grpc::Status s = ToTransferOptions(header.options(),
+                                           service_.options().max_refine_iterations, &options_);
+        !s.ok()) {
+      return s;
+    }
+    if (header.frame_count() > service_.options().max_frames_per_stream) {
+      return LimitExceeded(
+          absl::StrCat("header.frame_count is ", header.frame_count(),
+                       "; a stream carries at most ", service_.options().max_frames_per_stream),
+          service_.options().max_frames_per_stream);
+    }
+    if (grpc::Status s = LookUpPair(service_.cache(), header.source_mesh_id(),
+                                    header.target_mesh_id(), &source_, &target_);
+        !s.ok()) {
+      return s;
+    }
+    // The decoder follows the encoding each frame announces; box and bits come from here.
+    absl::StatusOr<FrameCodecOptions> source_coding =
+        wire::CodingFromProto(header.source_coding(), "header.source_coding");
+    if (!source_coding.ok()) {
+      return InvalidRequest(std::string(source_coding.status().message()), "header.source_coding");
+    }
+    if (grpc::Status s = MakeSourceDecoder(header.source_box(), /*box_required=*/false,
+                                           *source_coding, &decoder_);
+        !s.ok()) {
+      return s;
+    }
+    v1::StreamStarted* started = response_.mutable_started();
+    if (grpc::Status s =
+            MakeTargetEncoder(*target_, header.options(), /*allow_delta=*/true, &encoder_,
+                              started->mutable_target_box(), started->mutable_target_coding());
+        !s.ok()) {
+      return s;
+    }
+    if (header.options().temporal_smoothing() > 0) {
+      absl::StatusOr<PartTransformFilter> filter =
+          PartTransformFilter::Create({.smoothing = header.options().temporal_smoothing()});
+      if (!filter.ok())
+        return InvalidRequest(std::string(filter.status().message()), "options.temporal_smoothing");
+      filter_.emplace(*std::move(filter));
+      options_.filter = &*filter_;
+    }
+    started->set_target_vertex_count(static_cast<uint32_t>(target_->mesh.num_vertices()));
+    started->set_replica(service_.options().replica);
+    next_index_ = header.first_frame_index();
+    started_ = true;
+    return grpc::Status::OK;
+  }
+
+  grpc::Status Compute() {
+    const uint64_t index = next_index_;
+    v1::TargetFrame* out = response_.mutable_frame();
+    out->set_index(index);
+    grpc::Status status = RunFrame(
+        service_, *source_, *target_, options_, request_.frame().positions(), index, *decoder_,
+        *encoder_, queue_seconds_, out->mutable_positions(), out->mutable_timings());
+    if (!status.ok()) return status;
+    ++next_index_;
+    ++frames_;
+    return grpc::Status::OK;
+  }
+
+  void Done(const grpc::Status& status) {
+    if (frame_in_flight_) {
+      frame_in_flight_ = false;
+      service_.metrics().FramesInFlight(-1);
+    }
+    final_code_ = status.error_code();
+    service_.metrics().Request("StreamTransfer", status.error_code());
+    Finish(status);
+  }
+
+  RetargetService& service_;
+  grpc::CallbackServerContext* context_;
+  const Clock::time_point opened_;
+  std::atomic<bool> cancelled_{false};
+  bool holds_slot_ = false;
+  bool started_ = false;
+  bool frame_in_flight_ = false;
+  uint64_t next_index_ = 0;
+  uint64_t frames_ = 0;
+  double queue_seconds_ = 0;
+  grpc::StatusCode final_code_ = grpc::StatusCode::OK;
+  v1::StreamHeader header_;
+  v1::StreamTransferRequest request_;
+  v1::StreamTransferResponse response_;
+  PreparedHandle source_;
+  PreparedHandle target_;
+  TransferOptions options_;
+  std::optional<FrameDecoder> decoder_;
+  std::optional<FrameEncoder> encoder_;
+  std::optional<PartTransformFilter> filter_;
+};
+
+}  // namespace
+
+RetargetService::RetargetService(const Retargeter* retargeter, MeshCache* cache, WorkerPool* pool,
+                                 ServiceMetrics* metrics, ServiceOptions options,
+                                 v1::ModelInfo model_info)
+    : retargeter_(retargeter),
+      cache_(cache),
+      pool_(pool),
+      metrics_(metrics),
+      options_(std::move(options)),
+      model_info_(std::move(model_info)) {}
+
+grpc::Status RetargetService::Authorize(const grpc::CallbackServerContext* context) const {
+  if (options_.auth_token.empty()) return grpc::Status::OK;
+  const std::string expected = absl::StrCat("Bearer ", options_.auth_token);
+  const auto& metadata = context->client_metadata();
+  auto it = metadata.find("authorization");
+  // Constant-time comparison: the time taken must not reveal how much of a guess matched.
+  if (it != metadata.end() && it->second.size() == expected.size() &&
+      CRYPTO_memcmp(it->second.data(), expected.data(), expected.size()) == 0) {
+    return grpc::Status::OK;
+  }
+  return MakeError(grpc::StatusCode::UNAUTHENTICATED,
+                   "missing or wrong bearer token (metadata 'authorization: Bearer <token>')",
+                   Detail(kUnauthenticated));
+}
+
+bool RetargetService::TryOpenStream() {
+  int current = streams_.load();
+  while (current < options_.max_concurrent_streams) {
+    if (streams_.compare_exchange_weak(current, current + 1)) return true;
+  }
+  return false;
+}
+
+void RetargetService::CloseStream() { streams_.fetch_sub(1); }
+
+grpc::ServerUnaryReactor* RetargetService::HasMeshes(grpc::CallbackServerContext* context,
+                                                     const v1::HasMeshesRequest* request,
+                                                     v1::HasMeshesResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  metrics_->Received(request->ByteSizeLong());
+  grpc::Status status = Authorize(context);
+  if (status.ok() && request->mesh_ids_size() > options_.max_ids_per_request) {
+    status = LimitExceeded(absl::StrCat("HasMeshes got ", request->mesh_ids_size(),
+                                        " ids; at most ", options_.max_ids_per_request),
+                           static_cast<uint64_t>(options_.max_ids_per_request));
+  }
+  for (int i = 0; status.ok() && i < request->mesh_ids_size(); ++i) {
+    const std::string& id = request->mesh_ids(i);
+    status = CheckMeshId(id, absl::StrCat("mesh_ids[", i, "]"));
+    if (status.ok() && !cache_->Contains(id)) response->add_missing_mesh_ids(id);
+  }
+  FinishUnary(*this, reactor, "HasMeshes", status, response->ByteSizeLong());
+  return reactor;
+}
+
+grpc::ServerReadReactor<v1::UploadMeshRequest>* RetargetService::UploadMesh(
+    grpc::CallbackServerContext* context, v1::UploadMeshResponse* response) {
+  return new UploadReactor(this, context, response);
+}
+
+grpc::ServerUnaryReactor* RetargetService::Transfer(grpc::CallbackServerContext* context,
+                                                    const v1::TransferRequest* request,
+                                                    v1::TransferResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  metrics_->Received(request->ByteSizeLong());
+  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+    FinishUnary(*this, reactor, "Transfer", auth, 0);
+    return reactor;
+  }
+  const Clock::time_point queued = Clock::now();
+  auto task = [this, reactor, request, response, queued] {
+    const double queue_seconds = Since(queued);
+    metrics_->Queue(queue_seconds);
+    auto run = [&]() -> grpc::Status {
+      if (request->source_positions().encoding() == v1::POSITION_ENCODING_QUANTIZED_DELTA) {
+        return InvalidRequest("Transfer takes raw or quantised key frames, not deltas",
+                              "source_positions.encoding");
+      }
+      TransferOptions options;
+      if (grpc::Status s =
+              ToTransferOptions(request->options(), options_.max_refine_iterations, &options);
+          !s.ok()) {
+        return s;
+      }
+      PreparedHandle source, target;
+      if (grpc::Status s = LookUpPair(*cache_, request->source_mesh_id(), request->target_mesh_id(),
+                                      &source, &target);
+          !s.ok()) {
+        return s;
+      }
+      std::optional<FrameDecoder> decoder;
+      const bool quantized =
+          request->source_positions().encoding() != v1::POSITION_ENCODING_RAW_FLOAT32;
+      absl::StatusOr<FrameCodecOptions> coding =
+          wire::CodingFromProto(request->source_coding(), "source_coding");
+      if (!coding.ok()) {
+        return InvalidRequest(std::string(coding.status().message()), "source_coding");
+      }
+      if (grpc::Status s = MakeSourceDecoder(request->source_box(), quantized, *coding, &decoder);
+          !s.ok()) {
+        return s;
+      }
+      std::optional<FrameEncoder> encoder;
+      if (grpc::Status s = MakeTargetEncoder(*target, request->options(), /*allow_delta=*/false,
+                                             &encoder, response->mutable_target_box(), nullptr);
+          !s.ok()) {
+        return s;
+      }
+      return RunFrame(*this, *source, *target, options, request->source_positions(), 0, *decoder,
+                      *encoder, queue_seconds, response->mutable_target_positions(),
+                      response->mutable_timings());
+    };
+    metrics_->FramesInFlight(1);
+    const grpc::Status status = run();
+    metrics_->FramesInFlight(-1);
+    FinishUnary(*this, reactor, "Transfer", status, response->ByteSizeLong());
+  };
+  if (!pool_->TrySubmit(std::move(task))) FinishUnary(*this, reactor, "Transfer", QueueFull(0), 0);
+  return reactor;
+}
+
+grpc::ServerBidiReactor<v1::StreamTransferRequest, v1::StreamTransferResponse>*
+RetargetService::StreamTransfer(grpc::CallbackServerContext* context) {
+  return new StreamReactor(this, context);
+}
+
+grpc::ServerUnaryReactor* RetargetService::GetSkinning(grpc::CallbackServerContext* context,
+                                                       const v1::GetSkinningRequest* request,
+                                                       v1::GetSkinningResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  metrics_->Received(request->ByteSizeLong());
+  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+    FinishUnary(*this, reactor, "GetSkinning", auth, 0);
+    return reactor;
+  }
+  auto task = [this, reactor, request, response] {
+    auto run = [&]() -> grpc::Status {
+      if (grpc::Status s = CheckMeshId(request->mesh_id(), "mesh_id"); !s.ok()) return s;
+      absl::StatusOr<PreparedHandle> mesh = cache_->Get(request->mesh_id());
+      if (!mesh.ok()) {
+        if (absl::IsNotFound(mesh.status())) return MeshNotFound({request->mesh_id()});
+        return FromAbsl(mesh.status(), Detail(kInvalidMesh));
+      }
+      const SparseWeights& w = (*mesh)->weights;
+      response->set_vertex_count(static_cast<uint32_t>(w.num_vertices()));
+      response->set_num_parts(static_cast<uint32_t>(w.num_parts));
+      response->set_top_k(static_cast<uint32_t>(w.influences()));
+      response->mutable_part_ids()->Reserve(static_cast<int>(w.parts.size()));
+      response->mutable_weights()->Reserve(static_cast<int>(w.weights.size()));
+      for (Eigen::Index i = 0; i < w.parts.rows(); ++i) {
+        for (Eigen::Index j = 0; j < w.parts.cols(); ++j) {
+          response->add_part_ids(static_cast<uint32_t>(w.parts(i, j)));
+          response->add_weights(w.weights(i, j));
+        }
+      }
+      for (int32_t part : (*mesh)->PartIds())
+        response->add_dominant_part(static_cast<uint32_t>(part));
+      return grpc::Status::OK;
+    };
+    const grpc::Status status = run();
+    FinishUnary(*this, reactor, "GetSkinning", status, response->ByteSizeLong());
+  };
+  if (!pool_->TrySubmit(std::move(task)))
+    FinishUnary(*this, reactor, "GetSkinning", QueueFull(0), 0);
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* RetargetService::GetModelInfo(grpc::CallbackServerContext* context,
+                                                        const v1::GetModelInfoRequest* request,
+                                                        v1::ModelInfo* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  metrics_->Received(request->ByteSizeLong());
+  grpc::Status status = Authorize(context);
+  if (status.ok()) *response = model_info_;
+  FinishUnary(*this, reactor, "GetModelInfo", status, response->ByteSizeLong());
+  return reactor;
+}
+
+}  // namespace rigless::server

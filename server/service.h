@@ -1,0 +1,89 @@
+// The rigless.v1.Retarget service on gRPC's callback API.
+//
+// Handlers only translate between proto and core (STYLE.md rule 9): wire decoding,
+// validation of request fields, cache lookups, then core's Retargeter on a worker thread,
+// then wire encoding. Frames of one stream run one at a time and in order (the handler
+// reads the next frame only after the previous answer was written, which is also the
+// stream's backpressure); different streams run in parallel on the WorkerPool. A full pool
+// answers RESOURCE_EXHAUSTED; a missing mesh NOT_FOUND naming it; every bad input
+// INVALID_ARGUMENT naming the field, frame or vertex — and the server keeps serving.
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "core/retarget/retargeter.h"
+#include "rigless/v1/rigless.grpc.pb.h"
+#include "server/mesh_cache.h"
+#include "server/service_metrics.h"
+#include "server/worker_pool.h"
+
+namespace rigless::server {
+
+struct ServiceOptions {
+  // Largest upload (Draco bytes). Default 64 MiB.
+  uint64_t max_upload_bytes = uint64_t{64} << 20;
+  // Most frames one StreamTransfer may carry. Default 1,000,000 (9 h at 30 fps).
+  uint64_t max_frames_per_stream = 1'000'000;
+  // Most StreamTransfer calls open at once on this replica. Default 64.
+  int max_concurrent_streams = 64;
+  // Most ids in one HasMeshes request. Default 64.
+  int max_ids_per_request = 64;
+  // Most refinement iterations a request may ask for. Default 50.
+  int max_refine_iterations = 50;
+  // Bearer token clients must send as "authorization: Bearer <token>"; empty = no auth.
+  std::string auth_token;
+  // This replica's name in responses and logs (default: the host name).
+  std::string replica;
+};
+
+class RetargetService final : public v1::Retarget::CallbackService {
+ public:
+  // Everything is borrowed and must outlive the service (RiglessServer owns them).
+  RetargetService(const Retargeter* retargeter, MeshCache* cache, WorkerPool* pool,
+                  ServiceMetrics* metrics, ServiceOptions options, v1::ModelInfo model_info);
+
+  grpc::ServerUnaryReactor* HasMeshes(grpc::CallbackServerContext* context,
+                                      const v1::HasMeshesRequest* request,
+                                      v1::HasMeshesResponse* response) override;
+  grpc::ServerReadReactor<v1::UploadMeshRequest>* UploadMesh(
+      grpc::CallbackServerContext* context, v1::UploadMeshResponse* response) override;
+  grpc::ServerUnaryReactor* Transfer(grpc::CallbackServerContext* context,
+                                     const v1::TransferRequest* request,
+                                     v1::TransferResponse* response) override;
+  grpc::ServerBidiReactor<v1::StreamTransferRequest, v1::StreamTransferResponse>* StreamTransfer(
+      grpc::CallbackServerContext* context) override;
+  grpc::ServerUnaryReactor* GetSkinning(grpc::CallbackServerContext* context,
+                                        const v1::GetSkinningRequest* request,
+                                        v1::GetSkinningResponse* response) override;
+  grpc::ServerUnaryReactor* GetModelInfo(grpc::CallbackServerContext* context,
+                                         const v1::GetModelInfoRequest* request,
+                                         v1::ModelInfo* response) override;
+
+  int streams_in_flight() const { return streams_.load(); }
+
+  // Internals shared with the reactors in service.cc.
+  const Retargeter& retargeter() const { return *retargeter_; }
+  MeshCache& cache() { return *cache_; }
+  WorkerPool& pool() { return *pool_; }
+  ServiceMetrics& metrics() { return *metrics_; }
+  const ServiceOptions& options() const { return options_; }
+  grpc::Status Authorize(const grpc::CallbackServerContext* context) const;
+  bool TryOpenStream();
+  void CloseStream();
+
+ private:
+  const Retargeter* retargeter_;
+  MeshCache* cache_;
+  WorkerPool* pool_;
+  ServiceMetrics* metrics_;
+  ServiceOptions options_;
+  v1::ModelInfo model_info_;
+  std::atomic<int> streams_{0};
+};
+
+}  // namespace rigless::server

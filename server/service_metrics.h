@@ -1,0 +1,54 @@
+// The service's Prometheus metrics (names per docs/ARCHITECTURE.md: `rigless_` prefix,
+// seconds, `_total` counters, no mesh ids in labels). Handlers call the methods below;
+// they only touch atomics, so they are cheap on the frame path. Thread-safe.
+#pragma once
+
+#include <grpcpp/support/status.h>
+
+#include <string>
+#include <string_view>
+
+#include "server/mesh_cache.h"
+#include "server/metrics/registry.h"
+#include "server/worker_pool.h"
+
+namespace rigless::server {
+
+struct ModelLabels {
+  std::string version;         // rigless version
+  std::string weights_sha256;  // of the weights file
+  std::string weights_format;  // its format version
+};
+
+class ServiceMetrics {
+ public:
+  // Registers every family in `registry`; `cache` and `pool` are read at scrape time and
+  // must outlive the registry's use.
+  ServiceMetrics(metrics::Registry* registry, const ModelLabels& model, const MeshCache* cache,
+                 const WorkerPool* pool);
+
+  void Request(std::string_view method, grpc::StatusCode code);
+  void Frame() { frames_->Increment(); }
+  // stage: decode, prepare, encoder, kabsch, decoder, refine, lbs, codec.
+  void Stage(std::string_view stage, double seconds);
+  void Queue(double seconds) { queue_->Observe(seconds); }
+  void StreamsInFlight(double delta) { streams_->Increment(delta); }
+  void FramesInFlight(double delta) { frames_in_flight_->Increment(delta); }
+  void Received(size_t bytes) { received_->Increment(static_cast<double>(bytes)); }
+  void Sent(size_t bytes) { sent_->Increment(static_cast<double>(bytes)); }
+
+ private:
+  metrics::Family<metrics::Counter>* requests_;
+  metrics::Family<metrics::Histogram>* stages_;
+  metrics::Counter* frames_;
+  metrics::Histogram* queue_;
+  metrics::Gauge* streams_;
+  metrics::Gauge* frames_in_flight_;
+  metrics::Counter* received_;
+  metrics::Counter* sent_;
+};
+
+// gRPC's canonical name of a status code ("OK", "NOT_FOUND", ...), the `code` label.
+std::string_view StatusCodeName(grpc::StatusCode code);
+
+}  // namespace rigless::server

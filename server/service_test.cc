@@ -1,0 +1,493 @@
+// The service end to end in one process: a RiglessServer on 127.0.0.1 with the tiny
+// model, driven through rigless::Client (what users call) and through the raw stub
+// (to send what a well-behaved client never would).
+#include <arpa/inet.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <thread>
+
+#include "client/client.h"
+#include "core/codec/content_hash.h"
+#include "core/codec/draco_codec.h"
+#include "core/skinning/rotation.h"
+#include "rigless/v1/rigless.grpc.pb.h"
+#include "server/server.h"
+#include "tests/testing/shared_assets.h"
+#include "tests/testing/test_meshes.h"
+#include "wire/wire.h"
+
+namespace rigless::server {
+namespace {
+
+ServerOptions TestOptions() {
+  ServerOptions options;
+  options.listen = "127.0.0.1:0";
+  options.metrics_listen = "127.0.0.1:0";
+  options.model = (testing::RepoDir() / "models/tiny/model.safetensors").string();
+  options.threads = 2;
+  options.grace = std::chrono::milliseconds(2000);
+  options.service.replica = "test-replica";
+  return options;
+}
+
+std::unique_ptr<RiglessServer> StartServer(const ServerOptions& options = TestOptions()) {
+  absl::StatusOr<std::unique_ptr<RiglessServer>> server = RiglessServer::Start(options);
+  EXPECT_TRUE(server.ok()) << server.status();
+  return server.ok() ? *std::move(server) : nullptr;
+}
+
+std::unique_ptr<Client> Connect(const RiglessServer& server, ClientOptions options = {}) {
+  options.address = server.address();
+  options.backoff = std::chrono::milliseconds(5);
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Create(options);
+  EXPECT_TRUE(client.ok()) << client.status();
+  return *std::move(client);
+}
+
+// Frame i of a walk-like motion of `mesh`: its upper half bends about X.
+Vertices Bend(const Mesh& mesh, float angle) {
+  const Eigen::Matrix3f r = RotationVectorToMatrix(Eigen::Vector3f(angle, 0, 0));
+  const float pivot = 0.5f * (mesh.vertices.col(1).minCoeff() + mesh.vertices.col(1).maxCoeff());
+  Vertices v = mesh.vertices;
+  for (Eigen::Index i = 0; i < v.rows(); ++i) {
+    if (v(i, 1) > pivot) {
+      const Eigen::Vector3f p = v.row(i).transpose() - Eigen::Vector3f(0, pivot, 0);
+      v.row(i) = (r * p + Eigen::Vector3f(0, pivot, 0)).transpose();
+    }
+  }
+  return v;
+}
+
+float Height(const Mesh& m) { return m.vertices.col(1).maxCoeff() - m.vertices.col(1).minCoeff(); }
+
+struct Fixture {
+  MeshRef source = *Client::PrepareMesh(testing::StickFigure(2), "stick figure");
+  MeshRef target = *Client::PrepareMesh(testing::Jittered(testing::StickFigure(2), 0.002f, 3),
+                                        "jittered stick figure");
+};
+
+// What core computes for the same (decoded) meshes, the reference of the service.
+Vertices Reference(const RiglessServer& server, const MeshRef& source, const Vertices& posed,
+                   const MeshRef& target) {
+  auto src = *server.service().retargeter().PrepareMesh(source.mesh, "s");
+  auto tgt = *server.service().retargeter().PrepareMesh(target.mesh, "t");
+  return *server.service().retargeter().Transfer(*src, posed, *tgt);
+}
+
+std::string Scrape(int port) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
+    close(fd);
+    return "";
+  }
+  const std::string request = "GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n";
+  (void)!write(fd, request.data(), request.size());
+  std::string response;
+  char buffer[4096];
+  for (ssize_t n; (n = read(fd, buffer, sizeof(buffer))) > 0;) response.append(buffer, n);
+  close(fd);
+  return response;
+}
+
+double MetricValue(const std::string& text, const std::string& series) {
+  const size_t at = text.find("\n" + series + " ");
+  if (at == std::string::npos) return -1;
+  return std::stod(text.substr(at + series.size() + 2));
+}
+
+TEST(ServiceTest, TransferMatchesCoreWithinTheWireQuantisation) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  Fixture f;
+  const Vertices posed = Bend(f.source.mesh, 0.6f);
+  absl::StatusOr<Vertices> result = client->Transfer(f.source, posed, f.target);
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->rows(), f.target.mesh.num_vertices());
+  const Vertices expected = Reference(*server, f.source, posed, f.target);
+  // 16-bit source and result quantisation, each in a box ~2x the mesh: ≲ 1e-4 of the height.
+  EXPECT_LT((*result - expected).cwiseAbs().maxCoeff(), 2e-4f * Height(f.target.mesh));
+  EXPECT_GT((*result - f.target.mesh.vertices).cwiseAbs().maxCoeff(), 0.01f * Height(f.target.mesh))
+      << "the target did not move";
+}
+
+TEST(ServiceTest, StreamDeliversEveryFrameInOrderAndHitsTheCache) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  Fixture f;
+  const int frames = 12;
+  std::vector<uint64_t> seen;
+  std::vector<Vertices> results;
+  StreamStats stats;
+  absl::Status status = client->Stream(
+      f.source, f.target,
+      {frames,
+       [&](uint64_t i) -> absl::StatusOr<Vertices> { return Bend(f.source.mesh, 0.05f * i); }},
+      {},
+      [&](uint64_t i, Vertices v) {
+        seen.push_back(i);
+        results.push_back(std::move(v));
+        return absl::OkStatus();
+      },
+      &stats);
+  ASSERT_TRUE(status.ok()) << status;
+  ASSERT_EQ(seen.size(), static_cast<size_t>(frames));
+  for (int i = 0; i < frames; ++i) EXPECT_EQ(seen[i], static_cast<uint64_t>(i));
+  EXPECT_EQ(stats.resumes, 0u);
+  EXPECT_EQ(stats.replicas, std::vector<std::string>{"test-replica"});
+  const Vertices expected = Reference(*server, f.source, Bend(f.source.mesh, 0.05f * 7), f.target);
+  EXPECT_LT((results[7] - expected).cwiseAbs().maxCoeff(), 2e-4f * Height(f.target.mesh));
+  // Delta-coded results of a smooth motion: well under 6 bytes per vertex (3 × uint16).
+  const double bytes_per_vertex =
+      static_cast<double>(stats.bytes_received) / (frames * f.target.mesh.num_vertices());
+  EXPECT_LT(bytes_per_vertex, 4.0);
+  std::printf("stream: %.2f result bytes/vertex/frame, %.2f source bytes/vertex/frame\n",
+              bytes_per_vertex,
+              static_cast<double>(stats.bytes_sent) / (frames * f.source.mesh.num_vertices()));
+  // Both meshes were prepared once, at upload; the stream's lookups were hits.
+  const MeshCacheStats cache = server->cache().stats();
+  EXPECT_EQ(cache.builds, 2u);
+  EXPECT_GE(cache.hits, 2u);
+}
+
+TEST(ServiceTest, ReuploadsAfterTheCacheWasCleared) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  Fixture f;
+  ASSERT_TRUE(client->Transfer(f.source, f.source.mesh.vertices, f.target).ok());
+  server->cache().Clear();
+  EXPECT_FALSE(server->cache().Contains(f.target.id));
+  absl::StatusOr<Vertices> again = client->Transfer(f.source, f.source.mesh.vertices, f.target);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(server->cache().stats().builds, 4u);  // both rebuilt from fresh uploads
+}
+
+TEST(ServiceTest, SkinningAndModelInfo) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  Fixture f;
+  absl::StatusOr<v1::GetSkinningResponse> skinning = client->Skinning(f.target);
+  ASSERT_TRUE(skinning.ok()) << skinning.status();
+  EXPECT_EQ(skinning->vertex_count(), static_cast<uint32_t>(f.target.mesh.num_vertices()));
+  EXPECT_EQ(skinning->weights_size(),
+            static_cast<int>(skinning->vertex_count() * skinning->top_k()));
+  EXPECT_EQ(skinning->dominant_part_size(), static_cast<int>(skinning->vertex_count()));
+  float row = 0;
+  for (uint32_t j = 0; j < skinning->top_k(); ++j) row += skinning->weights(static_cast<int>(j));
+  EXPECT_NEAR(row, 1.0f, 1e-4f);
+  absl::StatusOr<v1::ModelInfo> info = client->ModelInfo();
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(info->weights_sha256().size(), 64u);
+  EXPECT_EQ(info->num_parts(),
+            static_cast<uint32_t>(server->service().retargeter().network().num_parts()));
+  EXPECT_EQ(info->replica(), "test-replica");
+}
+
+// ---------------------------------------------------------------------------------------
+// Bad input: every case gets a precise error and the server keeps serving.
+
+class BadInputTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ServerOptions options = TestOptions();
+    options.mesh_limits.max_vertices = 5000;
+    options.service.max_frames_per_stream = 5;
+    server_ = StartServer(options);
+    ASSERT_NE(server_, nullptr);
+    channel_ = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
+    stub_ = v1::Retarget::NewStub(channel_);
+    client_ = Connect(*server_);
+    ASSERT_TRUE(client_->EnsureMeshes({&f_.source, &f_.target}, f_.target.id).ok());
+  }
+  void TearDown() override {
+    // Whatever happened, the server still answers a good request.
+    ASSERT_TRUE(client_->Transfer(f_.source, f_.source.mesh.vertices, f_.target).ok());
+  }
+
+  grpc::Status Upload(const std::string& id, const std::string& bytes, v1::UploadMeshResponse* r) {
+    grpc::ClientContext context;
+    auto writer = stub_->UploadMesh(&context, r);
+    v1::UploadMeshRequest header;
+    header.mutable_header()->set_mesh_id(id);
+    header.mutable_header()->set_total_bytes(bytes.size());
+    header.mutable_header()->set_name("bad.obj");
+    writer->Write(header);
+    v1::UploadMeshRequest chunk;
+    chunk.set_chunk(bytes);
+    writer->Write(chunk);
+    writer->WritesDone();
+    return writer->Finish();
+  }
+
+  v1::StreamTransferRequest Header() {
+    v1::StreamTransferRequest request;
+    request.mutable_header()->set_source_mesh_id(f_.source.id);
+    request.mutable_header()->set_target_mesh_id(f_.target.id);
+    return request;
+  }
+
+  v1::StreamTransferRequest RawFrame(uint64_t index, const Vertices& v) {
+    v1::StreamTransferRequest request;
+    request.mutable_frame()->set_index(index);
+    v1::EncodedPositions* p = request.mutable_frame()->mutable_positions();
+    p->set_encoding(v1::POSITION_ENCODING_RAW_FLOAT32);
+    p->set_vertex_count(static_cast<uint32_t>(v.rows()));
+    p->set_data(std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(float)));
+    return request;
+  }
+
+  // Runs a stream of `messages`, reads until the end, returns the final status.
+  grpc::Status RunStream(const std::vector<v1::StreamTransferRequest>& messages, int* frames_back) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    auto call = stub_->StreamTransfer(&context);
+    for (const auto& m : messages) call->Write(m);
+    call->WritesDone();
+    v1::StreamTransferResponse response;
+    *frames_back = 0;
+    while (call->Read(&response)) *frames_back += response.has_frame() ? 1 : 0;
+    return call->Finish();
+  }
+
+  static v1::ErrorDetail DetailOf(const grpc::Status& s) {
+    v1::ErrorDetail detail;
+    EXPECT_TRUE(wire::ErrorDetailOf(s, &detail)) << s.error_message();
+    return detail;
+  }
+
+  Fixture f_;
+  std::unique_ptr<RiglessServer> server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Retarget::Stub> stub_;
+  std::unique_ptr<Client> client_;
+};
+
+TEST_F(BadInputTest, HashMismatchIsRejected) {
+  v1::UploadMeshResponse response;
+  const std::string wrong_id = Sha256Hex("something else");
+  grpc::Status s = Upload(wrong_id, f_.source.draco, &response);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(DetailOf(s).reason(), "HASH_MISMATCH");
+  EXPECT_NE(s.error_message().find("'bad.obj'"), std::string::npos) << s.error_message();
+  EXPECT_FALSE(server_->cache().Contains(wrong_id));
+}
+
+TEST_F(BadInputTest, MalformedDracoIsRejected) {
+  const std::string garbage = "DRACO but not really a mesh";
+  v1::UploadMeshResponse response;
+  grpc::Status s = Upload(Sha256Hex(garbage), garbage, &response);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(DetailOf(s).reason(), "INVALID_MESH");
+}
+
+TEST_F(BadInputTest, OversizeMeshIsRejected) {
+  const MeshRef big =
+      *Client::PrepareMesh(testing::Icosphere(5, Eigen::Vector3f::Zero(), 1), "big");
+  ASSERT_GT(big.mesh.num_vertices(), 5000);
+  v1::UploadMeshResponse response;
+  grpc::Status s = Upload(big.id, big.draco, &response);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("at most 5000"), std::string::npos) << s.error_message();
+}
+
+TEST_F(BadInputTest, UploadEndingEarlyIsRejected) {
+  grpc::ClientContext context;
+  v1::UploadMeshResponse response;
+  auto writer = stub_->UploadMesh(&context, &response);
+  v1::UploadMeshRequest header;
+  header.mutable_header()->set_mesh_id(Sha256Hex("abc"));
+  header.mutable_header()->set_total_bytes(100);
+  writer->Write(header);
+  v1::UploadMeshRequest chunk;
+  chunk.set_chunk("abc");
+  writer->Write(chunk);
+  writer->WritesDone();
+  grpc::Status s = writer->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("ended after 3 of 100 bytes"), std::string::npos)
+      << s.error_message();
+}
+
+TEST_F(BadInputTest, UnknownHashIsNotFoundNamingIt) {
+  const std::string unknown = Sha256Hex("never uploaded");
+  v1::TransferRequest request;
+  request.set_source_mesh_id(unknown);
+  request.set_target_mesh_id(f_.target.id);
+  request.mutable_source_positions()->set_vertex_count(1);
+  grpc::ClientContext context;
+  v1::TransferResponse response;
+  grpc::Status s = stub_->Transfer(&context, request, &response);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+  const v1::ErrorDetail detail = DetailOf(s);
+  EXPECT_EQ(detail.reason(), "MESH_NOT_FOUND");
+  ASSERT_EQ(detail.missing_mesh_ids_size(), 1);
+  EXPECT_EQ(detail.missing_mesh_ids(0), unknown);
+  EXPECT_NE(s.error_message().find(unknown), std::string::npos);
+}
+
+TEST_F(BadInputTest, MalformedMeshIdIsInvalid) {
+  v1::HasMeshesRequest request;
+  request.add_mesh_ids("not-a-hash");
+  grpc::ClientContext context;
+  v1::HasMeshesResponse response;
+  grpc::Status s = stub_->HasMeshes(&context, request, &response);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(DetailOf(s).field(), "mesh_ids[0]");
+}
+
+TEST_F(BadInputTest, WrongVertexCountInAFrame) {
+  Vertices short_frame = f_.source.mesh.vertices.topRows(f_.source.mesh.num_vertices() - 1);
+  int back = 0;
+  grpc::Status s =
+      RunStream({Header(), RawFrame(0, f_.source.mesh.vertices), RawFrame(1, short_frame)}, &back);
+  EXPECT_EQ(back, 1);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  const v1::ErrorDetail detail = DetailOf(s);
+  EXPECT_EQ(detail.reason(), "INVALID_FRAME");
+  EXPECT_EQ(detail.frame_index(), 1u);
+  EXPECT_NE(s.error_message().find("frame 1 has " + std::to_string(short_frame.rows())),
+            std::string::npos)
+      << s.error_message();
+}
+
+TEST_F(BadInputTest, NonFiniteFrame) {
+  Vertices v = f_.source.mesh.vertices;
+  v(17, 1) = std::numeric_limits<float>::quiet_NaN();
+  int back = 0;
+  grpc::Status s = RunStream({Header(), RawFrame(0, v)}, &back);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("vertex 17"), std::string::npos) << s.error_message();
+}
+
+TEST_F(BadInputTest, DuplicateAndOutOfOrderFrames) {
+  const Vertices& v = f_.source.mesh.vertices;
+  int back = 0;
+  grpc::Status dup = RunStream({Header(), RawFrame(0, v), RawFrame(0, v)}, &back);
+  EXPECT_EQ(dup.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(DetailOf(dup).reason(), "FRAME_OUT_OF_ORDER");
+  EXPECT_NE(dup.error_message().find("duplicate"), std::string::npos);
+  grpc::Status skip = RunStream({Header(), RawFrame(0, v), RawFrame(2, v)}, &back);
+  EXPECT_EQ(DetailOf(skip).last_frame_index(), 1u);
+  EXPECT_NE(skip.error_message().find("skipped"), std::string::npos);
+}
+
+TEST_F(BadInputTest, FramesBeforeTheHeaderAndTooManyFrames) {
+  int back = 0;
+  grpc::Status no_header = RunStream({RawFrame(0, f_.source.mesh.vertices)}, &back);
+  EXPECT_EQ(no_header.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  std::vector<v1::StreamTransferRequest> many = {Header()};
+  for (int i = 0; i < 6; ++i) many.push_back(RawFrame(i, f_.source.mesh.vertices));
+  grpc::Status limit = RunStream(many, &back);
+  EXPECT_EQ(back, 5);
+  EXPECT_EQ(limit.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_EQ(DetailOf(limit).limit(), 5u);
+}
+
+TEST_F(BadInputTest, CancelledStreamFreesItsSlot) {
+  {
+    grpc::ClientContext context;
+    auto call = stub_->StreamTransfer(&context);
+    call->Write(Header());
+    v1::StreamTransferResponse started;
+    ASSERT_TRUE(call->Read(&started));
+    EXPECT_EQ(server_->service().streams_in_flight(), 1);
+    context.TryCancel();
+    call->Finish();
+  }
+  for (int i = 0; i < 100 && server_->service().streams_in_flight() > 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(server_->service().streams_in_flight(), 0);
+}
+
+TEST(ServiceAuthTest, BearerTokenIsRequired) {
+  ServerOptions options = TestOptions();
+  options.service.auth_token = "open sesame";
+  auto server = StartServer(options);
+  ASSERT_NE(server, nullptr);
+  ClientOptions anonymous;
+  anonymous.max_attempts = 1;
+  absl::StatusOr<v1::ModelInfo> denied = Connect(*server, anonymous)->ModelInfo();
+  ASSERT_FALSE(denied.ok());
+  EXPECT_EQ(denied.status().code(), absl::StatusCode::kUnauthenticated);
+  ClientOptions wrong;
+  wrong.auth_token = "open sesamf";
+  EXPECT_FALSE(Connect(*server, wrong)->ModelInfo().ok());
+  ClientOptions right;
+  right.auth_token = "open sesame";
+  EXPECT_TRUE(Connect(*server, right)->ModelInfo().ok());
+}
+
+TEST(ServiceMetricsTest, ScrapedValuesMoveAsRequestsAreServed) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  ASSERT_GT(server->metrics_port(), 0);
+  const std::string before = Scrape(server->metrics_port());
+  ASSERT_NE(before.find("200 OK"), std::string::npos) << before;
+  EXPECT_EQ(MetricValue(before, "rigless_frames_total"), 0);
+  auto client = Connect(*server);
+  Fixture f;
+  ASSERT_TRUE(
+      client
+          ->Stream(
+              f.source, f.target,
+              {3, [&](uint64_t) -> absl::StatusOr<Vertices> { return f.source.mesh.vertices; }}, {},
+              [](uint64_t, Vertices) { return absl::OkStatus(); })
+          .ok());
+  const std::string after = Scrape(server->metrics_port());
+  EXPECT_EQ(MetricValue(after, "rigless_frames_total"), 3);
+  EXPECT_EQ(MetricValue(after, "rigless_requests_total{method=\"StreamTransfer\",code=\"OK\"}"), 1);
+  EXPECT_EQ(MetricValue(after, "rigless_requests_total{method=\"UploadMesh\",code=\"OK\"}"), 2);
+  EXPECT_EQ(MetricValue(after, "rigless_stage_seconds_count{stage=\"encoder\"}"), 3);
+  EXPECT_GT(MetricValue(after, "rigless_received_bytes_total"), 0);
+  EXPECT_GT(MetricValue(after, "rigless_cache_bytes{kind=\"prepared\"}"), 0);
+  EXPECT_EQ(MetricValue(after, "rigless_streams_in_flight"), 0);
+  EXPECT_NE(after.find("rigless_model_info{"), std::string::npos);
+}
+
+TEST(ServiceShutdownTest, InFlightStreamDrainsBeforeExit) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  Fixture f;
+  std::atomic<int> delivered{0};
+  std::thread stopper;
+  absl::Status status = client->Stream(
+      f.source, f.target,
+      {20, [&](uint64_t) -> absl::StatusOr<Vertices> { return f.source.mesh.vertices; }}, {},
+      [&](uint64_t i, Vertices) {
+        if (i == 2) stopper = std::thread([&] { server->Shutdown(std::chrono::seconds(20)); });
+        ++delivered;
+        return absl::OkStatus();
+      });
+  stopper.join();
+  EXPECT_TRUE(status.ok()) << status;
+  EXPECT_EQ(delivered.load(), 20);
+}
+
+TEST(ServiceStartTest, CorruptModelFailsToStart) {
+  const std::string path = ::testing::TempDir() + "/corrupt.safetensors";
+  std::ofstream(path) << "not a safetensors file";
+  ServerOptions options = TestOptions();
+  options.model = path;
+  absl::StatusOr<std::unique_ptr<RiglessServer>> server = RiglessServer::Start(options);
+  ASSERT_FALSE(server.ok());
+  EXPECT_NE(server.status().message().find(path), std::string::npos) << server.status();
+}
+
+}  // namespace
+}  // namespace rigless::server

@@ -1,0 +1,49 @@
+#include "server/worker_pool.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <future>
+
+namespace rigless::server {
+namespace {
+
+TEST(WorkerPoolTest, RunsEverySubmittedTask) {
+  std::atomic<int> done{0};
+  {
+    WorkerPool pool(3, 100);
+    for (int i = 0; i < 100; ++i) ASSERT_TRUE(pool.TrySubmit([&] { ++done; }));
+  }  // the destructor drains the queue
+  EXPECT_EQ(done.load(), 100);
+}
+
+TEST(WorkerPoolTest, RejectsWhenWorkersAndQueueAreFull) {
+  WorkerPool pool(1, 1);
+  std::promise<void> release;
+  std::shared_future<void> gate = release.get_future().share();
+  std::promise<void> started;
+  ASSERT_TRUE(pool.TrySubmit([&] {
+    started.set_value();
+    gate.wait();
+  }));
+  started.get_future().wait();          // the only worker is busy
+  EXPECT_TRUE(pool.TrySubmit([] {}));   // one may wait
+  EXPECT_FALSE(pool.TrySubmit([] {}));  // the next is refused
+  EXPECT_EQ(pool.queued(), 1u);
+  EXPECT_EQ(pool.busy(), 1);
+  release.set_value();
+}
+
+TEST(WorkerPoolTest, IdleWorkersCountAsCapacity) {
+  WorkerPool pool(2, 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // both workers waiting
+  std::promise<void> release;
+  std::shared_future<void> gate = release.get_future().share();
+  EXPECT_TRUE(pool.TrySubmit([gate] { gate.wait(); }));
+  EXPECT_TRUE(pool.TrySubmit([gate] { gate.wait(); }));
+  release.set_value();
+}
+
+}  // namespace
+}  // namespace rigless::server

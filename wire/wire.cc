@@ -1,0 +1,118 @@
+#include "wire/wire.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "google/rpc/status.pb.h"
+
+namespace rigless::wire {
+
+absl::StatusOr<QuantizationBox> BoxFromProto(const v1::QuantizationBox& box,
+                                             std::string_view field) {
+  if (box.min_size() != 3 || box.max_size() != 3) {
+    return absl::InvalidArgumentError(absl::StrCat(std::string(field),
+                                                   " needs 3 min and 3 max values, got ",
+                                                   box.min_size(), " and ", box.max_size()));
+  }
+  QuantizationBox out;
+  for (int axis = 0; axis < 3; ++axis) {
+    out.min[axis] = box.min(axis);
+    out.max[axis] = box.max(axis);
+    if (!std::isfinite(out.min[axis]) || !std::isfinite(out.max[axis]) ||
+        !(out.min[axis] < out.max[axis])) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          std::string(field), " axis ", std::string(1, "xyz"[axis]), ": [", out.min[axis], ", ",
+          out.max[axis], "] is not a finite range with min < max"));
+    }
+  }
+  return out;
+}
+
+void BoxToProto(const QuantizationBox& box, v1::QuantizationBox* out) {
+  out->clear_min();
+  out->clear_max();
+  for (int axis = 0; axis < 3; ++axis) {
+    out->add_min(box.min[axis]);
+    out->add_max(box.max[axis]);
+  }
+}
+
+absl::StatusOr<FrameCodecOptions> CodingFromProto(const v1::FrameCoding& coding,
+                                                  std::string_view field) {
+  FrameCodecOptions options;
+  options.bits = coding.bits() == 0 ? 16 : static_cast<int>(coding.bits());
+  if (options.bits < 8 || options.bits > 24) {
+    return absl::InvalidArgumentError(absl::StrCat(std::string(field), ".bits is ", coding.bits(),
+                                                   "; it must be 8..24 (or 0 for 16)"));
+  }
+  options.delta = coding.delta();
+  options.deflate = coding.deflate();
+  return options;
+}
+
+void CodingToProto(const FrameCodecOptions& options, v1::FrameCoding* out) {
+  out->set_bits(static_cast<uint32_t>(options.bits));
+  out->set_delta(options.delta);
+  out->set_deflate(options.deflate);
+}
+
+v1::FrameCoding DefaultCoding() {
+  v1::FrameCoding coding;
+  CodingToProto(FrameCodecOptions{}, &coding);
+  return coding;
+}
+
+absl::StatusOr<EncodedFrame> FrameFromProto(const v1::EncodedPositions& positions) {
+  EncodedFrame frame;
+  switch (positions.encoding()) {
+    case v1::POSITION_ENCODING_RAW_FLOAT32:
+      frame.encoding = FrameEncoding::kRawFloat32;
+      break;
+    case v1::POSITION_ENCODING_QUANTIZED:
+      frame.encoding = FrameEncoding::kQuantized;
+      break;
+    case v1::POSITION_ENCODING_QUANTIZED_DELTA:
+      frame.encoding = FrameEncoding::kQuantizedDelta;
+      break;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat("positions.encoding ",
+                                                     static_cast<int>(positions.encoding()),
+                                                     " is not a known PositionEncoding"));
+  }
+  if (positions.vertex_count() > static_cast<uint32_t>(INT32_MAX)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("positions.vertex_count ", positions.vertex_count(), " is too large"));
+  }
+  frame.deflated = positions.deflated();
+  frame.vertex_count = static_cast<int>(positions.vertex_count());
+  frame.bytes = positions.data();
+  return frame;
+}
+
+void FrameToProto(const EncodedFrame& frame, v1::EncodedPositions* out) {
+  switch (frame.encoding) {
+    case FrameEncoding::kRawFloat32:
+      out->set_encoding(v1::POSITION_ENCODING_RAW_FLOAT32);
+      break;
+    case FrameEncoding::kQuantized:
+      out->set_encoding(v1::POSITION_ENCODING_QUANTIZED);
+      break;
+    case FrameEncoding::kQuantizedDelta:
+      out->set_encoding(v1::POSITION_ENCODING_QUANTIZED_DELTA);
+      break;
+  }
+  out->set_deflated(frame.deflated);
+  out->set_vertex_count(static_cast<uint32_t>(frame.vertex_count));
+  out->set_data(frame.bytes);
+}
+
+bool ErrorDetailOf(const grpc::Status& status, v1::ErrorDetail* detail) {
+  google::rpc::Status rich;
+  if (status.error_details().empty() || !rich.ParseFromString(status.error_details())) return false;
+  for (const google::protobuf::Any& any : rich.details()) {
+    if (any.UnpackTo(detail)) return true;
+  }
+  return false;
+}
+
+}  // namespace rigless::wire
