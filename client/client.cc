@@ -13,6 +13,7 @@
 #include "core/codec/content_hash.h"
 #include "core/codec/draco_codec.h"
 #include "core/codec/frame_codec.h"
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "rigless/v1/rigless.grpc.pb.h"
 #include "wire/wire.h"
 
@@ -418,6 +419,16 @@ absl::StatusOr<v1::ModelInfo> Client::ModelInfo() {
   grpc::Status status = impl_->stub->GetModelInfo(&context, v1::GetModelInfoRequest(), &info);
   if (!status.ok()) return ToAbsl(status, "GetModelInfo");
   return info;
+}
+
+absl::StatusOr<std::string> Client::Health(std::chrono::milliseconds timeout) {
+  grpc::ClientContext context;
+  impl_->Setup(&context, timeout, "");
+  auto stub = grpc::health::v1::Health::NewStub(impl_->channel);
+  grpc::health::v1::HealthCheckResponse response;
+  grpc::Status status = stub->Check(&context, grpc::health::v1::HealthCheckRequest(), &response);
+  if (!status.ok()) return ToAbsl(status, "health check");
+  return grpc::health::v1::HealthCheckResponse::ServingStatus_Name(response.status());
 }
 
 absl::StatusOr<v1::GetSkinningResponse> Client::Skinning(const MeshRef& mesh) {

@@ -118,6 +118,9 @@ class Client {
       StreamStats* stats = nullptr);
 
   absl::StatusOr<v1::ModelInfo> ModelInfo();
+  // grpc.health.v1 status of the whole server: "SERVING", "NOT_SERVING", ... Errors: the
+  // call's (UNAVAILABLE when nothing listens or the server is draining).
+  absl::StatusOr<std::string> Health(std::chrono::milliseconds timeout);
   absl::StatusOr<v1::GetSkinningResponse> Skinning(const MeshRef& mesh);
 
  private:

@@ -1,7 +1,8 @@
 # rigless_proto: generated C++ of proto/ (messages and gRPC stubs), nothing else.
 set(proto_files
   ${CMAKE_CURRENT_SOURCE_DIR}/rigless/v1/rigless.proto
-  ${CMAKE_CURRENT_SOURCE_DIR}/google/rpc/status.proto)
+  ${CMAKE_CURRENT_SOURCE_DIR}/google/rpc/status.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/health.proto)
 set(generated_dir ${CMAKE_BINARY_DIR}/generated)
 set(generated_sources)
 foreach(proto ${proto_files})

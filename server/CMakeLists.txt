@@ -4,7 +4,7 @@
 add_subdirectory(metrics)
 
 add_library(rigless_server STATIC
-  errors.cc flags.cc log.cc mesh_cache.cc server.cc service.cc service_metrics.cc worker_pool.cc)
+  errors.cc flags.cc log.cc mesh_cache.cc run.cc server.cc service.cc service_metrics.cc worker_pool.cc)
 target_link_libraries(rigless_server
   PUBLIC rigless_core rigless_proto rigless_wire rigless_metrics gRPC::grpc++
   PRIVATE gRPC::grpc++_reflection OpenSSL::Crypto)
