@@ -1,0 +1,623 @@
+"""rigless.v1 on the wire, against the real C++ server, from a client written from the spec.
+
+Everything a client needs is built here in Python from the documents rather than taken
+from the C++ code: the upload bytes (a minimal Draco writer), the SHA-256 mesh ids, the
+frame codec of core/codec/frame_codec.h, the rich error details in the
+`grpc-status-details-bin` trailer, and raw calls to the health and reflection services.
+If this file and the server agree, the protocol is what proto/rigless/v1/rigless.proto and
+frame_codec.h say it is, not merely what client/client.cc happens to do.
+
+Run: CI=true /usr/bin/python3 -m pytest -q tests/python (from the repository root).
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import json
+import signal
+import struct
+import zlib
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, Iterable, Iterator, Optional
+
+import grpc
+import numpy as np
+import pytest
+
+from conftest import (
+    MODEL,
+    REPLICA,
+    SERVER_LIMITS,
+    STOP_TIMEOUT_SECONDS,
+    ServerProcess,
+    open_channel,
+)
+
+RPC_TIMEOUT = 60.0  # seconds; generous: a call that hangs fails instead of blocking the run
+UPLOAD_CHUNK_BYTES = 4096  # small, so every test mesh is uploaded in several chunks
+
+# ---------------------------------------------------------------------------------------
+# Meshes
+
+
+@dataclass(frozen=True)
+class Mesh:
+    vertices: np.ndarray  # N×3 float32
+    faces: np.ndarray  # F×3 int32, outward (counter-clockwise) winding
+
+
+def tube(
+    radius: float, height: float, segments: int, rings: int, bulge: float = 0.0
+) -> Mesh:
+    """A closed cylinder along y, centred on the origin, with fan-triangulated caps.
+
+    Tall and jointless, so bending its upper half (bend_upper_half) is an unambiguous
+    "pose" of a limb. `bulge` widens the middle (radius × (1 + bulge) at y = 0) so that a
+    target is not merely a scaled copy of the source.
+    """
+    angles = 2 * np.pi * np.arange(segments) / segments
+    ys = np.linspace(-height / 2, height / 2, rings)
+    r = radius * (1 + bulge * np.cos(np.pi * ys / height))
+    ring_xyz = np.stack(
+        [
+            np.outer(r, np.cos(angles)),
+            np.repeat(ys[:, None], segments, axis=1),
+            np.outer(r, np.sin(angles)),
+        ],
+        axis=-1,
+    ).reshape(-1, 3)
+    bottom, top = len(ring_xyz), len(ring_xyz) + 1
+    vertices = np.vstack([ring_xyz, [[0, -height / 2, 0], [0, height / 2, 0]]])
+
+    faces = []
+    for j in range(rings - 1):
+        for s in range(segments):
+            a, b = j * segments + s, j * segments + (s + 1) % segments
+            c, d = a + segments, b + segments
+            faces += [(a, c, b), (b, c, d)]
+    last = (rings - 1) * segments
+    for s in range(segments):
+        s1 = (s + 1) % segments
+        faces += [(bottom, s, s1), (top, last + s1, last + s)]
+    return Mesh(vertices.astype(np.float32), np.asarray(faces, dtype=np.int32))
+
+
+def bend_upper_half(vertices: np.ndarray, degrees: float) -> np.ndarray:
+    """A posed frame: the half above y = 0 rotated about the z axis (an elbow at the origin)."""
+    t = np.radians(degrees)
+    rotation = np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
+    posed = vertices.astype(np.float64)
+    upper = posed[:, 1] > 0
+    posed[upper] = posed[upper] @ rotation.T
+    return posed.astype(np.float32)
+
+
+SOURCE = tube(radius=0.25, height=2.0, segments=24, rings=21)  # 506 vertices
+TARGET = tube(radius=0.3, height=1.8, segments=20, rings=18, bulge=0.15)  # 362 vertices
+POSE_DEGREES = (0.0, 8.0, 16.0, 24.0, 32.0, 40.0)
+
+# ---------------------------------------------------------------------------------------
+# Draco
+
+
+def varint(value: int) -> bytes:
+    """Unsigned LEB128, as Draco and frame_codec.h both write it."""
+    out = bytearray()
+    while value >= 0x80:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+def draco_bytes(mesh: Mesh) -> bytes:
+    """The mesh as a Draco 2.2 bitstream: sequential method, raw indices, float32 positions.
+
+    The server accepts only Draco, and Python has no Draco package. Neither does the
+    repository offer a way out: the rigless_native module exposes no Draco encoder and
+    no tool writes Draco files. But the simplest Draco mesh is short to write by hand,
+    and it is what rigless's own EncodeDraco writes with position_quantization_bits = 0
+    and compression_level = 0. These bytes are identical to those of Draco 1.5.5's
+    encoder with those settings (checked once when this test was written); the server
+    decodes them with the real Draco library. Layout (draco/compression/mesh/
+    mesh_sequential_{en,de}coder.cc, attributes/sequential_attribute_*):
+
+      "DRACO", version 2.2, geometry 1 (triangular mesh), method 0 (sequential), flags u16 0
+      varint face count, varint point count, 1 (indices stored directly), then the face
+        indices as u8 (< 256 points), u16 LE (< 65536) or varints (< 2^21)
+      1 attributes decoder; varint 1 attribute: type 0 (POSITION), data type 9 (FLOAT32),
+        3 components, not normalised, varint unique id 0; decoder 0 (generic, lossless)
+      the positions, float32 LE x, y, z per point, in vertex order
+    Sequential coding keeps the vertex order, which the rest of the protocol relies on.
+    """
+    n, f = len(mesh.vertices), len(mesh.faces)
+    assert n < 1 << 21, "varint indices cover fewer than 2^21 points"
+    out = bytearray(b"DRACO" + bytes([2, 2, 1, 0]) + struct.pack("<H", 0))
+    out += varint(f) + varint(n) + b"\x01"
+    indices = mesh.faces.reshape(-1)
+    if n < 256:
+        out += indices.astype("<u1").tobytes()
+    elif n < 1 << 16:
+        out += indices.astype("<u2").tobytes()
+    else:
+        out += b"".join(varint(int(i)) for i in indices)
+    out += b"\x01" + varint(1) + bytes([0, 9, 3, 0]) + varint(0) + b"\x00"
+    out += np.ascontiguousarray(mesh.vertices, dtype="<f4").tobytes()
+    return bytes(out)
+
+
+def mesh_id_of(data: bytes) -> str:
+    """The content address the protocol names a mesh by: lower-case hex SHA-256 of its bytes."""
+    return hashlib.sha256(data).hexdigest()
+
+
+# ---------------------------------------------------------------------------------------
+# Frame codec (core/codec/frame_codec.h), implemented from its documented layout
+
+
+class Encoding(enum.IntEnum):
+    """PositionEncoding; test_encoding_numbers_match_the_proto keeps the two in step."""
+
+    RAW_FLOAT32 = 0
+    QUANTIZED = 1
+    QUANTIZED_DELTA = 2
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One coded frame: the fields of rigless.v1.EncodedPositions."""
+
+    encoding: Encoding
+    deflated: bool
+    vertex_count: int
+    data: bytes
+
+    def to_proto(self, pb: Any) -> Any:
+        return pb.EncodedPositions(
+            encoding=int(self.encoding),
+            deflated=self.deflated,
+            vertex_count=self.vertex_count,
+            data=self.data,
+        )
+
+    @staticmethod
+    def from_proto(message: Any) -> "Frame":
+        return Frame(Encoding(message.encoding), message.deflated, message.vertex_count, message.data)
+
+
+@dataclass(frozen=True)
+class Box:
+    """QuantizationBox: the fixed per-stream box coordinates are quantised on."""
+
+    min: np.ndarray  # 3 float32
+    max: np.ndarray  # 3 float32
+
+    @staticmethod
+    def around(rest: np.ndarray, margin: float = 0.5) -> "Box":
+        """BoxAround: the bounding box grown on every side by margin × its largest extent."""
+        lo, hi = rest.min(axis=0), rest.max(axis=0)
+        grow = np.float32(margin) * (hi - lo).max()
+        return Box(lo - grow, hi + grow)
+
+    def step(self, bits: int) -> float:
+        """QuantizationStep: the largest per-axis step; decoding is within half of it."""
+        extent = self.max.astype(np.float64) - self.min.astype(np.float64)
+        return float(extent.max() / ((1 << bits) - 1))
+
+    def contains(self, vertices: np.ndarray) -> bool:
+        return bool(np.all((vertices >= self.min) & (vertices <= self.max)))
+
+    def to_proto(self, pb: Any) -> Any:
+        return pb.QuantizationBox(min=self.min.tolist(), max=self.max.tolist())
+
+    @staticmethod
+    def from_proto(message: Any) -> "Box":
+        assert len(message.min) == 3 and len(message.max) == 3, message
+        return Box(np.array(message.min, np.float32), np.array(message.max, np.float32))
+
+
+def zigzag(values: np.ndarray) -> np.ndarray:
+    """Signed to unsigned, small magnitudes to small numbers: 0, -1, 1, -2 → 0, 1, 2, 3."""
+    return np.where(values >= 0, 2 * values, -2 * values - 1)
+
+
+def unzigzag(values: np.ndarray) -> np.ndarray:
+    return (values >> 1) ^ -(values & 1)
+
+
+def read_varints(payload: bytes, count: int) -> np.ndarray:
+    """Exactly `count` LEB128 varints of at most 32 bits that fill `payload`."""
+    values = np.empty(count, dtype=np.int64)
+    pos = 0
+    for k in range(count):
+        value = shift = 0
+        while True:
+            if pos == len(payload):
+                raise ValueError(f"frame data ends after {k} of {count} coordinates")
+            byte = payload[pos]
+            pos += 1
+            value |= (byte & 0x7F) << shift
+            shift += 7
+            if not byte & 0x80:
+                break
+            if shift > 28:
+                raise ValueError(f"varint of coordinate {k} is longer than 32 bits")
+        values[k] = value
+    if pos != len(payload):
+        raise ValueError(f"{len(payload) - pos} bytes after the last of {count} coordinates")
+    return values
+
+
+class FrameEncoder:
+    """FrameEncoder: codes one stream's frames, in order.
+
+    A frame inside the box is quantised, q = round((x - min) / (max - min) · (2^bits - 1)),
+    laid out planar (all x, all y, all z) and written as zigzag varints of q (key frame)
+    or of q - q_previous (delta frame); a frame with a coordinate outside the box is raw
+    float32 x, y, z per vertex and the next frame is a key frame again. zlib (level 1,
+    as the C++ encoder) is kept only where it makes the payload smaller.
+    """
+
+    def __init__(self, box: Box, bits: int = 16, delta: bool = True, deflate: bool = True):
+        self.box, self.bits, self.delta, self.deflate = box, bits, delta, deflate
+        self._previous: Optional[np.ndarray] = None  # planar q of the previous frame
+
+    def _quantise(self, vertices: np.ndarray) -> np.ndarray:
+        levels = (1 << self.bits) - 1
+        lo = self.box.min.astype(np.float64)
+        scale = levels / (self.box.max.astype(np.float64) - lo)
+        q = np.floor((vertices.astype(np.float64) - lo) * scale + 0.5).astype(np.int64)
+        return np.minimum(q, levels).T.reshape(-1)  # planar
+
+    def encode(self, vertices: np.ndarray) -> Frame:
+        vertices = np.asarray(vertices, dtype=np.float32)
+        if not self.box.contains(vertices):
+            encoding = Encoding.RAW_FLOAT32
+            payload = vertices.astype("<f4").tobytes()
+            self._previous = None
+        else:
+            q = self._quantise(vertices)
+            delta = self.delta and self._previous is not None and len(self._previous) == len(q)
+            encoding = Encoding.QUANTIZED_DELTA if delta else Encoding.QUANTIZED
+            values = zigzag(q - self._previous if delta else q)
+            payload = b"".join(varint(int(v)) for v in values)
+            self._previous = q if self.delta else None
+        deflated = False
+        if self.deflate:
+            packed = zlib.compress(payload, 1)
+            if len(packed) < len(payload):
+                payload, deflated = packed, True
+        return Frame(encoding, deflated, len(vertices), payload)
+
+
+class FrameDecoder:
+    """FrameDecoder: decodes one stream's frames in the order they were encoded."""
+
+    def __init__(self, box: Box, bits: int = 16):
+        self.box, self.bits = box, bits
+        self._previous: Optional[np.ndarray] = None
+
+    def decode(self, frame: Frame) -> np.ndarray:
+        n = frame.vertex_count
+        payload = zlib.decompress(frame.data) if frame.deflated else frame.data
+        if frame.encoding == Encoding.RAW_FLOAT32:
+            assert len(payload) == 12 * n, f"raw frame of {len(payload)} bytes for {n} vertices"
+            self._previous = None
+            return np.frombuffer(payload, dtype="<f4").reshape(n, 3).astype(np.float32)
+        values = unzigzag(read_varints(payload, 3 * n))
+        if frame.encoding == Encoding.QUANTIZED_DELTA:
+            assert self._previous is not None and len(self._previous) == 3 * n, (
+                "delta frame without a previous quantised frame of the same size"
+            )
+            q = self._previous + values
+        else:
+            q = values
+        levels = (1 << self.bits) - 1
+        assert q.min() >= 0 and q.max() <= levels, f"value outside 0..{levels}"
+        self._previous = q
+        lo = self.box.min.astype(np.float64)
+        step = (self.box.max.astype(np.float64) - lo) / levels
+        return (lo + q.reshape(3, n).T * step).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------------
+# gRPC helpers
+
+
+def upload_requests(
+    pb: Any, data: bytes, mesh_id: str, name: str, chunk_bytes: int = UPLOAD_CHUNK_BYTES
+) -> list[Any]:
+    """UploadMesh's client stream: a header naming the id and size, then the bytes in chunks."""
+    header = pb.UploadHeader(mesh_id=mesh_id, total_bytes=len(data), name=name)
+    chunks = [data[i : i + chunk_bytes] for i in range(0, len(data), chunk_bytes)]
+    return [pb.UploadMeshRequest(header=header)] + [pb.UploadMeshRequest(chunk=c) for c in chunks]
+
+
+def upload(stub: Any, pb: Any, data: bytes, name: str, mesh_id: Optional[str] = None) -> Any:
+    """Uploads `data` under `mesh_id` (default: its true SHA-256); the UploadMeshResponse."""
+    requests = upload_requests(pb, data, mesh_id or mesh_id_of(data), name)
+    assert len(requests) > 2, "the test meshes are meant to need several chunks"
+    return stub.UploadMesh(iter(requests), timeout=RPC_TIMEOUT)
+
+
+def error_detail(error: grpc.RpcError, protos: SimpleNamespace) -> tuple[Any, Any]:
+    """The google.rpc.Status of a failed call and the rigless.v1.ErrorDetail packed in it.
+
+    The server sends them in the binary trailer `grpc-status-details-bin` (gRPC's rich
+    error model); grpcio hands -bin metadata over already base64-decoded.
+    """
+    trailers = {key: value for key, value in error.trailing_metadata() or ()}
+    assert "grpc-status-details-bin" in trailers, f"no rich status in {trailers}"
+    status = protos.status.Status.FromString(trailers["grpc-status-details-bin"])
+    assert status.code == error.code().value[0], (status.code, error.code())
+    assert status.message == error.details()
+    assert len(status.details) == 1, status
+    detail = protos.pb.ErrorDetail()
+    assert status.details[0].Unpack(detail), f"details hold {status.details[0].type_url}"
+    return status, detail
+
+
+def rpc_error(call: Any, *args: Any, **kwargs: Any) -> grpc.RpcError:
+    """The RpcError that call(*args) raises (fails if it succeeds)."""
+    with pytest.raises(grpc.RpcError) as caught:
+        call(*args, **kwargs)
+    return caught.value
+
+
+def stream_transfer(stub: Any, pb: Any, header: Any, frames: Iterable[Frame]) -> list[Any]:
+    """StreamTransfer: the header, then the frames with consecutive indices, then half-close."""
+
+    def requests() -> Iterator[Any]:
+        yield pb.StreamTransferRequest(header=header)
+        for k, frame in enumerate(frames):
+            source = pb.SourceFrame(index=header.first_frame_index + k, positions=frame.to_proto(pb))
+            yield pb.StreamTransferRequest(frame=source)
+
+    return list(stub.StreamTransfer(requests(), timeout=RPC_TIMEOUT))
+
+
+def proto_fields(data: bytes, number: int) -> list[Any]:
+    """The values of field `number` in a serialized message (varint and bytes fields only).
+
+    Enough of the protobuf wire format to read grpc.health.v1 and grpc.reflection.v1alpha
+    responses without generated code: each field is a varint key (number << 3 | wire
+    type) followed by a varint (type 0) or a varint length and that many bytes (type 2).
+    """
+
+    def read_varint(pos: int) -> tuple[int, int]:
+        value = shift = 0
+        while True:
+            byte = data[pos]
+            value |= (byte & 0x7F) << shift
+            pos, shift = pos + 1, shift + 7
+            if not byte & 0x80:
+                return value, pos
+
+    found, pos = [], 0
+    while pos < len(data):
+        key, pos = read_varint(pos)
+        if key & 7 == 0:
+            value, pos = read_varint(pos)
+        elif key & 7 == 2:
+            length, pos = read_varint(pos)
+            value, pos = data[pos : pos + length], pos + length
+        else:
+            raise ValueError(f"wire type {key & 7} not handled")
+        if key >> 3 == number:
+            found.append(value)
+    return found
+
+
+HEALTH_CHECK = "/grpc.health.v1.Health/Check"
+HEALTH_WATCH = "/grpc.health.v1.Health/Watch"
+HEALTH_REQUEST = b""  # HealthCheckRequest{service: ""}: the server as a whole
+SERVING = b"\x08\x01"  # HealthCheckResponse{status: SERVING (1)}: field 1, varint
+NOT_SERVING = b"\x08\x02"
+REFLECTION = "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo"
+LIST_SERVICES = b"\x3a\x00"  # ServerReflectionRequest{list_services: ""}: field 7, length 0
+
+
+def health_check(channel: grpc.Channel, timeout: float = 10.0) -> bytes:
+    """grpc.health.v1.Health/Check with raw bytes (no serializers: bytes in, bytes out)."""
+    return channel.unary_unary(HEALTH_CHECK)(HEALTH_REQUEST, timeout=timeout)
+
+
+# ---------------------------------------------------------------------------------------
+# Fixtures
+
+
+@dataclass(frozen=True)
+class Uploaded:
+    """The source and target of the transfer tests, as uploaded to the shared server."""
+
+    source_id: str
+    target_id: str
+
+
+@pytest.fixture(scope="module")
+def uploaded(stub: Any, protos: SimpleNamespace) -> Uploaded:
+    ids = []
+    for name, mesh in (("source-tube", SOURCE), ("target-tube", TARGET)):
+        data = draco_bytes(mesh)
+        response = upload(stub, protos.pb, data, name)
+        assert response.vertex_count == len(mesh.vertices)
+        ids.append(mesh_id_of(data))
+    return Uploaded(*ids)
+
+
+# ---------------------------------------------------------------------------------------
+# Tests
+
+
+def test_encoding_numbers_match_the_proto(protos: SimpleNamespace) -> None:
+    """The codec above names encodings by the proto's numbers."""
+    for encoding in Encoding:
+        assert protos.pb.PositionEncoding.Value(f"POSITION_ENCODING_{encoding.name}") == encoding
+
+
+def test_model_info_reports_model_and_limits(
+    stub: Any, protos: SimpleNamespace, server: ServerProcess
+) -> None:
+    """GetModelInfo: the weights the server loaded, its configuration and its flags' limits."""
+    info = stub.GetModelInfo(protos.pb.GetModelInfoRequest(), timeout=RPC_TIMEOUT)
+
+    assert info.server_version == server.serving["version"] != ""
+    assert info.weights_sha256 == hashlib.sha256(MODEL.read_bytes()).hexdigest()
+    assert info.weights_sha256 == server.serving["weights_sha256"]
+    assert info.weights_format != ""
+    config = json.loads(info.model_config_json)
+    assert config["num_parts"] == info.num_parts == 40  # the tiny model (models/tiny/README.md)
+    assert config["proxy_face_budget"] == info.proxy_face_budget > 0
+    assert info.replica == REPLICA
+
+    limits = info.limits
+    assert limits.max_vertices == SERVER_LIMITS["max-vertices"]
+    assert limits.max_faces == SERVER_LIMITS["max-faces"]
+    assert limits.max_upload_bytes == SERVER_LIMITS["max-upload-mib"] << 20
+    assert limits.max_frames_per_stream == SERVER_LIMITS["max-frames-per-stream"]
+    assert limits.max_concurrent_streams == SERVER_LIMITS["max-streams"]
+
+
+def test_upload_makes_a_missing_mesh_present(stub: Any, protos: SimpleNamespace) -> None:
+    """HasMeshes → UploadMesh (chunked) → HasMeshes; a second upload is answered from cache."""
+    pb = protos.pb
+    mesh = tube(radius=0.4, height=1.0, segments=16, rings=9)  # used by no other test
+    data = draco_bytes(mesh)
+    mesh_id = mesh_id_of(data)
+    never_uploaded = mesh_id_of(data + b"never uploaded")
+
+    missing = stub.HasMeshes(pb.HasMeshesRequest(mesh_ids=[mesh_id]), timeout=RPC_TIMEOUT)
+    assert list(missing.missing_mesh_ids) == [mesh_id]
+
+    first = upload(stub, pb, data, name="has-meshes-tube")
+    assert first.mesh_id == mesh_id
+    assert first.vertex_count == len(mesh.vertices)
+    assert first.face_count == len(mesh.faces)
+    assert first.degenerate_faces_dropped == 0
+    assert first.proxy_vertex_count > 0
+    assert not first.already_present
+
+    missing = stub.HasMeshes(
+        pb.HasMeshesRequest(mesh_ids=[mesh_id, never_uploaded]), timeout=RPC_TIMEOUT
+    )
+    assert list(missing.missing_mesh_ids) == [never_uploaded]
+
+    again = upload(stub, pb, data, name="has-meshes-tube")
+    assert again.already_present
+    assert (again.mesh_id, again.vertex_count, again.face_count) == (
+        mesh_id,
+        first.vertex_count,
+        first.face_count,
+    )
+
+
+def test_upload_with_wrong_hash_is_rejected(stub: Any, protos: SimpleNamespace) -> None:
+    """The server re-hashes the bytes: INVALID_ARGUMENT, reason HASH_MISMATCH, nothing cached."""
+    pb = protos.pb
+    data = draco_bytes(tube(radius=0.2, height=1.5, segments=12, rings=12))
+    wrong_id = mesh_id_of(b"not these bytes")
+
+    error = rpc_error(upload, stub, pb, data, "wrong-hash-tube", mesh_id=wrong_id)
+    assert error.code() == grpc.StatusCode.INVALID_ARGUMENT
+    _, detail = error_detail(error, protos)
+    assert detail.reason == "HASH_MISMATCH"
+    assert detail.field == "header.mesh_id"
+    assert mesh_id_of(data) in error.details()  # the message says what the bytes hash to
+
+    missing = stub.HasMeshes(pb.HasMeshesRequest(mesh_ids=[wrong_id]), timeout=RPC_TIMEOUT)
+    assert list(missing.missing_mesh_ids) == [wrong_id]
+
+
+def unary_reference(
+    stub: Any, pb: Any, uploaded: Uploaded, source: Frame, source_box: Box
+) -> np.ndarray:
+    """Transfer of one pose with 24-bit key-frame output: the near-exact reference result."""
+    request = pb.TransferRequest(
+        source_mesh_id=uploaded.source_id,
+        target_mesh_id=uploaded.target_id,
+        options=pb.TransferOptions(output_coding=pb.FrameCoding(bits=24, delta=False, deflate=False)),
+        source_positions=source.to_proto(pb),
+        source_box=source_box.to_proto(pb),
+        source_coding=pb.FrameCoding(bits=16),
+    )
+    response = stub.Transfer(request, timeout=RPC_TIMEOUT)
+    frame = Frame.from_proto(response.target_positions)
+    assert frame.vertex_count == len(TARGET.vertices)
+    assert frame.encoding in (Encoding.QUANTIZED, Encoding.RAW_FLOAT32)  # never a delta
+    assert not frame.deflated
+    box = Box.from_proto(response.target_box)
+    np.testing.assert_allclose(box.min, Box.around(TARGET.vertices).min, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(box.max, Box.around(TARGET.vertices).max, rtol=1e-6, atol=1e-7)
+    return FrameDecoder(box, bits=24).decode(frame)
+
+
+@pytest.mark.parametrize(
+    ("source_coding", "first_frame_index"), [("raw", 0), ("quantized", 17)]
+)
+def test_stream_transfer_matches_unary_transfer(
+    stub: Any, protos: SimpleNamespace, uploaded: Uploaded, source_coding: str, first_frame_index: int
+) -> None:
+    """StreamTransfer answers StreamStarted, then one frame per source frame, in order, with
+    the same result as a unary Transfer of that pose up to the output quantisation.
+
+    Source frames go up either as raw float32 or quantised by the Python encoder (a key
+    frame, then deltas, deflated where smaller); the server answers with its default
+    coding (16 bits, delta, deflate), decoded here. The reference for each pose is Transfer
+    of the *same* decoded source positions (a raw frame, or the pose as a quantised key
+    frame, which decodes to the same integers as the delta chain), with 24-bit key frames.
+    """
+    pb = protos.pb
+    poses = [bend_upper_half(SOURCE.vertices, d) for d in POSE_DEGREES]
+    source_box = Box.around(SOURCE.vertices)
+    if source_coding == "raw":
+        frames = [FrameEncoder(source_box).encode(p + source_box.max) for p in poses]  # outside
+        assert all(f.encoding == Encoding.RAW_FLOAT32 for f in frames)
+        frames = [Frame(Encoding.RAW_FLOAT32, False, len(p), p.astype("<f4").tobytes()) for p in poses]
+        references = frames
+    else:
+        encoder = FrameEncoder(source_box, bits=16, delta=True, deflate=True)
+        frames = [encoder.encode(p) for p in poses]
+        assert [f.encoding for f in frames] == [Encoding.QUANTIZED] + [
+            Encoding.QUANTIZED_DELTA
+        ] * (len(poses) - 1)
+        assert any(f.deflated for f in frames)
+        references = [FrameEncoder(source_box, delta=False).encode(p) for p in poses]
+    expected = [unary_reference(stub, pb, uploaded, r, source_box) for r in references]
+
+    header = pb.StreamHeader(
+        source_mesh_id=uploaded.source_id,
+        target_mesh_id=uploaded.target_id,
+        options=pb.TransferOptions(),  # default output coding
+        source_box=source_box.to_proto(pb),
+        first_frame_index=first_frame_index,
+        frame_count=len(frames),
+        source_coding=pb.FrameCoding(bits=16, delta=True, deflate=True),
+    )
+    responses = stream_transfer(stub, pb, header, frames)
+
+    assert [r.WhichOneof("payload") for r in responses] == ["started"] + ["frame"] * len(frames)
+    started = responses[0].started
+    assert started.target_vertex_count == len(TARGET.vertices)
+    assert (started.target_coding.bits, started.target_coding.delta, started.target_coding.deflate) == (16, True, True)
+    assert started.replica == REPLICA
+    target_box = Box.from_proto(started.target_box)
+
+    out_frames = [r.frame for r in responses[1:]]
+    assert [f.index for f in out_frames] == list(
+        range(first_frame_index, first_frame_index + len(frames))
+    )
+    coded = [Frame.from_proto(f.positions) for f in out_frames]
+    assert coded[0].encoding == Encoding.QUANTIZED
+    assert Encoding.QUANTIZED_DELTA in {f.encoding for f in coded}
+
+    decoder = FrameDecoder(target_box, bits=16)
+    step = target_box.step(16) / 2 + target_box.step(24) / 2
+    float_rounding = 2 * float(np.spacing(np.abs(np.stack(expected)).max(), dtype=np.float32))
+    for index, frame, reference in zip(range(len(coded)), coded, expected):
+        got = decoder.decode(frame)
+        assert got.shape == (len(TARGET.vertices), 3)
+        error = float(np.abs(got - reference).max())
+        assert error <= step + float_rounding, f"frame {index}: off by {error}, step/2 {step}"
+    assert np.abs(expected[-1] - expected[0]).max() > 100 * step, "the pose changed nothing"
