@@ -3,7 +3,8 @@
 add_library(rigless_core STATIC base/version.cc)
 target_include_directories(rigless_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}>
-  $<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>)
+  $<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>
+  $<INSTALL_INTERFACE:include/rigless>)
 target_link_libraries(rigless_core
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings absl::str_format Threads::Threads
   PRIVATE draco::draco OpenMeshCore OpenMeshTools assimp::assimp rigless_stb nlohmann_json::nlohmann_json)

@@ -24,5 +24,6 @@ endforeach()
 
 add_library(rigless_proto STATIC ${generated_sources})
 # Generated headers are included as "rigless/v1/rigless.pb.h" and "google/rpc/status.pb.h".
-target_include_directories(rigless_proto SYSTEM PUBLIC $<BUILD_INTERFACE:${generated_dir}>)
+target_include_directories(rigless_proto SYSTEM PUBLIC $<BUILD_INTERFACE:${generated_dir}>
+  $<INSTALL_INTERFACE:include/rigless>)
 target_link_libraries(rigless_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)

@@ -36,7 +36,7 @@ from conftest import (
 )
 
 RPC_TIMEOUT = 60.0  # seconds; generous: a call that hangs fails instead of blocking the run
-UPLOAD_CHUNK_BYTES = 4096  # small, so every test mesh is uploaded in several chunks
+UPLOAD_CHUNK_BYTES = 1024  # small, so every test mesh is uploaded in several chunks
 
 # ---------------------------------------------------------------------------------------
 # Meshes
@@ -250,6 +250,11 @@ def read_varints(payload: bytes, count: int) -> np.ndarray:
     return values
 
 
+def raw_frame(vertices: np.ndarray) -> Frame:
+    """POSITION_ENCODING_RAW_FLOAT32: little-endian float32 x, y, z per vertex, not deflated."""
+    return Frame(Encoding.RAW_FLOAT32, False, len(vertices), vertices.astype("<f4").tobytes())
+
+
 class FrameEncoder:
     """FrameEncoder: codes one stream's frames, in order.
 
@@ -274,8 +279,7 @@ class FrameEncoder:
     def encode(self, vertices: np.ndarray) -> Frame:
         vertices = np.asarray(vertices, dtype=np.float32)
         if not self.box.contains(vertices):
-            encoding = Encoding.RAW_FLOAT32
-            payload = vertices.astype("<f4").tobytes()
+            encoding, payload = Encoding.RAW_FLOAT32, raw_frame(vertices).data
             self._previous = None
         else:
             q = self._quantise(vertices)
@@ -531,7 +535,7 @@ def test_upload_with_wrong_hash_is_rejected(stub: Any, protos: SimpleNamespace) 
 
 
 def unary_reference(
-    stub: Any, pb: Any, uploaded: Uploaded, source: Frame, source_box: Box
+    stub: Any, pb: Any, uploaded: Uploaded, source: Frame, source_box: Optional[Box]
 ) -> np.ndarray:
     """Transfer of one pose with 24-bit key-frame output: the near-exact reference result."""
     request = pb.TransferRequest(
@@ -539,9 +543,10 @@ def unary_reference(
         target_mesh_id=uploaded.target_id,
         options=pb.TransferOptions(output_coding=pb.FrameCoding(bits=24, delta=False, deflate=False)),
         source_positions=source.to_proto(pb),
-        source_box=source_box.to_proto(pb),
         source_coding=pb.FrameCoding(bits=16),
     )
+    if source_box is not None:
+        request.source_box.CopyFrom(source_box.to_proto(pb))
     response = stub.Transfer(request, timeout=RPC_TIMEOUT)
     frame = Frame.from_proto(response.target_positions)
     assert frame.vertex_count == len(TARGET.vertices)
@@ -570,11 +575,10 @@ def test_stream_transfer_matches_unary_transfer(
     """
     pb = protos.pb
     poses = [bend_upper_half(SOURCE.vertices, d) for d in POSE_DEGREES]
-    source_box = Box.around(SOURCE.vertices)
+    source_box: Optional[Box] = Box.around(SOURCE.vertices)
     if source_coding == "raw":
-        frames = [FrameEncoder(source_box).encode(p + source_box.max) for p in poses]  # outside
-        assert all(f.encoding == Encoding.RAW_FLOAT32 for f in frames)
-        frames = [Frame(Encoding.RAW_FLOAT32, False, len(p), p.astype("<f4").tobytes()) for p in poses]
+        source_box = None  # raw frames need no box
+        frames = [raw_frame(p) for p in poses]
         references = frames
     else:
         encoder = FrameEncoder(source_box, bits=16, delta=True, deflate=True)
@@ -590,11 +594,12 @@ def test_stream_transfer_matches_unary_transfer(
         source_mesh_id=uploaded.source_id,
         target_mesh_id=uploaded.target_id,
         options=pb.TransferOptions(),  # default output coding
-        source_box=source_box.to_proto(pb),
         first_frame_index=first_frame_index,
         frame_count=len(frames),
         source_coding=pb.FrameCoding(bits=16, delta=True, deflate=True),
     )
+    if source_box is not None:
+        header.source_box.CopyFrom(source_box.to_proto(pb))
     responses = stream_transfer(stub, pb, header, frames)
 
     assert [r.WhichOneof("payload") for r in responses] == ["started"] + ["frame"] * len(frames)
@@ -621,3 +626,82 @@ def test_stream_transfer_matches_unary_transfer(
         error = float(np.abs(got - reference).max())
         assert error <= step + float_rounding, f"frame {index}: off by {error}, step/2 {step}"
     assert np.abs(expected[-1] - expected[0]).max() > 100 * step, "the pose changed nothing"
+
+
+def test_unknown_mesh_is_not_found(
+    stub: Any, protos: SimpleNamespace, uploaded: Uploaded
+) -> None:
+    """A replica without a mesh answers NOT_FOUND naming it (the client then uploads it)."""
+    pb = protos.pb
+    unknown = mesh_id_of(b"a mesh nobody uploaded")
+    pose = raw_frame(SOURCE.vertices)
+
+    error = rpc_error(
+        stub.Transfer,
+        pb.TransferRequest(
+            source_mesh_id=uploaded.source_id,
+            target_mesh_id=unknown,
+            source_positions=pose.to_proto(pb),
+        ),
+        timeout=RPC_TIMEOUT,
+    )
+    assert error.code() == grpc.StatusCode.NOT_FOUND
+    _, detail = error_detail(error, protos)
+    assert detail.reason == "MESH_NOT_FOUND"
+    assert list(detail.missing_mesh_ids) == [unknown]
+
+    # A stream fails the same way, before its StreamStarted.
+    header = pb.StreamHeader(source_mesh_id=unknown, target_mesh_id=uploaded.target_id)
+    error = rpc_error(stream_transfer, stub, pb, header, [pose])
+    assert error.code() == grpc.StatusCode.NOT_FOUND
+    _, detail = error_detail(error, protos)
+    assert detail.reason == "MESH_NOT_FOUND"
+    assert list(detail.missing_mesh_ids) == [unknown]
+
+
+def test_health_check_is_serving(channel: grpc.Channel) -> None:
+    """grpc.health.v1.Health/Check for the whole server (service "") says SERVING."""
+    assert health_check(channel) == SERVING
+
+
+def test_reflection_lists_the_retarget_service(channel: grpc.Channel) -> None:
+    """Server reflection (what grpcurl uses) lists rigless.v1.Retarget and the health service."""
+    call = channel.stream_stream(REFLECTION)
+    responses = list(call(iter([LIST_SERVICES]), timeout=RPC_TIMEOUT))
+    assert len(responses) == 1
+    (listing,) = proto_fields(responses[0], 6)  # ServerReflectionResponse.list_services_response
+    names = [proto_fields(s, 1)[0].decode() for s in proto_fields(listing, 1)]  # service[].name
+    assert "rigless.v1.Retarget" in names, names
+    assert "grpc.health.v1.Health" in names, names
+
+
+def test_sigterm_turns_health_off_then_exits_0(own_server: ServerProcess) -> None:
+    """SIGTERM: health turns NOT_SERVING, the server drains, logs it and exits with 0.
+
+    A Health/Watch opened before the signal sees SERVING, then NOT_SERVING. It is then
+    cancelled here: an open Watch is a call in flight, which would hold the drain for the
+    whole --grace period.
+    """
+    channel = open_channel(own_server)
+    try:
+        assert health_check(channel) == SERVING
+        watch = channel.unary_stream(HEALTH_WATCH)(HEALTH_REQUEST, timeout=RPC_TIMEOUT)
+        assert next(watch) == SERVING
+
+        own_server.process.send_signal(signal.SIGTERM)
+        try:
+            after = next(watch)
+        except grpc.RpcError as error:  # the watch may also just end with the server
+            assert error.code() in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED)
+        else:
+            assert after == NOT_SERVING
+        watch.cancel()
+
+        code = own_server.process.wait(timeout=STOP_TIMEOUT_SECONDS)
+        assert code == 0, own_server.log_text()
+        error = rpc_error(health_check, channel, timeout=5)
+        assert error.code() == grpc.StatusCode.UNAVAILABLE
+    finally:
+        channel.close()
+    events = [e.get("event") for e in own_server.events()]
+    assert events[-3:] == ["signal", "draining", "stopped"], own_server.log_text()
