@@ -122,8 +122,9 @@ class ServerProcess:
     """
 
     process: subprocess.Popen[bytes]
+    flags: dict[str, object]  # what it was started with, by flag name ("max-vertices": 100000)
     log_path: Path
-    serving: dict[str, Any] = field(default_factory=dict)
+    serving: dict[str, Any] = field(default_factory=dict)  # the "serving" log line
 
     @property
     def port(self) -> int:
@@ -145,6 +146,20 @@ class ServerProcess:
             except json.JSONDecodeError:
                 continue
         return out
+
+    def connect(self) -> grpc.Channel:
+        """An insecure channel to the server, connected (so a first call never races startup)."""
+        channel = grpc.insecure_channel(self.address)
+        try:
+            grpc.channel_ready_future(channel).result(timeout=10)
+        except grpc.FutureTimeoutError:
+            channel.close()
+            raise AssertionError(f"cannot connect to {self.address}:\n{self.log_text()}")
+        return channel
+
+    def wait_for_exit(self) -> int:
+        """The exit status, once the process has ended (after a SIGTERM sent elsewhere)."""
+        return self.process.wait(timeout=STOP_TIMEOUT_SECONDS)
 
     def stop(self) -> int:
         """SIGTERM, wait for the drain, then SIGKILL if it hangs; returns the exit status.
@@ -184,7 +199,7 @@ def start_server(binary: Path, folder: Path, extra_flags: dict[str, object]) -> 
         process = subprocess.Popen(
             command, cwd=REPO, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=log
         )
-    server = ServerProcess(process, log_path)
+    server = ServerProcess(process, flags, log_path)
     try:
         deadline = time.monotonic() + START_TIMEOUT_SECONDS
         while not server.serving:
@@ -224,7 +239,9 @@ def server_binary() -> Path:
 
 
 @pytest.fixture(scope="session")
-def server(server_binary: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
+def server(
+    server_binary: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[ServerProcess]:
     """One server shared by the tests that leave it running; it must drain and exit 0."""
     process = start_server(
         server_binary, tmp_path_factory.mktemp("server"), {**SERVER_LIMITS, "replica": REPLICA}
@@ -246,20 +263,9 @@ def own_server(server_binary: Path, tmp_path: Path) -> Iterator[ServerProcess]:
         process.stop()
 
 
-def open_channel(server: ServerProcess) -> grpc.Channel:
-    """An insecure channel to `server`, connected (so a first call never races startup)."""
-    channel = grpc.insecure_channel(server.address)
-    try:
-        grpc.channel_ready_future(channel).result(timeout=10)
-    except grpc.FutureTimeoutError:
-        channel.close()
-        raise AssertionError(f"cannot connect to {server.address}:\n{server.log_text()}")
-    return channel
-
-
 @pytest.fixture(scope="session")
 def channel(server: ServerProcess) -> Iterator[grpc.Channel]:
-    chan = open_channel(server)
+    chan = server.connect()
     try:
         yield chan
     finally:

@@ -20,20 +20,15 @@ import struct
 import zlib
 from dataclasses import dataclass
 from types import SimpleNamespace
-from typing import Any, Iterable, Iterator, Optional
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Iterable, Iterator, Optional
 
 import grpc
 import numpy as np
 import pytest
 
-from conftest import (
-    MODEL,
-    REPLICA,
-    SERVER_LIMITS,
-    STOP_TIMEOUT_SECONDS,
-    ServerProcess,
-    open_channel,
-)
+if TYPE_CHECKING:  # only for annotations: the fixtures hand the objects over
+    from conftest import ServerProcess
 
 RPC_TIMEOUT = 60.0  # seconds; generous: a call that hangs fails instead of blocking the run
 UPLOAD_CHUNK_BYTES = 1024  # small, so every test mesh is uploaded in several chunks
@@ -184,7 +179,9 @@ class Frame:
 
     @staticmethod
     def from_proto(message: Any) -> "Frame":
-        return Frame(Encoding(message.encoding), message.deflated, message.vertex_count, message.data)
+        return Frame(
+            Encoding(message.encoding), message.deflated, message.vertex_count, message.data
+        )
 
 
 @dataclass(frozen=True)
@@ -376,7 +373,8 @@ def stream_transfer(stub: Any, pb: Any, header: Any, frames: Iterable[Frame]) ->
     def requests() -> Iterator[Any]:
         yield pb.StreamTransferRequest(header=header)
         for k, frame in enumerate(frames):
-            source = pb.SourceFrame(index=header.first_frame_index + k, positions=frame.to_proto(pb))
+            index = header.first_frame_index + k
+            source = pb.SourceFrame(index=index, positions=frame.to_proto(pb))
             yield pb.StreamTransferRequest(frame=source)
 
     return list(stub.StreamTransfer(requests(), timeout=RPC_TIMEOUT))
@@ -467,21 +465,22 @@ def test_model_info_reports_model_and_limits(
     """GetModelInfo: the weights the server loaded, its configuration and its flags' limits."""
     info = stub.GetModelInfo(protos.pb.GetModelInfoRequest(), timeout=RPC_TIMEOUT)
 
+    flags = server.flags
     assert info.server_version == server.serving["version"] != ""
-    assert info.weights_sha256 == hashlib.sha256(MODEL.read_bytes()).hexdigest()
+    assert info.weights_sha256 == hashlib.sha256(Path(flags["model"]).read_bytes()).hexdigest()
     assert info.weights_sha256 == server.serving["weights_sha256"]
     assert info.weights_format != ""
     config = json.loads(info.model_config_json)
     assert config["num_parts"] == info.num_parts == 40  # the tiny model (models/tiny/README.md)
     assert config["proxy_face_budget"] == info.proxy_face_budget > 0
-    assert info.replica == REPLICA
+    assert info.replica == flags["replica"]
 
     limits = info.limits
-    assert limits.max_vertices == SERVER_LIMITS["max-vertices"]
-    assert limits.max_faces == SERVER_LIMITS["max-faces"]
-    assert limits.max_upload_bytes == SERVER_LIMITS["max-upload-mib"] << 20
-    assert limits.max_frames_per_stream == SERVER_LIMITS["max-frames-per-stream"]
-    assert limits.max_concurrent_streams == SERVER_LIMITS["max-streams"]
+    assert limits.max_vertices == flags["max-vertices"]
+    assert limits.max_faces == flags["max-faces"]
+    assert limits.max_upload_bytes == flags["max-upload-mib"] << 20
+    assert limits.max_frames_per_stream == flags["max-frames-per-stream"]
+    assert limits.max_concurrent_streams == flags["max-streams"]
 
 
 def test_upload_makes_a_missing_mesh_present(stub: Any, protos: SimpleNamespace) -> None:
@@ -536,12 +535,13 @@ def test_upload_with_wrong_hash_is_rejected(stub: Any, protos: SimpleNamespace) 
 
 def unary_reference(
     stub: Any, pb: Any, uploaded: Uploaded, source: Frame, source_box: Optional[Box]
-) -> np.ndarray:
-    """Transfer of one pose with 24-bit key-frame output: the near-exact reference result."""
+) -> tuple[np.ndarray, Box]:
+    """Transfer of one pose with 24-bit key frames out: the near-exact result, and its box."""
+    exact = pb.FrameCoding(bits=24, delta=False, deflate=False)
     request = pb.TransferRequest(
         source_mesh_id=uploaded.source_id,
         target_mesh_id=uploaded.target_id,
-        options=pb.TransferOptions(output_coding=pb.FrameCoding(bits=24, delta=False, deflate=False)),
+        options=pb.TransferOptions(output_coding=exact),
         source_positions=source.to_proto(pb),
         source_coding=pb.FrameCoding(bits=16),
     )
@@ -550,87 +550,94 @@ def unary_reference(
     response = stub.Transfer(request, timeout=RPC_TIMEOUT)
     frame = Frame.from_proto(response.target_positions)
     assert frame.vertex_count == len(TARGET.vertices)
-    assert frame.encoding in (Encoding.QUANTIZED, Encoding.RAW_FLOAT32)  # never a delta
+    assert frame.encoding == Encoding.QUANTIZED  # a key frame (the result stays in the box)
     assert not frame.deflated
     box = Box.from_proto(response.target_box)
-    np.testing.assert_allclose(box.min, Box.around(TARGET.vertices).min, rtol=1e-6, atol=1e-7)
-    np.testing.assert_allclose(box.max, Box.around(TARGET.vertices).max, rtol=1e-6, atol=1e-7)
-    return FrameDecoder(box, bits=24).decode(frame)
+    return FrameDecoder(box, bits=24).decode(frame), box
 
 
-@pytest.mark.parametrize(
-    ("source_coding", "first_frame_index"), [("raw", 0), ("quantized", 17)]
-)
+@pytest.mark.parametrize(("source_coding", "first_frame_index"), [("raw", 0), ("quantized", 17)])
 def test_stream_transfer_matches_unary_transfer(
-    stub: Any, protos: SimpleNamespace, uploaded: Uploaded, source_coding: str, first_frame_index: int
+    stub: Any,
+    protos: SimpleNamespace,
+    server: ServerProcess,
+    uploaded: Uploaded,
+    source_coding: str,
+    first_frame_index: int,
 ) -> None:
     """StreamTransfer answers StreamStarted, then one frame per source frame, in order, with
-    the same result as a unary Transfer of that pose up to the output quantisation.
+    the result a unary Transfer gives for that pose, up to the output quantisation.
 
     Source frames go up either as raw float32 or quantised by the Python encoder (a key
     frame, then deltas, deflated where smaller); the server answers with its default
     coding (16 bits, delta, deflate), decoded here. The reference for each pose is Transfer
-    of the *same* decoded source positions (a raw frame, or the pose as a quantised key
+    of the *same* decoded source positions (the raw frame, or the pose as a quantised key
     frame, which decodes to the same integers as the delta chain), with 24-bit key frames.
     """
     pb = protos.pb
     poses = [bend_upper_half(SOURCE.vertices, d) for d in POSE_DEGREES]
-    source_box: Optional[Box] = Box.around(SOURCE.vertices)
+    n = len(poses)
+    source_box: Optional[Box] = None  # raw frames need no box
     if source_coding == "raw":
-        source_box = None  # raw frames need no box
         frames = [raw_frame(p) for p in poses]
         references = frames
     else:
+        source_box = Box.around(SOURCE.vertices)
         encoder = FrameEncoder(source_box, bits=16, delta=True, deflate=True)
         frames = [encoder.encode(p) for p in poses]
-        assert [f.encoding for f in frames] == [Encoding.QUANTIZED] + [
-            Encoding.QUANTIZED_DELTA
-        ] * (len(poses) - 1)
-        assert any(f.deflated for f in frames)
+        assert [f.encoding for f in frames] == [Encoding.QUANTIZED] + [Encoding.QUANTIZED_DELTA] * (
+            n - 1
+        )
+        assert all(f.deflated for f in frames)  # smooth motion deflates well
         references = [FrameEncoder(source_box, delta=False).encode(p) for p in poses]
-    expected = [unary_reference(stub, pb, uploaded, r, source_box) for r in references]
+    unary = [unary_reference(stub, pb, uploaded, r, source_box) for r in references]
+    expected = [positions for positions, _ in unary]
 
     header = pb.StreamHeader(
         source_mesh_id=uploaded.source_id,
         target_mesh_id=uploaded.target_id,
         options=pb.TransferOptions(),  # default output coding
         first_frame_index=first_frame_index,
-        frame_count=len(frames),
+        frame_count=n,
         source_coding=pb.FrameCoding(bits=16, delta=True, deflate=True),
     )
     if source_box is not None:
         header.source_box.CopyFrom(source_box.to_proto(pb))
     responses = stream_transfer(stub, pb, header, frames)
 
-    assert [r.WhichOneof("payload") for r in responses] == ["started"] + ["frame"] * len(frames)
+    assert [r.WhichOneof("payload") for r in responses] == ["started"] + ["frame"] * n
     started = responses[0].started
     assert started.target_vertex_count == len(TARGET.vertices)
-    assert (started.target_coding.bits, started.target_coding.delta, started.target_coding.deflate) == (16, True, True)
-    assert started.replica == REPLICA
+    coding = started.target_coding
+    assert (coding.bits, coding.delta, coding.deflate) == (16, True, True)  # defaults resolved
+    assert started.replica == server.flags["replica"]
     target_box = Box.from_proto(started.target_box)
+    around_target = Box.around(TARGET.vertices)  # the server's box is BoxAround(target rest)
+    np.testing.assert_allclose(target_box.min, around_target.min, rtol=1e-6)
+    np.testing.assert_allclose(target_box.max, around_target.max, rtol=1e-6)
+    for _, box in unary:  # and the same for every call
+        assert np.array_equal(box.min, target_box.min) and np.array_equal(box.max, target_box.max)
 
     out_frames = [r.frame for r in responses[1:]]
-    assert [f.index for f in out_frames] == list(
-        range(first_frame_index, first_frame_index + len(frames))
-    )
+    assert [f.index for f in out_frames] == list(range(first_frame_index, first_frame_index + n))
     coded = [Frame.from_proto(f.positions) for f in out_frames]
-    assert coded[0].encoding == Encoding.QUANTIZED
-    assert Encoding.QUANTIZED_DELTA in {f.encoding for f in coded}
+    assert [f.encoding for f in coded] == [Encoding.QUANTIZED] + [Encoding.QUANTIZED_DELTA] * (
+        n - 1
+    )
 
+    # Each side is within half its step of the true result, plus float32 rounding.
+    tolerance = target_box.step(16) / 2 + target_box.step(24) / 2
+    tolerance += 2 * float(np.spacing(np.abs(np.stack(expected)).max(), dtype=np.float32))
     decoder = FrameDecoder(target_box, bits=16)
-    step = target_box.step(16) / 2 + target_box.step(24) / 2
-    float_rounding = 2 * float(np.spacing(np.abs(np.stack(expected)).max(), dtype=np.float32))
-    for index, frame, reference in zip(range(len(coded)), coded, expected):
+    for k, (frame, reference) in enumerate(zip(coded, expected)):
         got = decoder.decode(frame)
         assert got.shape == (len(TARGET.vertices), 3)
         error = float(np.abs(got - reference).max())
-        assert error <= step + float_rounding, f"frame {index}: off by {error}, step/2 {step}"
-    assert np.abs(expected[-1] - expected[0]).max() > 100 * step, "the pose changed nothing"
+        assert error <= tolerance, f"frame {k}: off by {error}; tolerance {tolerance}"
+    assert np.abs(expected[-1] - expected[0]).max() > 100 * tolerance, "the pose changed nothing"
 
 
-def test_unknown_mesh_is_not_found(
-    stub: Any, protos: SimpleNamespace, uploaded: Uploaded
-) -> None:
+def test_unknown_mesh_is_not_found(stub: Any, protos: SimpleNamespace, uploaded: Uploaded) -> None:
     """A replica without a mesh answers NOT_FOUND naming it (the client then uploads it)."""
     pb = protos.pb
     unknown = mesh_id_of(b"a mesh nobody uploaded")
@@ -682,7 +689,7 @@ def test_sigterm_turns_health_off_then_exits_0(own_server: ServerProcess) -> Non
     cancelled here: an open Watch is a call in flight, which would hold the drain for the
     whole --grace period.
     """
-    channel = open_channel(own_server)
+    channel = own_server.connect()
     try:
         assert health_check(channel) == SERVING
         watch = channel.unary_stream(HEALTH_WATCH)(HEALTH_REQUEST, timeout=RPC_TIMEOUT)
@@ -697,7 +704,7 @@ def test_sigterm_turns_health_off_then_exits_0(own_server: ServerProcess) -> Non
             assert after == NOT_SERVING
         watch.cancel()
 
-        code = own_server.process.wait(timeout=STOP_TIMEOUT_SECONDS)
+        code = own_server.wait_for_exit()
         assert code == 0, own_server.log_text()
         error = rpc_error(health_check, channel, timeout=5)
         assert error.code() == grpc.StatusCode.UNAVAILABLE
