@@ -9,8 +9,11 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <limits>
+#include <sstream>
 #include <thread>
 
 #include "client/client.h"
@@ -487,6 +490,145 @@ TEST(ServiceStartTest, CorruptModelFailsToStart) {
   absl::StatusOr<std::unique_ptr<RiglessServer>> server = RiglessServer::Start(options);
   ASSERT_FALSE(server.ok());
   EXPECT_NE(server.status().message().find(path), std::string::npos) << server.status();
+}
+
+}  // namespace
+}  // namespace rigless::server
+
+namespace rigless::server {
+namespace {
+
+TEST(ServiceQueueTest, FullQueueAnswersResourceExhausted) {
+  ServerOptions options = TestOptions();
+  options.threads = 1;
+  options.queue_capacity = 0;
+  auto server = StartServer(options);
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  Fixture f;
+  ASSERT_TRUE(client->EnsureMeshes({&f.source, &f.target}, f.target.id).ok());
+  // Occupy the only worker with the preparation of a large upload.
+  const MeshRef big =
+      *Client::PrepareMesh(testing::Icosphere(6, Eigen::Vector3f::Zero(), 1), "big");
+  std::thread upload([&] { ASSERT_TRUE(client->EnsureMeshes({&big}, big.id).ok()); });
+  for (int i = 0; i < 500 && server->service().pool().busy() == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  ASSERT_EQ(server->service().pool().busy(), 1);
+  auto stub = v1::Retarget::NewStub(
+      grpc::CreateChannel(server->address(), grpc::InsecureChannelCredentials()));
+  v1::GetSkinningRequest request;
+  request.set_mesh_id(f.target.id);
+  grpc::ClientContext context;
+  v1::GetSkinningResponse response;
+  grpc::Status s = stub->GetSkinning(&context, request, &response);
+  upload.join();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+  v1::ErrorDetail detail;
+  ASSERT_TRUE(wire::ErrorDetailOf(s, &detail));
+  EXPECT_EQ(detail.reason(), "QUEUE_FULL");
+  // The client library backs off and retries: the same request through it succeeds.
+  EXPECT_TRUE(client->Skinning(f.target).ok());
+}
+
+// A replica lost mid-stream and replaced by a fresh one (empty cache) on the same address:
+// the client resumes from the first unanswered frame, re-uploads on NOT_FOUND, and the
+// callback sees every frame exactly once, in order.
+TEST(ServiceResumeTest, ReplicaLostMidStreamLosesAndDuplicatesNoFrame) {
+  ServerOptions options = TestOptions();
+  auto first = StartServer(options);
+  ASSERT_NE(first, nullptr);
+  options.listen = first->address();
+  ClientOptions client_options;
+  client_options.max_attempts = 50;
+  auto client = Connect(*first, client_options);
+  Fixture f;
+  std::unique_ptr<RiglessServer> second;
+  std::vector<uint64_t> seen;
+  std::thread replace;
+  StreamStats stats;
+  const int frames = 30;
+  absl::Status status = client->Stream(
+      f.source, f.target,
+      {frames,
+       [&](uint64_t i) -> absl::StatusOr<Vertices> { return Bend(f.source.mesh, 0.02f * i); }},
+      {},
+      [&](uint64_t i, Vertices) {
+        seen.push_back(i);
+        if (i == 9) {
+          replace = std::thread([&] {
+            first->Shutdown(std::chrono::milliseconds(0));  // cancels the stream
+            second = StartServer(options);
+          });
+          replace.join();
+        }
+        return absl::OkStatus();
+      },
+      &stats);
+  ASSERT_TRUE(status.ok()) << status;
+  ASSERT_EQ(seen.size(), static_cast<size_t>(frames));
+  for (int i = 0; i < frames; ++i) EXPECT_EQ(seen[i], static_cast<uint64_t>(i));
+  EXPECT_GE(stats.resumes, 1u);
+  EXPECT_EQ(stats.reuploads, 2u);  // the fresh replica had neither mesh
+  ASSERT_NE(second, nullptr);
+  EXPECT_EQ(second->cache().stats().builds, 2u);
+}
+
+// TLS and mTLS with certificates made by openssl for this test.
+class ServiceTlsTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = ::testing::TempDir() + "/rigless_tls_" + std::to_string(::getpid());
+    const std::string d = dir_;
+    const std::string script =
+        "set -e; mkdir -p " + d + "; cd " + d +
+        "; openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=rigless-test-ca"
+        " -keyout ca.key -out ca.pem 2>/dev/null"
+        "; for n in server client; do"
+        " openssl req -newkey rsa:2048 -nodes -subj /CN=$n -keyout $n.key -out $n.csr 2>/dev/null;"
+        " printf 'subjectAltName=DNS:localhost,IP:127.0.0.1' > $n.ext;"
+        " openssl x509 -req -in $n.csr -CA ca.pem -CAkey ca.key -CAcreateserial -days 1"
+        " -extfile $n.ext -out $n.pem 2>/dev/null; done";
+    std::filesystem::create_directories(d);
+    std::ofstream(d + "/make_certs.sh") << script;
+    ok_ = std::system(("bash " + d + "/make_certs.sh").c_str()) == 0;
+  }
+  static std::string Read(const std::string& name) {
+    std::ifstream in(dir_ + "/" + name);
+    std::stringstream s;
+    s << in.rdbuf();
+    return s.str();
+  }
+  static inline std::string dir_;
+  static inline bool ok_ = false;
+};
+
+TEST_F(ServiceTlsTest, TlsAndMutualTls) {
+  ASSERT_TRUE(ok_) << "openssl could not make test certificates in " << dir_;
+  ServerOptions options = TestOptions();
+  options.tls_cert = dir_ + "/server.pem";
+  options.tls_key = dir_ + "/server.key";
+  options.tls_client_ca = dir_ + "/ca.pem";
+  auto server = StartServer(options);
+  ASSERT_NE(server, nullptr);
+
+  ClientOptions mtls;
+  mtls.tls = true;
+  mtls.tls_root_ca = Read("ca.pem");
+  mtls.tls_client_cert = Read("client.pem");
+  mtls.tls_client_key = Read("client.key");
+  mtls.max_attempts = 1;
+  absl::StatusOr<v1::ModelInfo> info = Connect(*server, mtls)->ModelInfo();
+  EXPECT_TRUE(info.ok()) << info.status();
+
+  ClientOptions no_client_cert = mtls;
+  no_client_cert.tls_client_cert.clear();
+  no_client_cert.tls_client_key.clear();
+  EXPECT_FALSE(Connect(*server, no_client_cert)->ModelInfo().ok());
+
+  ClientOptions plaintext;
+  plaintext.max_attempts = 1;
+  EXPECT_FALSE(Connect(*server, plaintext)->ModelInfo().ok());
 }
 
 }  // namespace

@@ -19,8 +19,8 @@ import signal
 import struct
 import zlib
 from dataclasses import dataclass
-from types import SimpleNamespace
 from pathlib import Path
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any, Iterable, Iterator, Optional
 
 import grpc
@@ -39,13 +39,13 @@ UPLOAD_CHUNK_BYTES = 1024  # small, so every test mesh is uploaded in several ch
 
 @dataclass(frozen=True)
 class Mesh:
+    """A triangle mesh as the protocol carries it: positions and faces, nothing else."""
+
     vertices: np.ndarray  # N×3 float32
     faces: np.ndarray  # F×3 int32, outward (counter-clockwise) winding
 
 
-def tube(
-    radius: float, height: float, segments: int, rings: int, bulge: float = 0.0
-) -> Mesh:
+def tube(radius: float, height: float, segments: int, rings: int, bulge: float = 0.0) -> Mesh:
     """A closed cylinder along y, centred on the origin, with fan-triangulated caps.
 
     Tall and jointless, so bending its upper half (bend_upper_half) is an unambiguous
@@ -110,14 +110,16 @@ def varint(value: int) -> bytes:
 def draco_bytes(mesh: Mesh) -> bytes:
     """The mesh as a Draco 2.2 bitstream: sequential method, raw indices, float32 positions.
 
-    The server accepts only Draco, and Python has no Draco package. Neither does the
-    repository offer a way out: the rigless_native module exposes no Draco encoder and
-    no tool writes Draco files. But the simplest Draco mesh is short to write by hand,
-    and it is what rigless's own EncodeDraco writes with position_quantization_bits = 0
-    and compression_level = 0. These bytes are identical to those of Draco 1.5.5's
-    encoder with those settings (checked once when this test was written); the server
-    decodes them with the real Draco library. Layout (draco/compression/mesh/
-    mesh_sequential_{en,de}coder.cc, attributes/sequential_attribute_*):
+    The server accepts only Draco, and Python has no Draco package; nor does the
+    repository offer one (rigless_native binds no Draco encoder, and no tool writes
+    Draco files). But the simplest Draco mesh is short to write by hand, and it is what
+    rigless's EncodeDraco writes with position_quantization_bits = 0 and
+    compression_level = 0: when this test was written these bytes were compared with
+    those of Draco 1.5.5's own encoder with the same settings (Debian's libdraco, on
+    meshes of 5, 300 and 70,000 points) and were identical. The server decodes them with
+    the real Draco library, and test_uploaded_mesh_keeps_positions_and_order checks
+    what it decoded. Layout (draco/compression/mesh/mesh_sequential_{en,de}coder.cc,
+    attributes/sequential_attribute_*):
 
       "DRACO", version 2.2, geometry 1 (triangular mesh), method 0 (sequential), flags u16 0
       varint face count, varint point count, 1 (indices stored directly), then the face
@@ -516,6 +518,28 @@ def test_upload_makes_a_missing_mesh_present(stub: Any, protos: SimpleNamespace)
     )
 
 
+def test_uploaded_mesh_keeps_positions_and_order(
+    stub: Any, protos: SimpleNamespace, uploaded: Uploaded
+) -> None:
+    """The server decoded the hand-written Draco bytes to exactly this mesh, in this order.
+
+    The analytic transfer (target part transforms = source part transforms) of the rest
+    pose of a mesh onto itself is the identity, so it hands back the positions the server
+    holds for the mesh: any change of vertex order or position would show.
+    """
+    pb = protos.pb
+    request = pb.TransferRequest(
+        source_mesh_id=uploaded.source_id,
+        target_mesh_id=uploaded.source_id,
+        options=pb.TransferOptions(analytic=True, output_coding=pb.FrameCoding(bits=24)),
+        source_positions=raw_frame(SOURCE.vertices).to_proto(pb),
+    )
+    response = stub.Transfer(request, timeout=RPC_TIMEOUT)
+    box = Box.from_proto(response.target_box)
+    held = FrameDecoder(box, bits=24).decode(Frame.from_proto(response.target_positions))
+    np.testing.assert_allclose(held, SOURCE.vertices, rtol=0, atol=1e-5)
+
+
 def test_upload_with_wrong_hash_is_rejected(stub: Any, protos: SimpleNamespace) -> None:
     """The server re-hashes the bytes: INVALID_ARGUMENT, reason HASH_MISMATCH, nothing cached."""
     pb = protos.pb
@@ -534,19 +558,16 @@ def test_upload_with_wrong_hash_is_rejected(stub: Any, protos: SimpleNamespace) 
 
 
 def unary_reference(
-    stub: Any, pb: Any, uploaded: Uploaded, source: Frame, source_box: Optional[Box]
+    stub: Any, pb: Any, uploaded: Uploaded, source: Frame
 ) -> tuple[np.ndarray, Box]:
-    """Transfer of one pose with 24-bit key frames out: the near-exact result, and its box."""
+    """Transfer of one raw pose with 24-bit key frames out: the near-exact result, and its box."""
     exact = pb.FrameCoding(bits=24, delta=False, deflate=False)
     request = pb.TransferRequest(
         source_mesh_id=uploaded.source_id,
         target_mesh_id=uploaded.target_id,
         options=pb.TransferOptions(output_coding=exact),
         source_positions=source.to_proto(pb),
-        source_coding=pb.FrameCoding(bits=16),
     )
-    if source_box is not None:
-        request.source_box.CopyFrom(source_box.to_proto(pb))
     response = stub.Transfer(request, timeout=RPC_TIMEOUT)
     frame = Frame.from_proto(response.target_positions)
     assert frame.vertex_count == len(TARGET.vertices)
@@ -570,9 +591,10 @@ def test_stream_transfer_matches_unary_transfer(
 
     Source frames go up either as raw float32 or quantised by the Python encoder (a key
     frame, then deltas, deflated where smaller); the server answers with its default
-    coding (16 bits, delta, deflate), decoded here. The reference for each pose is Transfer
-    of the *same* decoded source positions (the raw frame, or the pose as a quantised key
-    frame, which decodes to the same integers as the delta chain), with 24-bit key frames.
+    coding (16 bits, delta, deflate), decoded here. The reference for each pose is a
+    unary Transfer, with 24-bit key frames out, of the source positions the server should
+    have decoded: the raw frame, or the quantised chain as the Python decoder reads it,
+    sent raw. So a disagreement between the two sides' codecs shows in the results.
     """
     pb = protos.pb
     poses = [bend_upper_half(SOURCE.vertices, d) for d in POSE_DEGREES]
@@ -589,8 +611,13 @@ def test_stream_transfer_matches_unary_transfer(
             n - 1
         )
         assert all(f.deflated for f in frames)  # smooth motion deflates well
-        references = [FrameEncoder(source_box, delta=False).encode(p) for p in poses]
-    unary = [unary_reference(stub, pb, uploaded, r, source_box) for r in references]
+        source_decoder = FrameDecoder(source_box, bits=16)
+        decoded = [source_decoder.decode(f) for f in frames]
+        bound = source_box.step(16) / 2 + float(np.spacing(np.float32(2)))  # |coordinates| < 2
+        for pose, positions in zip(poses, decoded):
+            assert float(np.abs(positions - pose).max()) <= bound
+        references = [raw_frame(positions) for positions in decoded]
+    unary = [unary_reference(stub, pb, uploaded, r) for r in references]
     expected = [positions for positions, _ in unary]
 
     header = pb.StreamHeader(
@@ -635,6 +662,45 @@ def test_stream_transfer_matches_unary_transfer(
         error = float(np.abs(got - reference).max())
         assert error <= tolerance, f"frame {k}: off by {error}; tolerance {tolerance}"
     assert np.abs(expected[-1] - expected[0]).max() > 100 * tolerance, "the pose changed nothing"
+
+
+def test_transfer_takes_quantized_key_frames(
+    stub: Any, protos: SimpleNamespace, uploaded: Uploaded
+) -> None:
+    """A unary Transfer of a quantised key frame (with its box and bits) decodes it as we do.
+
+    The same pose sent raw, as the Python decoder reads the key frame, gives the same
+    result; a delta frame is refused, since a unary call has no previous frame.
+    """
+    pb = protos.pb
+    box = Box.around(SOURCE.vertices)
+    key = FrameEncoder(box, bits=12, delta=False).encode(bend_upper_half(SOURCE.vertices, 25))
+    assert key.encoding == Encoding.QUANTIZED
+
+    request = pb.TransferRequest(
+        source_mesh_id=uploaded.source_id,
+        target_mesh_id=uploaded.target_id,
+        options=pb.TransferOptions(output_coding=pb.FrameCoding(bits=24)),
+        source_positions=key.to_proto(pb),
+        source_box=box.to_proto(pb),
+        source_coding=pb.FrameCoding(bits=12),
+    )
+    response = stub.Transfer(request, timeout=RPC_TIMEOUT)
+    target_box = Box.from_proto(response.target_box)
+    got = FrameDecoder(target_box, bits=24).decode(Frame.from_proto(response.target_positions))
+    as_raw = raw_frame(FrameDecoder(box, bits=12).decode(key))
+    expected, _ = unary_reference(stub, pb, uploaded, as_raw)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=target_box.step(24))
+
+    stream_encoder = FrameEncoder(box, bits=12)
+    stream_encoder.encode(bend_upper_half(SOURCE.vertices, 20))  # a key frame, then
+    delta = stream_encoder.encode(bend_upper_half(SOURCE.vertices, 25))  # a delta frame
+    assert delta.encoding == Encoding.QUANTIZED_DELTA
+    request.source_positions.CopyFrom(delta.to_proto(pb))
+    error = rpc_error(stub.Transfer, request, timeout=RPC_TIMEOUT)
+    assert error.code() == grpc.StatusCode.INVALID_ARGUMENT
+    _, detail = error_detail(error, protos)
+    assert (detail.reason, detail.field) == ("INVALID_REQUEST", "source_positions.encoding")
 
 
 def test_unknown_mesh_is_not_found(stub: Any, protos: SimpleNamespace, uploaded: Uploaded) -> None:
