@@ -26,6 +26,7 @@ inline constexpr char kLimitExceeded[] = "LIMIT_EXCEEDED";
 inline constexpr char kQueueFull[] = "QUEUE_FULL";
 inline constexpr char kUnauthenticated[] = "UNAUTHENTICATED";
 inline constexpr char kInvalidRequest[] = "INVALID_REQUEST";
+inline constexpr char kShuttingDown[] = "SHUTTING_DOWN";
 inline constexpr char kInternal[] = "INTERNAL";
 
 grpc::Status MakeError(grpc::StatusCode code, const std::string& message, v1::ErrorDetail detail);

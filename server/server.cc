@@ -189,11 +189,21 @@ void RiglessServer::Shutdown(std::chrono::milliseconds grace) {
   if (p.shut_down || p.server == nullptr) return;
   p.shut_down = true;
   p.server->GetHealthCheckService()->SetServingStatus(false);
+  p.service->StartDraining();
   Log(LogLevel::kInfo, "draining",
       {{"streams_in_flight", p.service->streams_in_flight()},
+       {"calls_in_flight", p.service->calls_in_flight()},
        {"grace_seconds", static_cast<double>(grace.count()) / 1000}});
-  p.server->Shutdown(std::chrono::system_clock::now() + grace);
+  // Wait for our own calls only: health Watch streams stay open forever and would
+  // otherwise hold every drain for the whole grace period.
+  const auto deadline = std::chrono::steady_clock::now() + grace;
+  while (p.service->calls_in_flight() > 0 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const int cancelled = p.service->calls_in_flight();
+  p.server->Shutdown(std::chrono::system_clock::now());  // cancels what is left
   p.server->Wait();
+  if (cancelled > 0) Log(LogLevel::kWarning, "drain_timeout", {{"calls_cancelled", cancelled}});
   p.exposer.reset();
   Log(LogLevel::kInfo, "stopped", {});
 }

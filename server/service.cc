@@ -208,6 +208,7 @@ void FinishUnary(RetargetService& service, grpc::ServerUnaryReactor* reactor,
                  std::string_view method, const grpc::Status& status, size_t response_bytes) {
   service.metrics().Request(method, status.error_code());
   if (status.ok()) service.metrics().Sent(response_bytes);
+  service.CallFinished();
   reactor->Finish(status);
 }
 
@@ -219,7 +220,8 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
   UploadReactor(RetargetService* service, grpc::CallbackServerContext* context,
                 v1::UploadMeshResponse* response)
       : service_(*service), context_(context), response_(response) {
-    if (grpc::Status auth = service_.Authorize(context); !auth.ok()) {
+    service_.CallStarted();
+    if (grpc::Status auth = service_.Admit(context); !auth.ok()) {
       Done(auth);
       return;
     }
@@ -274,7 +276,10 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
     StartRead(&request_);
   }
 
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    service_.CallFinished();
+    delete this;
+  }
 
  private:
   std::string Name() const {
@@ -355,7 +360,8 @@ class StreamReactor final
  public:
   StreamReactor(RetargetService* service, grpc::CallbackServerContext* context)
       : service_(*service), context_(context), opened_(Clock::now()) {
-    if (grpc::Status auth = service_.Authorize(context); !auth.ok()) {
+    service_.CallStarted();
+    if (grpc::Status auth = service_.Admit(context); !auth.ok()) {
       Done(auth);
       return;
     }
@@ -399,6 +405,12 @@ class StreamReactor final
                                  index < next_index_ ? " (a duplicate)" : " (frames were skipped)"),
                     std::move(detail)));
     }
+    if (header_.frame_count() > 0 && frames_ >= header_.frame_count()) {
+      return Done(
+          InvalidRequest(absl::StrCat("frame ", index, " is beyond the ", header_.frame_count(),
+                                      " frames the stream header announced"),
+                         "frame"));
+    }
     if (frames_ >= service_.options().max_frames_per_stream) {
       return Done(LimitExceeded(absl::StrCat("stream reached its limit of ",
                                              service_.options().max_frames_per_stream, " frames"),
@@ -427,6 +439,7 @@ class StreamReactor final
          {"frames", static_cast<unsigned long long>(frames_)},
          {"seconds", Since(opened_)},
          {"code", std::string(StatusCodeName(final_code_))}});
+    service_.CallFinished();
     delete this;
   }
 
@@ -559,7 +572,12 @@ RetargetService::RetargetService(const Retargeter* retargeter, MeshCache* cache,
       options_(std::move(options)),
       model_info_(std::move(model_info)) {}
 
-grpc::Status RetargetService::Authorize(const grpc::CallbackServerContext* context) const {
+grpc::Status RetargetService::Admit(const grpc::CallbackServerContext* context) const {
+  if (draining_.load()) {
+    return MakeError(grpc::StatusCode::UNAVAILABLE,
+                     "replica " + options_.replica + " is shutting down; retry elsewhere",
+                     Detail(kShuttingDown));
+  }
   if (options_.auth_token.empty()) return grpc::Status::OK;
   const std::string expected = absl::StrCat("Bearer ", options_.auth_token);
   const auto& metadata = context->client_metadata();
@@ -588,8 +606,9 @@ grpc::ServerUnaryReactor* RetargetService::HasMeshes(grpc::CallbackServerContext
                                                      const v1::HasMeshesRequest* request,
                                                      v1::HasMeshesResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  CallStarted();
   metrics_->Received(request->ByteSizeLong());
-  grpc::Status status = Authorize(context);
+  grpc::Status status = Admit(context);
   if (status.ok() && request->mesh_ids_size() > options_.max_ids_per_request) {
     status = LimitExceeded(absl::StrCat("HasMeshes got ", request->mesh_ids_size(),
                                         " ids; at most ", options_.max_ids_per_request),
@@ -613,8 +632,9 @@ grpc::ServerUnaryReactor* RetargetService::Transfer(grpc::CallbackServerContext*
                                                     const v1::TransferRequest* request,
                                                     v1::TransferResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  CallStarted();
   metrics_->Received(request->ByteSizeLong());
-  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+  if (grpc::Status auth = Admit(context); !auth.ok()) {
     FinishUnary(*this, reactor, "Transfer", auth, 0);
     return reactor;
   }
@@ -679,8 +699,9 @@ grpc::ServerUnaryReactor* RetargetService::GetSkinning(grpc::CallbackServerConte
                                                        const v1::GetSkinningRequest* request,
                                                        v1::GetSkinningResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  CallStarted();
   metrics_->Received(request->ByteSizeLong());
-  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+  if (grpc::Status auth = Admit(context); !auth.ok()) {
     FinishUnary(*this, reactor, "GetSkinning", auth, 0);
     return reactor;
   }
@@ -720,8 +741,9 @@ grpc::ServerUnaryReactor* RetargetService::GetModelInfo(grpc::CallbackServerCont
                                                         const v1::GetModelInfoRequest* request,
                                                         v1::ModelInfo* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  CallStarted();
   metrics_->Received(request->ByteSizeLong());
-  grpc::Status status = Authorize(context);
+  grpc::Status status = Admit(context);
   if (status.ok()) *response = model_info_;
   FinishUnary(*this, reactor, "GetModelInfo", status, response->ByteSizeLong());
   return reactor;

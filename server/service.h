@@ -65,6 +65,11 @@ class RetargetService final : public v1::Retarget::CallbackService {
                                          v1::ModelInfo* response) override;
 
   int streams_in_flight() const { return streams_.load(); }
+  // Calls of this service being served (not counting health checks).
+  int calls_in_flight() const { return calls_.load(); }
+  // From now on new calls get UNAVAILABLE (reason SHUTTING_DOWN; clients retry on another
+  // replica) while calls in flight continue. Used by RiglessServer::Shutdown.
+  void StartDraining() { draining_.store(true); }
 
   // Internals shared with the reactors in service.cc.
   const Retargeter& retargeter() const { return *retargeter_; }
@@ -72,7 +77,10 @@ class RetargetService final : public v1::Retarget::CallbackService {
   WorkerPool& pool() { return *pool_; }
   ServiceMetrics& metrics() { return *metrics_; }
   const ServiceOptions& options() const { return options_; }
-  grpc::Status Authorize(const grpc::CallbackServerContext* context) const;
+  // Whether a new call may start: not draining, and the bearer token if one is configured.
+  grpc::Status Admit(const grpc::CallbackServerContext* context) const;
+  void CallStarted() { calls_.fetch_add(1); }
+  void CallFinished() { calls_.fetch_sub(1); }
   bool TryOpenStream();
   void CloseStream();
 
@@ -84,6 +92,8 @@ class RetargetService final : public v1::Retarget::CallbackService {
   ServiceOptions options_;
   v1::ModelInfo model_info_;
   std::atomic<int> streams_{0};
+  std::atomic<int> calls_{0};
+  std::atomic<bool> draining_{false};
 };
 
 }  // namespace rigless::server

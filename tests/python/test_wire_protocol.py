@@ -442,6 +442,7 @@ class Uploaded:
 
 @pytest.fixture(scope="module")
 def uploaded(stub: Any, protos: SimpleNamespace) -> Uploaded:
+    """SOURCE and TARGET uploaded once for every test that transfers between them."""
     ids = []
     for name, mesh in (("source-tube", SOURCE), ("target-tube", TARGET)):
         data = draco_bytes(mesh)
@@ -571,7 +572,7 @@ def unary_reference(
     response = stub.Transfer(request, timeout=RPC_TIMEOUT)
     frame = Frame.from_proto(response.target_positions)
     assert frame.vertex_count == len(TARGET.vertices)
-    assert frame.encoding == Encoding.QUANTIZED  # a key frame (the result stays in the box)
+    assert frame.encoding in (Encoding.QUANTIZED, Encoding.RAW_FLOAT32)  # never a delta
     assert not frame.deflated
     box = Box.from_proto(response.target_box)
     return FrameDecoder(box, bits=24).decode(frame), box
@@ -598,7 +599,12 @@ def test_stream_transfer_matches_unary_transfer(
     """
     pb = protos.pb
     poses = [bend_upper_half(SOURCE.vertices, d) for d in POSE_DEGREES]
+    # A frame moved sideways by more than the boxes' margins leaves them: it is sent raw
+    # both ways, and the frame after it is a key frame again.
+    poses.insert(4, poses[3] + np.float32([3, 0, 0]))
     n = len(poses)
+    q, d, raw = Encoding.QUANTIZED, Encoding.QUANTIZED_DELTA, Encoding.RAW_FLOAT32
+    quantized_encodings = [q, d, d, d, raw, q, d]
     source_box: Optional[Box] = None  # raw frames need no box
     if source_coding == "raw":
         frames = [raw_frame(p) for p in poses]
@@ -607,13 +613,11 @@ def test_stream_transfer_matches_unary_transfer(
         source_box = Box.around(SOURCE.vertices)
         encoder = FrameEncoder(source_box, bits=16, delta=True, deflate=True)
         frames = [encoder.encode(p) for p in poses]
-        assert [f.encoding for f in frames] == [Encoding.QUANTIZED] + [Encoding.QUANTIZED_DELTA] * (
-            n - 1
-        )
+        assert [f.encoding for f in frames] == quantized_encodings
         assert all(f.deflated for f in frames)  # smooth motion deflates well
         source_decoder = FrameDecoder(source_box, bits=16)
         decoded = [source_decoder.decode(f) for f in frames]
-        bound = source_box.step(16) / 2 + float(np.spacing(np.float32(2)))  # |coordinates| < 2
+        bound = source_box.step(16) / 2 + float(np.spacing(np.float32(4)))  # |coordinates| < 4
         for pose, positions in zip(poses, decoded):
             assert float(np.abs(positions - pose).max()) <= bound
         references = [raw_frame(positions) for positions in decoded]
@@ -648,9 +652,7 @@ def test_stream_transfer_matches_unary_transfer(
     out_frames = [r.frame for r in responses[1:]]
     assert [f.index for f in out_frames] == list(range(first_frame_index, first_frame_index + n))
     coded = [Frame.from_proto(f.positions) for f in out_frames]
-    assert [f.encoding for f in coded] == [Encoding.QUANTIZED] + [Encoding.QUANTIZED_DELTA] * (
-        n - 1
-    )
+    assert [f.encoding for f in coded] == quantized_encodings
 
     # Each side is within half its step of the true result, plus float32 rounding.
     tolerance = target_box.step(16) / 2 + target_box.step(24) / 2

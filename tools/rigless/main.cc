@@ -18,9 +18,11 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <set>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/strings/numbers.h"
@@ -53,6 +55,8 @@ constexpr char kUsage[] =
     "  serve      run the server (flags: rigless serve --help)\n"
     "  health     check a server's gRPC health; exit 0 iff SERVING\n"
     "  info       print a server's model and limits\n"
+    "  load       a load generator: concurrent streams over many targets, frames/s and\n"
+    "             latency percentiles\n"
     "\n"
     "`rigless COMMAND --help` explains each.\n";
 
@@ -200,6 +204,12 @@ absl::StatusOr<Connection> Connect(const Args& args) {
     if (args.Has("tls-cert")) {
       ASSIGN_OR_RETURN(options.tls_client_cert, ReadText(args.Get("tls-cert"), "TLS certificate"));
       ASSIGN_OR_RETURN(options.tls_client_key, ReadText(args.Get("tls-key"), "TLS key"));
+    }
+  }
+  if (args.Has("window")) {
+    if (!absl::SimpleAtoi(args.Get("window"), &options.window) || options.window < 1 ||
+        options.window > 64) {
+      return absl::InvalidArgumentError("--window must be 1..64");
     }
   }
   ASSIGN_OR_RETURN(c.client, Client::Create(options));
@@ -525,6 +535,184 @@ absl::Status Health(const std::vector<std::string>& argv, bool info) {
   return absl::OkStatus();
 }
 
+constexpr char kLoadUsage[] =
+    "usage: rigless load --server ADDR [--streams C] [--rounds R] [--frames F] [--targets N]\n"
+    "                    [--window W] [--source FILE --clip NAME] [--target FILE] [--json OUT]\n"
+    "\n"
+    "C concurrent workers (default 4), each with its own connection, run R streams one after\n"
+    "the other (default 2) of F frames (default 60) of the source clip onto one of N distinct\n"
+    "targets (default 8: the target mesh stretched by 1 % steps, so each has its own mesh id),\n"
+    "worker w's stream r on target (w·R + r) mod N. W frames in flight per stream (default 1:\n"
+    "latency is then one frame's round trip). Checks that every stream's frames arrive exactly\n"
+    "once and in order, and reports frames/s, per-frame latency percentiles, resumes and the\n"
+    "replicas that served. Exit 1 on any error or lost/duplicated frame.\n"
+    "Defaults: source BCN_Epileptic.X 'Epileptisch', target Testwuson.X (assimp-testmodels).\n";
+
+double Percentile(std::vector<double> values, double q) {
+  if (values.empty()) return 0;
+  std::sort(values.begin(), values.end());
+  const double at = q * (values.size() - 1);
+  const size_t lo = static_cast<size_t>(at);
+  const size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (values[hi] - values[lo]) * (at - lo);
+}
+
+absl::Status LoadTest(const std::vector<std::string>& argv) {
+  ASSIGN_OR_RETURN(Args args, ParseArgs(argv,
+                                        {"server", "streams", "rounds", "frames", "targets",
+                                         "window", "source", "clip", "target", "json", "token-file",
+                                         "tls-ca", "tls-cert", "tls-key"},
+                                        {"help"}));
+  if (args.Has("help")) {
+    std::cout << kLoadUsage;
+    return absl::OkStatus();
+  }
+  if (!args.Has("server")) return absl::InvalidArgumentError("--server is required");
+  auto integer = [&](const std::string& name, int fallback, int lo, int hi) -> absl::StatusOr<int> {
+    if (!args.Has(name)) return fallback;
+    int v = 0;
+    if (!absl::SimpleAtoi(args.Get(name), &v) || v < lo || v > hi) {
+      return absl::InvalidArgumentError(absl::StrCat("--", name, " must be ", lo, "..", hi));
+    }
+    return v;
+  };
+  ASSIGN_OR_RETURN(const int streams, integer("streams", 4, 1, 1024));
+  ASSIGN_OR_RETURN(const int rounds, integer("rounds", 2, 1, 100000));
+  ASSIGN_OR_RETURN(const int frames, integer("frames", 60, 1, 100000));
+  ASSIGN_OR_RETURN(const int targets, integer("targets", 8, 1, 10000));
+  ASSIGN_OR_RETURN(const int window, integer("window", 1, 1, 64));
+  Args connect_args = args;
+  connect_args.values["window"] = std::to_string(window);
+
+  Args source_args;
+  source_args.values["source"] = args.Get("source", "/usr/share/assimp/models/X/BCN_Epileptic.X");
+  source_args.values["clip"] = args.Get("clip", args.Has("source") ? "" : "Epileptisch");
+  if (source_args.values["clip"].empty()) source_args.values.erase("clip");
+  source_args.values["frames"] = std::to_string(frames);
+  ASSIGN_OR_RETURN(SourceMotion source, LoadSource(source_args));
+  ASSIGN_OR_RETURN(Mesh target_rest,
+                   LoadRest(args.Get("target", "/usr/share/assimp/models/X/Testwuson.X")));
+  ASSIGN_OR_RETURN(MeshRef source_ref, Client::PrepareMesh(source.rest, "load source"));
+  std::vector<MeshRef> target_refs;
+  for (int t = 0; t < targets; ++t) {
+    Mesh stretched = target_rest;
+    stretched.vertices.col(1) *= 1.0f + 0.01f * t;
+    ASSIGN_OR_RETURN(MeshRef ref, Client::PrepareMesh(stretched, absl::StrCat("load target ", t)));
+    target_refs.push_back(std::move(ref));
+  }
+
+  struct WorkerResult {
+    std::vector<double> latencies_ms;
+    uint64_t frames = 0, resumes = 0, reuploads = 0, out_of_order = 0, streams_done = 0;
+    std::map<std::string, uint64_t> streams_by_replica;
+    std::vector<std::string> errors;
+  };
+  std::vector<WorkerResult> results(streams);
+  const Clock::time_point start = Clock::now();
+  std::vector<std::thread> workers;
+  for (int w = 0; w < streams; ++w) {
+    workers.emplace_back([&, w] {
+      WorkerResult& r = results[w];
+      absl::StatusOr<Connection> connection = Connect(connect_args);
+      if (!connection.ok()) {
+        r.errors.push_back(std::string(connection.status().message()));
+        return;
+      }
+      for (int round = 0; round < rounds; ++round) {
+        const MeshRef& target = target_refs[(w * rounds + round) % targets];
+        std::vector<Clock::time_point> sent(frames);
+        std::mutex sent_mutex;
+        uint64_t expected = 0;
+        StreamStats stats;
+        v1::TransferOptions options;
+        absl::Status status = connection->client->Stream(
+            source_ref, target,
+            {static_cast<uint64_t>(frames),
+             [&](uint64_t i) -> absl::StatusOr<Vertices> {
+               std::lock_guard<std::mutex> lock(sent_mutex);
+               sent[i] = Clock::now();
+               return source.frames[i];
+             }},
+            options,
+            [&](uint64_t i, Vertices) {
+              Clock::time_point at;
+              {
+                std::lock_guard<std::mutex> lock(sent_mutex);
+                at = sent[i];
+              }
+              r.latencies_ms.push_back(
+                  std::chrono::duration<double, std::milli>(Clock::now() - at).count());
+              if (i != expected) ++r.out_of_order;
+              expected = i + 1;
+              ++r.frames;
+              return absl::OkStatus();
+            },
+            &stats);
+        if (!status.ok()) {
+          r.errors.push_back(std::string(status.message()));
+          continue;
+        }
+        if (expected != static_cast<uint64_t>(frames)) ++r.out_of_order;
+        r.resumes += stats.resumes;
+        r.reuploads += stats.reuploads;
+        ++r.streams_done;
+        for (const std::string& replica : stats.replicas) ++r.streams_by_replica[replica];
+      }
+    });
+  }
+  for (std::thread& t : workers) t.join();
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+
+  WorkerResult total;
+  for (const WorkerResult& r : results) {
+    total.latencies_ms.insert(total.latencies_ms.end(), r.latencies_ms.begin(),
+                              r.latencies_ms.end());
+    total.frames += r.frames;
+    total.resumes += r.resumes;
+    total.reuploads += r.reuploads;
+    total.out_of_order += r.out_of_order;
+    total.streams_done += r.streams_done;
+    for (const auto& [replica, n] : r.streams_by_replica) total.streams_by_replica[replica] += n;
+    total.errors.insert(total.errors.end(), r.errors.begin(), r.errors.end());
+  }
+  const double p50 = Percentile(total.latencies_ms, 0.5), p90 = Percentile(total.latencies_ms, 0.9),
+               p99 = Percentile(total.latencies_ms, 0.99);
+  std::printf(
+      "load: %d streams x %d rounds x %d frames, %d targets: %llu frames in %.2f s = %.1f "
+      "frames/s; latency p50 %.1f ms, p90 %.1f ms, p99 %.1f ms; %llu resumes, %llu "
+      "re-uploads, %llu out-of-order/lost, %zu errors\n",
+      streams, rounds, frames, targets, static_cast<unsigned long long>(total.frames), seconds,
+      total.frames / seconds, p50, p90, p99, static_cast<unsigned long long>(total.resumes),
+      static_cast<unsigned long long>(total.reuploads),
+      static_cast<unsigned long long>(total.out_of_order), total.errors.size());
+  for (const auto& [replica, n] : total.streams_by_replica) {
+    std::printf("  replica %s: %llu stream calls\n", replica.c_str(),
+                static_cast<unsigned long long>(n));
+  }
+  for (const std::string& e : total.errors) std::printf("  error: %s\n", e.c_str());
+  if (args.Has("json")) {
+    std::ofstream out(args.Get("json"));
+    out << "{\"streams\":" << streams << ",\"rounds\":" << rounds
+        << ",\"frames_per_stream\":" << frames << ",\"targets\":" << targets
+        << ",\"frames\":" << total.frames << ",\"seconds\":" << seconds
+        << ",\"frames_per_second\":" << total.frames / seconds << ",\"latency_ms\":{\"p50\":" << p50
+        << ",\"p90\":" << p90 << ",\"p99\":" << p99 << "},\"resumes\":" << total.resumes
+        << ",\"reuploads\":" << total.reuploads << ",\"out_of_order\":" << total.out_of_order
+        << ",\"errors\":" << total.errors.size() << ",\"streams_by_replica\":{";
+    bool first = true;
+    for (const auto& [replica, n] : total.streams_by_replica) {
+      out << (first ? "" : ",") << "\"" << replica << "\":" << n;
+      first = false;
+    }
+    out << "}}\n";
+  }
+  if (!total.errors.empty() || total.out_of_order > 0) {
+    return absl::InternalError(absl::StrCat(total.errors.size(), " errors, ", total.out_of_order,
+                                            " streams with lost or out-of-order frames"));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 }  // namespace rigless::cli
 
@@ -542,6 +730,8 @@ int main(int argc, char** argv) {
     status = Retarget(rest);
   } else if (command == "skinning") {
     status = Skinning(rest);
+  } else if (command == "load") {
+    status = LoadTest(rest);
   } else if (command == "health" || command == "info") {
     status = Health(rest, command == "info");
   } else {
