@@ -54,20 +54,6 @@ std::unique_ptr<Client> Connect(const RiglessServer& server, ClientOptions optio
   return *std::move(client);
 }
 
-// Frame i of a walk-like motion of `mesh`: its upper half bends about X.
-Vertices Bend(const Mesh& mesh, float angle) {
-  const Eigen::Matrix3f r = RotationVectorToMatrix(Eigen::Vector3f(angle, 0, 0));
-  const float pivot = 0.5f * (mesh.vertices.col(1).minCoeff() + mesh.vertices.col(1).maxCoeff());
-  Vertices v = mesh.vertices;
-  for (Eigen::Index i = 0; i < v.rows(); ++i) {
-    if (v(i, 1) > pivot) {
-      const Eigen::Vector3f p = v.row(i).transpose() - Eigen::Vector3f(0, pivot, 0);
-      v.row(i) = (r * p + Eigen::Vector3f(0, pivot, 0)).transpose();
-    }
-  }
-  return v;
-}
-
 float Height(const Mesh& m) { return m.vertices.col(1).maxCoeff() - m.vertices.col(1).minCoeff(); }
 
 struct Fixture {
@@ -114,7 +100,7 @@ TEST(ServiceTest, TransferMatchesCoreWithinTheWireQuantisation) {
   ASSERT_NE(server, nullptr);
   auto client = Connect(*server);
   Fixture f;
-  const Vertices posed = Bend(f.source.mesh, 0.6f);
+  const Vertices posed = testing::BendUpperHalf(f.source.mesh, 0.6f);
   absl::StatusOr<Vertices> result = client->Transfer(f.source, posed, f.target);
   ASSERT_TRUE(result.ok()) << result.status();
   ASSERT_EQ(result->rows(), f.target.mesh.num_vertices());
@@ -137,7 +123,9 @@ TEST(ServiceTest, StreamDeliversEveryFrameInOrderAndHitsTheCache) {
   absl::Status status = client->Stream(
       f.source, f.target,
       {frames,
-       [&](uint64_t i) -> absl::StatusOr<Vertices> { return Bend(f.source.mesh, 0.05f * i); }},
+       [&](uint64_t i) -> absl::StatusOr<Vertices> {
+         return testing::BendUpperHalf(f.source.mesh, 0.05f * i);
+       }},
       {},
       [&](uint64_t i, Vertices v) {
         seen.push_back(i);
@@ -150,7 +138,8 @@ TEST(ServiceTest, StreamDeliversEveryFrameInOrderAndHitsTheCache) {
   for (int i = 0; i < frames; ++i) EXPECT_EQ(seen[i], static_cast<uint64_t>(i));
   EXPECT_EQ(stats.resumes, 0u);
   EXPECT_EQ(stats.replicas, std::vector<std::string>{"test-replica"});
-  const Vertices expected = Reference(*server, f.source, Bend(f.source.mesh, 0.05f * 7), f.target);
+  const Vertices expected =
+      Reference(*server, f.source, testing::BendUpperHalf(f.source.mesh, 0.05f * 7), f.target);
   EXPECT_LT((results[7] - expected).cwiseAbs().maxCoeff(), 2e-4f * Height(f.target.mesh));
   // Delta-coded results of a smooth motion: well under 6 bytes per vertex (3 × uint16).
   const double bytes_per_vertex =
@@ -551,7 +540,9 @@ TEST(ServiceResumeTest, ReplicaLostMidStreamLosesAndDuplicatesNoFrame) {
   absl::Status status = client->Stream(
       f.source, f.target,
       {frames,
-       [&](uint64_t i) -> absl::StatusOr<Vertices> { return Bend(f.source.mesh, 0.02f * i); }},
+       [&](uint64_t i) -> absl::StatusOr<Vertices> {
+         return testing::BendUpperHalf(f.source.mesh, 0.02f * i);
+       }},
       {},
       [&](uint64_t i, Vertices) {
         seen.push_back(i);

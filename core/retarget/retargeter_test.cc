@@ -34,20 +34,6 @@ RetargeterOptions WithBudget(int faces) {
   return options;
 }
 
-// A frame of `mesh`: the upper half bent about the X axis at mid-height.
-Vertices Bend(const Mesh& mesh, float angle) {
-  const Eigen::Matrix3f r = RotationVectorToMatrix(Eigen::Vector3f(angle, 0, 0));
-  const float pivot = 0.5f * (mesh.vertices.col(1).minCoeff() + mesh.vertices.col(1).maxCoeff());
-  Vertices v = mesh.vertices;
-  for (Eigen::Index i = 0; i < v.rows(); ++i) {
-    if (v(i, 1) > pivot) {
-      const Eigen::Vector3f p = v.row(i).transpose() - Eigen::Vector3f(0, pivot, 0);
-      v.row(i) = (r * p + Eigen::Vector3f(0, pivot, 0)).transpose();
-    }
-  }
-  return v;
-}
-
 float Height(const Mesh& m) { return m.vertices.col(1).maxCoeff() - m.vertices.col(1).minCoeff(); }
 
 TEST(RetargeterTest, PreparedMeshHasWeightsForEveryOriginalVertex) {
@@ -94,7 +80,8 @@ TEST(RetargeterTest, OutputKeepsTheTargetOrderAndUnitsThroughAProxy) {
   ASSERT_TRUE(s.ok() && t.ok());
   ASSERT_FALSE((*t)->proxy.identity);
   TransferTimings timings;
-  absl::StatusOr<Vertices> out = retargeter->Transfer(**s, Bend(source, 0.6f), **t, {}, &timings);
+  absl::StatusOr<Vertices> out =
+      retargeter->Transfer(**s, testing::BendUpperHalf(source, 0.6f), **t, {}, &timings);
   ASSERT_TRUE(out.ok()) << out.status();
   ASSERT_EQ(out->rows(), target.num_vertices());
   EXPECT_TRUE(out->allFinite());
@@ -115,7 +102,7 @@ TEST(RetargeterTest, AgreesWithTheReferenceTransferWhenNoProxyIsNeeded) {
   auto t = retargeter->PrepareMesh(target, "target");
   ASSERT_TRUE(s.ok() && t.ok());
   ASSERT_TRUE((*s)->proxy.identity && (*t)->proxy.identity);
-  const Vertices posed = Bend(source, 0.8f);
+  const Vertices posed = testing::BendUpperHalf(source, 0.8f);
   absl::StatusOr<Vertices> fast = retargeter->Transfer(**s, posed, **t);
   ASSERT_TRUE(fast.ok()) << fast.status();
 
@@ -154,7 +141,7 @@ TEST(RetargeterTest, DecoderChangesTheAnalyticResult) {
   const Mesh mesh = testing::StickFigure(1);
   auto s = retargeter->PrepareMesh(mesh, "source");
   ASSERT_TRUE(s.ok());
-  const Vertices posed = Bend(mesh, 0.7f);
+  const Vertices posed = testing::BendUpperHalf(mesh, 0.7f);
   auto with = retargeter->Transfer(**s, posed, **s, {.use_decoder = true});
   auto without = retargeter->Transfer(**s, posed, **s, {.use_decoder = false});
   ASSERT_TRUE(with.ok() && without.ok());

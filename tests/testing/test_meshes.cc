@@ -1,5 +1,6 @@
 #include "tests/testing/test_meshes.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -170,6 +171,19 @@ Mesh StickFigure(int level) {
     meshes.push_back(std::move(m));
   }
   return Concat(meshes);
+}
+
+Vertices BendUpperHalf(const Mesh& mesh, float angle) {
+  const Eigen::Matrix3f r = Eigen::AngleAxisf(angle, Eigen::Vector3f::UnitX()).toRotationMatrix();
+  const float pivot = 0.5f * (mesh.vertices.col(1).minCoeff() + mesh.vertices.col(1).maxCoeff());
+  Vertices v = mesh.vertices;
+  for (Eigen::Index i = 0; i < v.rows(); ++i) {
+    if (v(i, 1) > pivot) {
+      const Eigen::Vector3f p = v.row(i).transpose() - Eigen::Vector3f(0, pivot, 0);
+      v.row(i) = (r * p + Eigen::Vector3f(0, pivot, 0)).transpose();
+    }
+  }
+  return v;
 }
 
 }  // namespace rigless::testing

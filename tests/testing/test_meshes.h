@@ -33,4 +33,8 @@ Mesh Jittered(Mesh mesh, float amplitude, uint32_t seed);
 // tests that need something character-like without the shared assets.
 Mesh StickFigure(int level = 2);
 
+// A posed frame of `mesh`: the vertices above mid-height rotated by `angle` radians about
+// the X axis through mid-height (a bend at the waist), the rest unchanged.
+Vertices BendUpperHalf(const Mesh& mesh, float angle);
+
 }  // namespace rigless::testing
