@@ -14,8 +14,8 @@ rigless::Mesh Box(float height) {
     box.vertices.row(i) << float(i & 1), height * float((i >> 1) & 1), 0.4f * float((i >> 2) & 1);
   }
   box.faces.resize(12, 3);
-  box.faces << 0, 2, 1, 1, 2, 3, 4, 5, 6, 5, 7, 6, 0, 1, 4, 1, 5, 4, 2, 6, 3, 3, 6, 7, 0, 4, 2,
-      2, 4, 6, 1, 3, 5, 3, 7, 5;
+  box.faces << 0, 2, 1, 1, 2, 3, 4, 5, 6, 5, 7, 6, 0, 1, 4, 1, 5, 4, 2, 6, 3, 3, 6, 7, 0, 4, 2, 2,
+      4, 6, 1, 3, 5, 3, 7, 5;
   return box;
 }
 
