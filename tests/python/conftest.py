@@ -33,8 +33,8 @@ GRACE_SECONDS = 5  # --grace: a drain with nothing in flight takes milliseconds
 START_TIMEOUT_SECONDS = 60  # loading the tiny model takes well under a second
 STOP_TIMEOUT_SECONDS = GRACE_SECONDS + 15
 
-#Flags the shared server runs with.The limits are deliberately not the defaults so that
-#GetModelInfo is seen to report what the server was configured with.
+# Flags the shared server runs with. The limits are deliberately not the defaults so that
+# GetModelInfo is seen to report what the server was configured with.
 SERVER_LIMITS = {
     "max-vertices": 100_000,
     "max-faces": 200_000,
@@ -57,8 +57,9 @@ def build_dir() -> Path:
     path = Path(os.environ.get("RIGLESS_BUILD_DIR", "build/release"))
     return path if path.is_absolute() else REPO / path
 
-#-- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -
-#Generated stubs
+
+# ---------------------------------------------------------------------------------------
+# Generated stubs
 
 
 def _protoc_command(out: Path) -> list[str]:
@@ -98,8 +99,8 @@ def protos(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
     command = _protoc_command(out)
     result = subprocess.run(command, cwd=REPO, capture_output=True, text=True)
     assert result.returncode == 0, f"{' '.join(command)} failed:\n{result.stderr}"
-# `google` is a namespace package in Debian's python3-protobuf, so google.rpc from
-# `out` sits next to the installed google.protobuf.
+    # `google` is a namespace package in Debian's python3-protobuf, so google.rpc from
+    # `out` sits next to the installed google.protobuf.
     sys.path.insert(0, str(out))
     return SimpleNamespace(
         pb=importlib.import_module("rigless.v1.rigless_pb2"),
@@ -107,8 +108,9 @@ def protos(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
         status=importlib.import_module("google.rpc.status_pb2"),
     )
 
-#-- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -
-#Server process
+
+# ---------------------------------------------------------------------------------------
+# Server process
 
 
 @dataclass

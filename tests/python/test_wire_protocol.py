@@ -33,8 +33,8 @@ if TYPE_CHECKING:  # only for annotations: the fixtures hand the objects over
 RPC_TIMEOUT = 60.0  # seconds; generous: a call that hangs fails instead of blocking the run
 UPLOAD_CHUNK_BYTES = 1024  # small, so every test mesh is uploaded in several chunks
 
-#-- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -
-#Meshes
+# ---------------------------------------------------------------------------------------
+# Meshes
 
 
 @dataclass(frozen=True)
@@ -93,8 +93,8 @@ SOURCE = tube(radius=0.25, height=2.0, segments=24, rings=21)  # 506 vertices
 TARGET = tube(radius=0.3, height=1.8, segments=20, rings=18, bulge=0.15)  # 362 vertices
 POSE_DEGREES = (0.0, 8.0, 16.0, 24.0, 32.0, 40.0)
 
-#-- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -
-#Draco
+# ---------------------------------------------------------------------------------------
+# Draco
 
 
 def varint(value: int) -> bytes:
@@ -110,50 +110,22 @@ def varint(value: int) -> bytes:
 def draco_bytes(mesh: Mesh) -> bytes:
     """The mesh as a Draco 2.2 bitstream: sequential method, raw indices, float32 positions.
 
-    The server accepts only Draco, and Python has no Draco package;
-nor does the repository offer one(rigless_native binds no Draco encoder,
-                                  and no tool writes Draco files)
-    .But the simplest Draco mesh is short to write by hand,
-    and it is what
-    rigless's EncodeDraco writes with position_quantization_bits = 0 and compression_level = 0
-    : when this test was written these bytes were compared with those of Draco
-      1.5.5's own encoder with the same
-      settings(Debian's libdraco, on meshes of 5, 300 and 70, 000 points) and
-      were identical.The server decodes them with the real Draco library,
-                                                                         and test_uploaded_mesh_keeps_positions_and_order
-                                                                             checks what it
-                                                                             decoded.Layout(
-                                                                                 draco /
-                                                                                     compression /
-                                                                                     mesh /
-                                                                                     mesh_sequential_{
-                                                                                         en,
-                                                                                         de} coder
-                                                                                         .cc,
-                                                                                 attributes /
-                                                                                     sequential_attribute_
-                                                                                         *)
-    :
+    The server accepts only Draco, and Python has no Draco package; nor does the
+    repository offer one (rigless_native binds no Draco encoder, and no tool writes
+    Draco files). But the simplest Draco mesh is short to write by hand, and it is what
+    rigless's EncodeDraco writes with position_quantization_bits = 0 and
+    compression_level = 0: when this test was written these bytes were compared with
+    those of Draco 1.5.5's own encoder with the same settings (Debian's libdraco, on
+    meshes of 5, 300 and 70,000 points) and were identical. The server decodes them with
+    the real Draco library, and test_uploaded_mesh_keeps_positions_and_order checks
+    what it decoded. Layout (draco/compression/mesh/mesh_sequential_{en,de}coder.cc,
+    attributes/sequential_attribute_*):
 
-      "DRACO",
-                                                                         version 2.2, geometry
-    1(triangular mesh),
-                                                                         method 0(sequential), flags
-    u16 0 varint face count,
-                                                                         varint point count,
-                                                                         1(indices stored directly),
-                                                                         then the face indices as
-    u8(< 256 points),
-                                                                         u16 LE(< 65536) or
-                                                                             varints(
-                                                                                 < 2 ^
-                                                                                 21) 1 attributes
-                                                                             decoder;
-varint 1 attribute : type 0(POSITION),
-                     data type 9(FLOAT32),
-                     3 components,
-                     not normalised,
-                     varint unique id 0; decoder 0 (generic, lossless)
+      "DRACO", version 2.2, geometry 1 (triangular mesh), method 0 (sequential), flags u16 0
+      varint face count, varint point count, 1 (indices stored directly), then the face
+        indices as u8 (< 256 points), u16 LE (< 65536) or varints (< 2^21)
+      1 attributes decoder; varint 1 attribute: type 0 (POSITION), data type 9 (FLOAT32),
+        3 components, not normalised, varint unique id 0; decoder 0 (generic, lossless)
       the positions, float32 LE x, y, z per point, in vertex order
     Sequential coding keeps the vertex order, which the rest of the protocol relies on.
     """
@@ -177,8 +149,9 @@ def mesh_id_of(data: bytes) -> str:
     """The content address the protocol names a mesh by: lower-case hex SHA-256 of its bytes."""
     return hashlib.sha256(data).hexdigest()
 
-#-- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -
-#Frame codec(core / codec / frame_codec.h), implemented from its documented layout
+
+# ---------------------------------------------------------------------------------------
+# Frame codec (core/codec/frame_codec.h), implemented from its documented layout
 
 
 class Encoding(enum.IntEnum):
@@ -351,8 +324,9 @@ class FrameDecoder:
         step = (self.box.max.astype(np.float64) - lo) / levels
         return (lo + q.reshape(3, n).T * step).astype(np.float32)
 
-#-- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -
-#gRPC helpers
+
+# ---------------------------------------------------------------------------------------
+# gRPC helpers
 
 
 def upload_requests(
@@ -453,8 +427,9 @@ def health_check(channel: grpc.Channel, timeout: float = 10.0) -> bytes:
     """grpc.health.v1.Health/Check with raw bytes (no serializers: bytes in, bytes out)."""
     return channel.unary_unary(HEALTH_CHECK)(HEALTH_REQUEST, timeout=timeout)
 
-#-- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -
-#Fixtures
+
+# ---------------------------------------------------------------------------------------
+# Fixtures
 
 
 @dataclass(frozen=True)
@@ -476,8 +451,9 @@ def uploaded(stub: Any, protos: SimpleNamespace) -> Uploaded:
         ids.append(mesh_id_of(data))
     return Uploaded(*ids)
 
-#-- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -- -
-#Tests
+
+# ---------------------------------------------------------------------------------------
+# Tests
 
 
 def test_encoding_numbers_match_the_proto(protos: SimpleNamespace) -> None:
@@ -623,8 +599,8 @@ def test_stream_transfer_matches_unary_transfer(
     """
     pb = protos.pb
     poses = [bend_upper_half(SOURCE.vertices, d) for d in POSE_DEGREES]
-#A frame moved sideways by more than the boxes' margins leaves them: it is sent raw
-#both ways, and the frame after it is a key frame again.
+    # A frame moved sideways by more than the boxes' margins leaves them: it is sent raw
+    # both ways, and the frame after it is a key frame again.
     poses.insert(4, poses[3] + np.float32([3, 0, 0]))
     n = len(poses)
     q, d, raw = Encoding.QUANTIZED, Encoding.QUANTIZED_DELTA, Encoding.RAW_FLOAT32
@@ -678,7 +654,7 @@ def test_stream_transfer_matches_unary_transfer(
     coded = [Frame.from_proto(f.positions) for f in out_frames]
     assert [f.encoding for f in coded] == quantized_encodings
 
-#Each side is within half its step of the true result, plus float32 rounding.
+    # Each side is within half its step of the true result, plus float32 rounding.
     tolerance = target_box.step(16) / 2 + target_box.step(24) / 2
     tolerance += 2 * float(np.spacing(np.abs(np.stack(expected)).max(), dtype=np.float32))
     decoder = FrameDecoder(target_box, bits=16)
@@ -749,7 +725,7 @@ def test_unknown_mesh_is_not_found(stub: Any, protos: SimpleNamespace, uploaded:
     assert detail.reason == "MESH_NOT_FOUND"
     assert list(detail.missing_mesh_ids) == [unknown]
 
-#A stream fails the same way, before its StreamStarted.
+    # A stream fails the same way, before its StreamStarted.
     header = pb.StreamHeader(source_mesh_id=unknown, target_mesh_id=uploaded.target_id)
     error = rpc_error(stream_transfer, stub, pb, header, [pose])
     assert error.code() == grpc.StatusCode.NOT_FOUND
@@ -783,13 +759,13 @@ def test_sigterm_turns_health_off_then_exits_0(own_server: ServerProcess) -> Non
     """
     channel = own_server.connect()
     try:
-        assert health_check(channel)
-  == SERVING watch = channel.unary_stream(HEALTH_WATCH)(HEALTH_REQUEST, timeout = RPC_TIMEOUT)
-                         assert
-                         next(watch) == SERVING
+        assert health_check(channel) == SERVING
+        watch = channel.unary_stream(HEALTH_WATCH)(HEALTH_REQUEST, timeout=RPC_TIMEOUT)
+        assert next(watch) == SERVING
 
-                                        own_server.process.send_signal(signal.SIGTERM) try
-      : after = next(watch)
+        own_server.process.send_signal(signal.SIGTERM)
+        try:
+            after = next(watch)
         except grpc.RpcError as error:  # the watch may also just end with the server
             assert error.code() in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED)
         else:
