@@ -83,11 +83,16 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
                                         o.queue_capacity);
   const Retargeter* retargeter = p.retargeter.get();
   const MeshLimits limits = o.mesh_limits;
+  // The builder reports its stages through `parts`, whose metrics exist once serving starts
+  // (Parts lives on the heap for the server's lifetime, so the pointer stays valid).
+  Parts* parts = &p;
   p.cache = std::make_unique<MeshCache>(
       o.cache,
-      [retargeter, limits](const std::string& id, const std::string& bytes)
+      [retargeter, limits, parts](const std::string& id, const std::string& bytes)
           -> absl::StatusOr<std::shared_ptr<const PreparedMesh>> {
+        const auto start = std::chrono::steady_clock::now();
         ASSIGN_OR_RETURN(Mesh mesh, DecodeDraco(bytes));
+        const auto decoded = std::chrono::steady_clock::now();
         const std::string name = absl::StrCat("mesh ", id.substr(0, 12));
         if (mesh.num_vertices() > limits.max_vertices || mesh.num_faces() > limits.max_faces) {
           return absl::InvalidArgumentError(
@@ -95,7 +100,15 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
                            " faces; this server accepts at most ", limits.max_vertices, " and ",
                            limits.max_faces));
         }
-        return retargeter->PrepareMesh(std::move(mesh), name);
+        absl::StatusOr<std::shared_ptr<const PreparedMesh>> prepared =
+            retargeter->PrepareMesh(std::move(mesh), name);
+        if (parts->metrics != nullptr) {
+          using Seconds = std::chrono::duration<double>;
+          parts->metrics->Stage("decode", Seconds(decoded - start).count());
+          parts->metrics->Stage("prepare",
+                                Seconds(std::chrono::steady_clock::now() - decoded).count());
+        }
+        return prepared;
       });
 
   const std::string weights_sha = Sha256Hex(weights_bytes);

@@ -9,8 +9,9 @@ ServiceMetrics::ServiceMetrics(metrics::Registry* registry, const ModelLabels& m
                             "RPCs finished, by method and gRPC status code.", {"method", "code"});
   stages_ = &registry->AddHistogram(
       "rigless_stage_seconds",
-      "Server time per stage: decode (wire/Draco), prepare (a new mesh), encoder, kabsch, "
-      "decoder, refine, lbs (per frame), codec (encoding the result).",
+      "Server time per stage: decode (a frame from the wire, or an upload from Draco), prepare "
+      "(proxy, skinning and part codes of a new mesh), encoder, kabsch, decoder, refine, lbs "
+      "(per frame), codec (encoding the result).",
       {"stage"}, metrics::DefaultLatencyBuckets());
   frames_ = &registry->AddCounter("rigless_frames_total", "Frames transferred.", {}).WithLabels({});
   queue_ = &registry

@@ -445,6 +445,8 @@ TEST(ServiceMetricsTest, ScrapedValuesMoveAsRequestsAreServed) {
   EXPECT_EQ(MetricValue(after, "rigless_requests_total{method=\"StreamTransfer\",code=\"OK\"}"), 1);
   EXPECT_EQ(MetricValue(after, "rigless_requests_total{method=\"UploadMesh\",code=\"OK\"}"), 2);
   EXPECT_EQ(MetricValue(after, "rigless_stage_seconds_count{stage=\"encoder\"}"), 3);
+  EXPECT_EQ(MetricValue(after, "rigless_stage_seconds_count{stage=\"prepare\"}"), 2);
+  EXPECT_EQ(MetricValue(after, "rigless_stage_seconds_count{stage=\"decode\"}"), 2 + 3);
   EXPECT_GT(MetricValue(after, "rigless_received_bytes_total"), 0);
   EXPECT_GT(MetricValue(after, "rigless_cache_bytes{kind=\"prepared\"}"), 0);
   EXPECT_EQ(MetricValue(after, "rigless_streams_in_flight"), 0);
