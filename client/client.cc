@@ -164,6 +164,7 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Create(const ClientOptions& opti
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);
   args.SetMaxSendMessageSize(64 << 20);
+  if (options.own_connection) args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
   if (options.tls) {
     grpc::SslCredentialsOptions ssl;
     ssl.pem_root_certs = options.tls_root_ca;
@@ -405,6 +406,9 @@ absl::Status Client::Stream(
     if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
       grpc::Status up = impl_->Reupload(status, meshes, target.id, &st.reuploads);
       if (!up.ok() && !Retryable(up)) return ToAbsl(up, "re-uploading meshes");
+      // A first NOT_FOUND is routine (another replica took the call); repeated ones mean
+      // the proxy is still routing to a replica that keeps losing the mesh: back off.
+      if (failures > 1) impl_->Backoff(failures - 2);
     } else {
       impl_->Backoff(failures - 1);
     }

@@ -52,6 +52,10 @@ struct ClientOptions {
   int frame_bits = 16;
   // Upload chunk size. Default 256 KiB.
   size_t chunk_bytes = 256 << 10;
+  // Open a connection of its own instead of sharing one with other Clients of the same
+  // address and options (gRPC shares by default). Load generators set it so each worker
+  // looks like a separate pipeline to the proxy. Default false.
+  bool own_connection = false;
   // Bearer token sent as `authorization: Bearer <token>`; empty = none.
   std::string auth_token;
   // TLS: use it when true; PEM contents (not paths) of the CA that signed the server

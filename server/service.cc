@@ -617,7 +617,10 @@ grpc::ServerUnaryReactor* RetargetService::HasMeshes(grpc::CallbackServerContext
   for (int i = 0; status.ok() && i < request->mesh_ids_size(); ++i) {
     const std::string& id = request->mesh_ids(i);
     status = CheckMeshId(id, absl::StrCat("mesh_ids[", i, "]"));
-    if (status.ok() && !cache_->Contains(id)) response->add_missing_mesh_ids(id);
+    if (!status.ok()) break;
+    const bool present = cache_->Contains(id);
+    metrics_->Lookup(present);
+    if (!present) response->add_missing_mesh_ids(id);
   }
   FinishUnary(*this, reactor, "HasMeshes", status, response->ByteSizeLong());
   return reactor;

@@ -14,6 +14,13 @@ ServiceMetrics::ServiceMetrics(metrics::Registry* registry, const ModelLabels& m
       "(per frame), codec (encoding the result).",
       {"stage"}, metrics::DefaultLatencyBuckets());
   frames_ = &registry->AddCounter("rigless_frames_total", "Frames transferred.", {}).WithLabels({});
+  metrics::Family<metrics::Counter>& lookups = registry->AddCounter(
+      "rigless_mesh_lookups_total",
+      "Mesh ids asked about by HasMeshes, by whether this replica had them (present/missing): "
+      "with affinity routing, missing ids are first sightings.",
+      {"result"});
+  lookups_present_ = &lookups.WithLabels({"present"});
+  lookups_missing_ = &lookups.WithLabels({"missing"});
   queue_ = &registry
                 ->AddHistogram("rigless_queue_seconds", "Time work waited for a worker thread.", {},
                                metrics::DefaultLatencyBuckets())

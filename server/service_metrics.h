@@ -29,6 +29,8 @@ class ServiceMetrics {
 
   void Request(std::string_view method, grpc::StatusCode code);
   void Frame() { frames_->Increment(); }
+  // A HasMeshes lookup of one id: whether this replica had it (the affinity signal).
+  void Lookup(bool present) { (present ? lookups_present_ : lookups_missing_)->Increment(); }
   // stage: decode, prepare, encoder, kabsch, decoder, refine, lbs, codec.
   void Stage(std::string_view stage, double seconds);
   void Queue(double seconds) { queue_->Observe(seconds); }
@@ -41,6 +43,8 @@ class ServiceMetrics {
   metrics::Family<metrics::Counter>* requests_;
   metrics::Family<metrics::Histogram>* stages_;
   metrics::Counter* frames_;
+  metrics::Counter* lookups_present_;
+  metrics::Counter* lookups_missing_;
   metrics::Histogram* queue_;
   metrics::Gauge* streams_;
   metrics::Gauge* frames_in_flight_;

@@ -9,13 +9,10 @@ deadline and every subprocess call a timeout.
 
 Ports: the replicas choose their own (port 0; the chosen ports are read from their
 `{"event":"serving","port":N,"metrics_port":M}` log line). HAProxy and Prometheus cannot, so
-they get a port that was free a moment before (`free_port`).
+they get ports that were free a moment before (`free_port`).
 
-The HAProxy configuration is generated (`haproxy_config`) because a local run needs things a
-deployment does not: loopback addresses, one server line per replica with its own metrics
-port for the health check, a stats socket in a temporary folder. If deploy/haproxy/haproxy.cfg
-exists, the routing directives (balance, hash-type, hash-balance-factor) are the same as there;
-`deploy_hash_balance_factor()` reads the factor from it.
+HAProxy runs deploy/haproxy/haproxy.cfg unchanged; only its environment variables differ from
+a deployment (see `HAProxy`). Prometheus gets a generated prometheus.yml in a temporary folder.
 """
 
 from __future__ import annotations
@@ -45,8 +42,6 @@ DEPLOY_HAPROXY_CFG = REPO / "deploy" / "haproxy" / "haproxy.cfg"
 GRACE_SECONDS = 5  # --grace of the replicas
 START_TIMEOUT_SECONDS = 60  # a replica loads the tiny model in well under a second
 STOP_TIMEOUT_SECONDS = GRACE_SECONDS + 10  # SIGTERM → exit; SIGKILL after that
-HAPROXY_BACKEND = "rigless"
-DEFAULT_HASH_BALANCE_FACTOR = 150  # when deploy/haproxy/haproxy.cfg does not say
 
 
 def build_dir() -> Path:
@@ -88,6 +83,8 @@ def missing_prerequisites(need_prometheus: bool = True) -> list[str]:
         out.append(f"model {MODEL} is missing (it is checked in; is the checkout complete?)")
     if haproxy_binary() is None:
         out.append("haproxy is not installed (apt-get install haproxy)")
+    if not DEPLOY_HAPROXY_CFG.is_file():
+        out.append(f"{DEPLOY_HAPROXY_CFG} is missing (is the checkout complete?)")
     if need_prometheus and prometheus_binary() is None:
         out.append("prometheus is not installed (apt-get install prometheus)")
     for name in ("/usr/share/assimp/models/X/BCN_Epileptic.X", "/usr/share/assimp/models/X/Testwuson.X"):
@@ -131,7 +128,7 @@ def tail(path: Path, lines: int = 40) -> str:
 # ---------------------------------------------------------------------------------------
 # Processes
 
-_LIVE: "weakref.WeakSet[Process]" = weakref.WeakSet()
+_LIVE: "set[Process]" = set()  # strong references: a process nobody holds is still stopped
 _LIVE_LOCK = threading.Lock()
 
 
@@ -150,6 +147,7 @@ class Process:
                 start_new_session=True,  # a ^C to pytest reaches pytest, which then stops us
             )
         with _LIVE_LOCK:
+            _LIVE.difference_update([p for p in _LIVE if not p.running()])
             _LIVE.add(self)
 
     @property
@@ -207,6 +205,18 @@ def stop_all(processes: Iterable[Process], timeout: float = STOP_TIMEOUT_SECONDS
                 p.popen.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 pass
+
+
+def interrupt_on_sigterm() -> None:
+    """Makes SIGTERM raise KeyboardInterrupt (main thread), so that a runner killed with
+    SIGTERM (timeout(1), a CI job cancelled) unwinds through the cleanup paths instead of
+    dying with its children still running. Python's default for SIGTERM skips atexit."""
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, handler)
 
 
 @atexit.register
@@ -310,8 +320,14 @@ def start_replica(folder: Path, name: str, port: int = 0, metrics_port: int = 0,
     process = Process(name, command, log_path, env=env)
     replica = Replica(name, process)
 
+    def since_start() -> str:
+        try:
+            return log_path.read_bytes()[offset:].decode(errors="replace")
+        except OSError:
+            return ""
+
     def serving() -> dict[str, Any] | None:
-        text = process.log_text()[offset:]
+        text = since_start()
         for line in text.splitlines():
             try:
                 event = json.loads(line)
@@ -327,7 +343,7 @@ def start_replica(folder: Path, name: str, port: int = 0, metrics_port: int = 0,
 
     try:
         replica.serving = wait_for(f"rigless-server {name} to log 'serving'", serving,
-                                   START_TIMEOUT_SECONDS, 0.05, lambda: process.log_text()[offset:])
+                                   START_TIMEOUT_SECONDS, 0.05, since_start)
     except BaseException:
         process.stop()
         raise
@@ -338,144 +354,137 @@ def start_replica(folder: Path, name: str, port: int = 0, metrics_port: int = 0,
 
 # ---------------------------------------------------------------------------------------
 # HAProxy
+#
+# deploy/haproxy/haproxy.cfg is the configuration every deployment uses; a local run only sets
+# its environment variables (loopback ports, a socket in the cluster's folder, replica slots
+# RIGLESS_PROXY_SERVER_1..8). It is run as it is, so the tests check the shipped file.
 
 
-def deploy_hash_balance_factor() -> int:
-    """hash-balance-factor of deploy/haproxy/haproxy.cfg (its env default if it uses one)."""
-    try:
-        text = DEPLOY_HAPROXY_CFG.read_text()
-    except OSError:
-        return DEFAULT_HASH_BALANCE_FACTOR
-    m = re.search(r"^\s*hash-balance-factor\s+(\S+)", text, re.M)
+def _deploy_config_text() -> str:
+    return DEPLOY_HAPROXY_CFG.read_text()
+
+
+def haproxy_backend() -> str:
+    """Name of the backend holding the replicas in deploy/haproxy/haproxy.cfg."""
+    m = re.search(r"^backend\s+(\S+)", _deploy_config_text(), re.M)
     if not m:
-        return DEFAULT_HASH_BALANCE_FACTOR
-    value = m.group(1).strip('"')
-    if value.isdigit():
-        return int(value)
-    var = re.match(r"\$\{?([A-Za-z_][A-Za-z0-9_]*)\}?", value)
-    if var:  # "${VAR}": the default it is given in the file's comments/env, else ours
-        if var.group(1) in os.environ and os.environ[var.group(1)].isdigit():
-            return int(os.environ[var.group(1)])
-        d = re.search(rf"{var.group(1)}\D{{0,40}}?(?:default|=)\D{{0,10}}(\d+)", text)
-        if d:
-            return int(d.group(1))
-    return DEFAULT_HASH_BALANCE_FACTOR
+        raise AssertionError(f"{DEPLOY_HAPROXY_CFG} has no backend section")
+    return m.group(1)
 
 
-def haproxy_config(port: int, replicas: list[Replica], stats_socket: Path,
-                   hash_balance_factor: int) -> str:
-    """HAProxy in front of `replicas`: h2c in, h2c out, a target's calls to one replica.
+def haproxy_slots() -> dict[int, str]:
+    """{slot i: HAProxy server name} of the static replica slots (RIGLESS_PROXY_SERVER_<i>)."""
+    found = re.findall(r'^\s*server\s+(\S+)\s+"\$\{RIGLESS_PROXY_SERVER_(\d+)\}"',
+                       _deploy_config_text(), re.M)
+    if not found:
+        raise AssertionError(f"{DEPLOY_HAPROXY_CFG} has no RIGLESS_PROXY_SERVER_<i> slots")
+    return {int(slot): name for name, slot in found}
 
-    - `balance hdr(x-rigless-target)` + `hash-type consistent`: every call of a target (the
-      client sends its mesh id in x-rigless-target on HasMeshes, UploadMesh and
-      StreamTransfer) lands on the same replica, which therefore has it prepared; adding a
-      replica moves only the targets that now hash to it.
-    - `hash-balance-factor`: bounded load, no replica gets more than factor % of the mean.
-    - Health check: GET /healthz on the replica's metrics port (HTTP/1.1), every 250 ms,
-      one failure marks it down, so a killed replica stops getting calls within ~0.3 s.
-    - `retries 3` + `option redispatch 1`: a call whose connection is refused (the replica
-      died before the check noticed) is sent to another replica instead of failing.
-    - Server ids are fixed (r<i> has id i), so the hash ring of the old replicas is the same
-      after a reload that adds one.
-    - The stats socket is level admin with `expose-fd listeners`, so a reload (`-x socket
-      -sf oldpid`) takes over the listening socket without refusing a connection.
-    """
-    servers = "\n".join(
-        f"    server {r.name} {r.address} id {int(re.sub(r'[^0-9]', '', r.name) or i + 1)} "
-        f"check port {r.metrics_port}"
-        for i, r in enumerate(replicas))
-    return f"""# Generated by tests/deploy/cluster.py for a local multi-process run.
-global
-    stats socket {stats_socket} mode 600 level admin expose-fd listeners
-    stats timeout 10s
-    hard-stop-after 20s
-    log stderr format raw local0 info
 
-defaults
-    mode http
-    log global
-    log-format "%ci:%cp %b/%s %ST %Tt %{{+Q}}[capture.req.hdr(0)] %HP"
-    timeout connect 1s
-    timeout client 300s
-    timeout server 300s
-    timeout http-request 10s
-    retries 3
-    option redispatch 1
-
-frontend grpc
-    bind 127.0.0.1:{port} proto h2
-    capture request header x-rigless-target len 12
-    default_backend {HAPROXY_BACKEND}
-
-backend {HAPROXY_BACKEND}
-    balance hdr(x-rigless-target)
-    hash-type consistent
-    hash-balance-factor {hash_balance_factor}
-    option httpchk GET /healthz
-    http-check expect status 200
-    default-server proto h2 check-proto h1 inter 250ms fastinter 250ms downinter 250ms fall 1 rise 2
-{servers}
-"""
+def hash_balance_factor() -> int | None:
+    m = re.search(r"^\s*hash-balance-factor\s+(\d+)", _deploy_config_text(), re.M)
+    return int(m.group(1)) if m else None
 
 
 class HAProxy:
-    """haproxy -db (foreground) with a generated config; reload() swaps in a new process."""
+    """haproxy -db (foreground, no master) on deploy/haproxy/haproxy.cfg, replicas in slots
+    1..N (replicas[i] in slot i + 1, so a replica keeps its slot, server id and hash-ring
+    points across reloads and restarts).
 
-    def __init__(self, folder: Path, replicas: list[Replica], port: int | None = None,
-                 hash_balance_factor: int | None = None):
+    reload(): a graceful reload with new variables (a scale-out): a new process takes the
+    listening sockets over through the admin socket (-x, `expose-fd listeners`) and tells
+    the old one (-sf) to stop accepting and exit when its connections are done. A reload
+    through the master (-W, SIGUSR2) would re-read the file with the master's unchanged
+    environment, so it could not add a replica slot.
+    """
+
+    def __init__(self, folder: Path, replicas: list[Replica], check_inter: str = "250ms"):
         self.folder = folder
-        self.port = port or free_port()
+        self.port = free_port()
+        self.stats_port = free_port()
         self.socket_path = folder / "haproxy.sock"
-        self.hash_balance_factor = hash_balance_factor or deploy_hash_balance_factor()
+        self.check_inter = check_inter
+        self.backend = haproxy_backend()
+        self.slots = haproxy_slots()
         self.generation = 0
-        self.old: list[Process] = []  # processes replaced by a reload (they finish and exit)
+        self.old: list[Process] = []  # processes replaced by a reload
         self.process = self._start(replicas, previous=None)
 
     @property
     def address(self) -> str:
         return f"127.0.0.1:{self.port}"
 
-    @property
-    def config_path(self) -> Path:
-        return self.folder / f"haproxy.{self.generation}.cfg"
+    def server_name(self, index: int) -> str:
+        """HAProxy's name for replicas[index]."""
+        return self.slots[index + 1]
+
+    def environment(self, replicas: list[Replica]) -> dict[str, str]:
+        if len(replicas) > len(self.slots):
+            raise AssertionError(f"{DEPLOY_HAPROXY_CFG} has {len(self.slots)} replica slots, "
+                                 f"not {len(replicas)}")
+        env = {k: v for k, v in os.environ.items() if not k.startswith("RIGLESS_PROXY_")}
+        env.update({
+            "RIGLESS_PROXY_LISTEN": self.address,
+            "RIGLESS_PROXY_STATS": f"127.0.0.1:{self.stats_port}",
+            "RIGLESS_PROXY_SOCKET": str(self.socket_path),
+            "RIGLESS_PROXY_CHECK_INTER": self.check_inter,
+        })
+        for i, r in enumerate(replicas):
+            env[f"RIGLESS_PROXY_SERVER_{i + 1}"] = r.address
+        return env
 
     def _start(self, replicas: list[Replica], previous: Process | None) -> Process:
         self.generation += 1
-        self.config_path.write_text(
-            haproxy_config(self.port, replicas, self.socket_path, self.hash_balance_factor))
         binary = haproxy_binary()
-        check = subprocess.run([binary, "-c", "-f", str(self.config_path)],
-                               capture_output=True, text=True, timeout=30)
+        env = self.environment(replicas)
+        config = str(DEPLOY_HAPROXY_CFG)
+        check = subprocess.run([binary, "-c", "-f", config], env=env, capture_output=True,
+                               text=True, timeout=30)
         if check.returncode != 0:
-            raise AssertionError(f"haproxy -c rejected {self.config_path}:\n{check.stdout}{check.stderr}")
-        command = [binary, "-db", "-f", str(self.config_path)]
+            raise AssertionError(f"haproxy -c -f {config} failed:\n{check.stdout}{check.stderr}")
+        command = [binary, "-db", "-f", config]
         if previous is not None:
             command += ["-x", str(self.socket_path), "-sf", str(previous.pid)]
-        process = Process(f"haproxy.{self.generation}", command, self.folder / "haproxy.log")
-        names = [r.name for r in replicas]
+        (self.folder / f"haproxy.{self.generation}.env").write_text("".join(
+            f"{k}={v}\n" for k, v in sorted(env.items()) if k.startswith("RIGLESS_PROXY_")))
+        process = Process(f"haproxy.{self.generation}", command, self.folder / "haproxy.log",
+                          env=env)
+        names = {self.server_name(i) for i in range(len(replicas))}
+
+        def ready() -> bool:
+            if not process.running():
+                raise AssertionError(f"haproxy exited with {process.popen.returncode}:\n"
+                                     f"{tail(process.log_path)}")
+            # The set of names tells the new process's answer from the old one's (during a
+            # reload both may answer on the socket for a moment). "UP" exactly: a process
+            # starts with its servers at "UP 1/2" (assumed up, no check passed yet).
+            status = self.server_status()
+            return set(status) == names and all(s == "UP" for s in status.values())
+
         try:
-            wait_for("haproxy to answer on its stats socket with every server UP",
-                     lambda: not process.running() and _raise(process) or
-                     self._all_up(names, process), 30, 0.1,
-                     lambda: f"{self.show_servers()}\n{tail(process.log_path)}")
+            wait_for("haproxy with every replica UP", ready, 30, 0.05,
+                     lambda: f"{self.server_status()}\n{tail(process.log_path)}")
         except BaseException:
             process.stop(5)
             raise
         return process
 
-    def reload(self, replicas: list[Replica]) -> None:
-        """Graceful reload with a regenerated config: a new haproxy takes the listening socket
-        over (-x), the old one (-sf) stops accepting and exits once its connections are done."""
+    def reload(self, replicas: list[Replica], old_exit_timeout: float = 10.0) -> bool:
+        """Graceful reload with `replicas` (see the class comment). Returns once the new
+        process serves with all of them UP; True if the old one has exited by then or within
+        `old_exit_timeout` s (it waits for its connections to end; the config's
+        hard-stop-after bounds that, and stop() ends it in any case)."""
         previous = self.process
-        self.process = self._start(replicas, previous)
         self.old.append(previous)
+        self.process = self._start(replicas, previous)
         try:
-            previous.popen.wait(timeout=25)  # hard-stop-after 20s bounds it
+            previous.popen.wait(timeout=old_exit_timeout)
+            return True
         except subprocess.TimeoutExpired:
-            previous.kill()
+            return False
 
     def command(self, line: str, timeout: float = 5.0) -> str:
-        """One command on the admin socket ("show stat", "show servers state", ...)."""
+        """One command on the runtime API ("show stat", "show servers state", ...)."""
         with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
             s.settimeout(timeout)
             s.connect(str(self.socket_path))
@@ -488,8 +497,8 @@ class HAProxy:
                 chunks.append(chunk)
         return b"".join(chunks).decode(errors="replace")
 
-    def server_status(self) -> dict[str, str]:
-        """{server name: UP / DOWN / MAINT / ...} of the backend, from `show stat`."""
+    def stat(self) -> dict[str, dict[str, str]]:
+        """`show stat` rows of the backend's servers: {server name: {column: value}}."""
         try:
             text = self.command("show stat")
         except OSError:
@@ -501,21 +510,20 @@ class HAProxy:
         out = {}
         for line in lines[1:]:
             row = dict(zip(header, line.split(",")))
-            if row.get("pxname") == HAPROXY_BACKEND and row.get("svname") not in ("BACKEND", None):
-                out[row["svname"]] = row.get("status", "")
+            if row.get("pxname") == self.backend and row.get("svname") not in ("BACKEND", None):
+                out[row["svname"]] = row
         return out
 
-    def show_servers(self) -> str:
-        return json.dumps(self.server_status())
+    def server_status(self) -> dict[str, str]:
+        """{server name: UP / DOWN / MAINT / ...}."""
+        return {name: row.get("status", "") for name, row in self.stat().items()}
 
-    def _all_up(self, names: list[str], process: Process) -> bool:
-        status = self.server_status()
-        return all(status.get(n, "").startswith("UP") for n in names) and set(status) == set(names)
-
-    def wait_status(self, name: str, prefix: str, timeout: float = 20.0) -> None:
-        wait_for(f"haproxy to see {name} {prefix}",
-                 lambda: self.server_status().get(name, "").startswith(prefix), timeout, 0.05,
-                 self.show_servers)
+    def wait_status(self, index: int, status: str, timeout: float = 20.0) -> None:
+        """Waits until replicas[index]'s server has exactly `status` ("UP": a check passed)."""
+        name = self.server_name(index)
+        wait_for(f"haproxy to see {name} {status}",
+                 lambda: self.server_status().get(name) == status, timeout, 0.05,
+                 lambda: str(self.server_status()))
 
     def processes(self) -> list[Process]:
         return [self.process, *self.old]
@@ -607,7 +615,8 @@ class Cluster:
     """Replicas r1..rN on loopback, HAProxy in front, optionally Prometheus scraping them."""
 
     def __init__(self, folder: Path, replicas: int = 3, prometheus: bool = True,
-                 threads: int = 1, hash_balance_factor: int | None = None):
+                 threads: int = 1):
+        folder.mkdir(parents=True, exist_ok=True)
         self.folder = folder
         self.threads = threads
         self.replicas: list[Replica] = []
@@ -619,7 +628,7 @@ class Cluster:
             for i in range(replicas):
                 self.replicas.append(start_replica(folder, f"r{i + 1}", threads=threads))
                 self._track()
-            self.haproxy = HAProxy(folder, self.replicas, hash_balance_factor=hash_balance_factor)
+            self.haproxy = HAProxy(folder, self.replicas)
             self._track()
             if prometheus:
                 (folder / "prometheus").mkdir(exist_ok=True)
@@ -667,7 +676,7 @@ class Cluster:
                        30, 0.5)
         self.replicas[self.replicas.index(old)] = new
         self._track()
-        self.haproxy.wait_status(name, "UP")
+        self.haproxy.wait_status(self.replicas.index(new), "UP")
         return new
 
     def stop(self) -> None:

@@ -212,6 +212,7 @@ absl::StatusOr<Connection> Connect(const Args& args) {
       return absl::InvalidArgumentError("--window must be 1..64");
     }
   }
+  options.own_connection = args.Has("own-connection");
   ASSIGN_OR_RETURN(c.client, Client::Create(options));
   return c;
 }
@@ -542,7 +543,7 @@ constexpr char kLoadUsage[] =
     "C concurrent workers (default 4), each with its own connection, run R streams one after\n"
     "the other (default 2) of F frames (default 60) of the source clip onto one of N distinct\n"
     "targets (default 8: the target mesh stretched by 1 % steps, so each has its own mesh id),\n"
-    "worker w's stream r on target (w·R + r) mod N. W frames in flight per stream (default 1:\n"
+    "worker w's stream r on target (w + r·C) mod N. W frames in flight per stream (default 1:\n"
     "latency is then one frame's round trip). Checks that every stream's frames arrive exactly\n"
     "once and in order, and reports frames/s, per-frame latency percentiles, resumes and the\n"
     "replicas that served. Exit 1 on any error or lost/duplicated frame.\n"
@@ -583,6 +584,7 @@ absl::Status LoadTest(const std::vector<std::string>& argv) {
   ASSIGN_OR_RETURN(const int window, integer("window", 1, 1, 64));
   Args connect_args = args;
   connect_args.values["window"] = std::to_string(window);
+  connect_args.switches.push_back("own-connection");
 
   Args source_args;
   source_args.values["source"] = args.Get("source", "/usr/share/assimp/models/X/BCN_Epileptic.X");
@@ -619,7 +621,8 @@ absl::Status LoadTest(const std::vector<std::string>& argv) {
         return;
       }
       for (int round = 0; round < rounds; ++round) {
-        const MeshRef& target = target_refs[(w * rounds + round) % targets];
+        // Concurrent workers on different targets at any moment (as many as there are).
+        const MeshRef& target = target_refs[(w + round * streams) % targets];
         std::vector<Clock::time_point> sent(frames);
         std::mutex sent_mutex;
         uint64_t expected = 0;
