@@ -40,6 +40,11 @@ int WorkerPool::busy() const {
   return busy_;
 }
 
+int WorkerPool::idle() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return idle_;
+}
+
 void WorkerPool::Run() {
   std::unique_lock<std::mutex> lock(mutex_);
   for (;;) {

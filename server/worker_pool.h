@@ -29,9 +29,10 @@ class WorkerPool {
   bool TrySubmit(std::function<void()> task);
 
   int threads() const { return static_cast<int>(workers_.size()); }
-  // Tasks waiting for a worker now / running now.
+  // Tasks waiting for a worker now / running now; workers waiting for a task now.
   size_t queued() const;
   int busy() const;
+  int idle() const;
 
  private:
   void Run();

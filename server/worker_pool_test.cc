@@ -19,11 +19,12 @@ TEST(WorkerPoolTest, RunsEverySubmittedTask) {
 }
 
 TEST(WorkerPoolTest, RejectsWhenWorkersAndQueueAreFull) {
-  WorkerPool pool(1, 1);
+  // Declared before the pool so that they outlive its workers (the pool joins first).
   std::promise<void> release;
   std::shared_future<void> gate = release.get_future().share();
   std::promise<void> started;
-  ASSERT_TRUE(pool.TrySubmit([&] {
+  WorkerPool pool(1, 1);
+  ASSERT_TRUE(pool.TrySubmit([&started, gate] {
     started.set_value();
     gate.wait();
   }));
@@ -36,10 +37,14 @@ TEST(WorkerPoolTest, RejectsWhenWorkersAndQueueAreFull) {
 }
 
 TEST(WorkerPoolTest, IdleWorkersCountAsCapacity) {
-  WorkerPool pool(2, 0);
-  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // both workers waiting
   std::promise<void> release;
   std::shared_future<void> gate = release.get_future().share();
+  WorkerPool pool(2, 0);
+  // Both workers must be waiting; under load they may take a while to get there.
+  for (int i = 0; i < 500 && pool.idle() < 2; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(pool.idle(), 2);
   EXPECT_TRUE(pool.TrySubmit([gate] { gate.wait(); }));
   EXPECT_TRUE(pool.TrySubmit([gate] { gate.wait(); }));
   release.set_value();
