@@ -5,7 +5,8 @@ and (b) three replicas behind HAProxy (deploy/haproxy/haproxy.cfg), all on this 
     /usr/bin/python3 bench/load/run.py [--frames 60] [--rounds 2] [--targets 8] [--threads 1]
                                        [--concurrency 1,2,4,8] [--out out/load]
 
-Every replica is a rigless-server on 127.0.0.1 with the tiny model and --threads worker
+Every replica is a rigless-server on 127.0.0.1 with --model (default: the shipped default
+model, what production serves) and --threads worker
 threads (default 1, so "3 replicas" is 3 workers against 1). Each setup first runs one
 warm-up load (uploads and prepares every target, not reported), then one run per
 concurrency C: C workers, each `--rounds` streams of `--frames` frames, `--window 1` (one
@@ -74,6 +75,8 @@ def main() -> int:
     parser.add_argument("--threads", type=int, default=1, help="worker threads per replica")
     parser.add_argument("--concurrency", default="1,2,4,8")
     parser.add_argument("--out", type=Path, default=REPO / "out" / "load")
+    parser.add_argument("--model", type=Path,
+                        default=REPO / "models" / "default" / "model.safetensors")
     args = parser.parse_args()
     args.concurrency = [int(c) for c in args.concurrency.split(",")]
     problems = cl.missing_prerequisites(need_prometheus=False)
@@ -86,12 +89,14 @@ def main() -> int:
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="rigless-bench-") as tmp:
         folder = Path(tmp)
-        single = cl.start_replica(folder / "single", "single", threads=args.threads)
+        single = cl.start_replica(folder / "single", "single", threads=args.threads,
+                                  model=args.model)
         try:
             rows += run_setup("1 replica, direct", single.address, args, folder, [single])
         finally:
             single.process.stop()
-        cluster = cl.Cluster(folder / "cluster", replicas=3, prometheus=False, threads=args.threads)
+        cluster = cl.Cluster(folder / "cluster", replicas=3, prometheus=False, threads=args.threads,
+                             model=args.model)
         try:
             rows += run_setup("3 replicas, HAProxy", cluster.address, args, folder,
                               cluster.replicas)

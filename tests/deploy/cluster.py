@@ -297,7 +297,8 @@ class Replica:
 
 
 def start_replica(folder: Path, name: str, port: int = 0, metrics_port: int = 0,
-                  threads: int = 1, extra_flags: dict[str, object] | None = None) -> Replica:
+                  threads: int = 1, extra_flags: dict[str, object] | None = None,
+                  model: Path = MODEL) -> Replica:
     """Starts rigless-server on 127.0.0.1 and waits for its "serving" log line.
 
     RIGLESS_* variables are removed from its environment: every flag can also be set through
@@ -306,7 +307,7 @@ def start_replica(folder: Path, name: str, port: int = 0, metrics_port: int = 0,
     flags: dict[str, object] = {
         "listen": f"127.0.0.1:{port}",
         "metrics-listen": f"127.0.0.1:{metrics_port}",
-        "model": MODEL.relative_to(REPO),
+        "model": model,
         "threads": threads,
         "grace": GRACE_SECONDS,
         "replica": name,
@@ -615,7 +616,7 @@ class Cluster:
     """Replicas r1..rN on loopback, HAProxy in front, optionally Prometheus scraping them."""
 
     def __init__(self, folder: Path, replicas: int = 3, prometheus: bool = True,
-                 threads: int = 1):
+                 threads: int = 1, model: Path = MODEL):
         folder.mkdir(parents=True, exist_ok=True)
         self.folder = folder
         self.threads = threads
@@ -626,7 +627,8 @@ class Cluster:
         self._finalizer = weakref.finalize(self, _stop_processes, self._all)
         try:
             for i in range(replicas):
-                self.replicas.append(start_replica(folder, f"r{i + 1}", threads=threads))
+                self.replicas.append(start_replica(folder, f"r{i + 1}", threads=threads,
+                                                   model=model))
                 self._track()
             self.haproxy = HAProxy(folder, self.replicas)
             self._track()

@@ -1,0 +1,196 @@
+"""Driver of bench/run (see BENCHMARKS.md): runs rigless_frame_bench, bench/torch_bench.py
+and `rigless load` against a local rigless-server, then writes JSON, plots and BENCHMARKS.md.
+Run through bench/run (it builds first); flags: --quick, --skip-grpc, --skip-torch."""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+BUILD = REPO / "build" / "release"
+FRAME_BENCH = BUILD / "bench" / "rigless_frame_bench"
+RIGLESS = BUILD / "tools" / "rigless" / "rigless"
+SERVER = BUILD / "server" / "rigless-server"
+SMALL = REPO / "models" / "default" / "model.safetensors"
+OUT = REPO / "out" / "bench"
+IMAGES = REPO / "bench" / "images"
+PY = "/usr/bin/python3"
+
+
+def loadavg() -> list[float]:
+    return [float(x) for x in Path("/proc/loadavg").read_text().split()[:3]]
+
+
+def run_json_lines(cmd: list[str], timeout: int = 1800) -> list[dict]:
+    print("+", " ".join(str(c) for c in cmd), flush=True)
+    before = loadavg()
+    p = subprocess.run([str(c) for c in cmd], cwd=REPO, capture_output=True, text=True, timeout=timeout)
+    if p.returncode != 0:
+        raise SystemExit(f"failed ({p.returncode}): {cmd}\n{p.stderr[-3000:]}")
+    after = loadavg()
+    rows = []
+    for line in p.stdout.splitlines():
+        if line.startswith("{"):
+            row = json.loads(line)
+            row["loadavg_before"], row["loadavg_after"] = before, after
+            rows.append(row)
+    return rows
+
+
+def machine() -> dict:
+    cpu = Path("/proc/cpuinfo").read_text()
+    model = re.search(r"model name\s*:\s*(.*)", cpu)
+    flags = re.search(r"flags\s*:\s*(.*)", cpu)
+    simd = [f for f in ("avx2", "fma", "avx512f") if flags and f in flags.group(1).split()]
+
+    def version(cmd: list[str]) -> str:
+        try:
+            return subprocess.run(cmd, capture_output=True, text=True).stdout.splitlines()[0].strip()
+        except Exception:  # noqa: BLE001
+            return "?"
+
+    torch_v = version([PY, "-c", "import torch; print(torch.__version__)"])
+    mpl_v = version([PY, "-c", "import matplotlib; print(matplotlib.__version__)"])
+    eigen = "?"
+    sig = Path("/usr/include/eigen3/Eigen/src/Core/util/Macros.h")
+    if sig.exists():
+        t = sig.read_text()
+        eigen = ".".join(re.search(rf"#define EIGEN_{k}_VERSION (\d+)", t).group(1)
+                         for k in ("WORLD", "MAJOR", "MINOR"))
+    return {
+        "cpu": model.group(1) if model else platform.processor(),
+        "simd": simd,
+        "nproc": os.cpu_count(),
+        "nproc_cmd": version(["nproc"]),
+        "loadavg": loadavg(),
+        "kernel": platform.release(),
+        "compiler": version(["c++", "--version"]),
+        "cmake": version(["cmake", "--version"]),
+        "eigen": eigen,
+        "python": version([PY, "--version"]),
+        "torch": torch_v,
+        "matplotlib": mpl_v,
+        "git": version(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"]),
+        "git_dirty": bool(subprocess.run(["git", "-C", str(REPO), "status", "--porcelain"],
+                                         capture_output=True, text=True).stdout.strip()),
+    }
+
+
+def grpc(streams_list: list[int], frames: int) -> list[dict]:
+    log = OUT / "server.log"
+    with open(log, "w") as err:
+        srv = subprocess.Popen([str(SERVER), "--listen=127.0.0.1:0", "--metrics-listen=",
+                                f"--model={SMALL}", "--threads=1"], cwd=REPO, stderr=err)
+    try:
+        port = None
+        for _ in range(300):
+            for line in log.read_text().splitlines():
+                if '"event":"serving"' in line:
+                    port = json.loads(line)["port"]
+            if port or srv.poll() is not None:
+                break
+            time.sleep(0.1)
+        if not port:
+            raise SystemExit(f"rigless-server did not start:\n{log.read_text()[-2000:]}")
+        addr = f"127.0.0.1:{port}"
+        # Warm-up: uploads and prepares the targets (not reported).
+        subprocess.run([str(RIGLESS), "load", "--server", addr, "--streams", str(max(streams_list)),
+                        "--rounds", "1", "--frames", "5", "--targets", "8"], cwd=REPO,
+                       capture_output=True, timeout=600, check=True)
+        rows = []
+        for c in streams_list:
+            out = OUT / f"load-c{c}.json"
+            before = loadavg()
+            subprocess.run([str(RIGLESS), "load", "--server", addr, "--streams", str(c), "--rounds", "2",
+                            "--frames", str(frames), "--targets", "8", "--window", "1",
+                            "--json", str(out)], cwd=REPO, capture_output=True, timeout=900, check=True)
+            row = json.loads(out.read_text())
+            row.update(kind="grpc", loadavg_before=before, loadavg_after=loadavg(), server_threads=1)
+            rows.append(row)
+            print(f"  grpc {c} streams: {row['frames_per_second']:.1f} frames/s, "
+                  f"p50 {row['latency_ms']['p50']:.1f} ms, p99 {row['latency_ms']['p99']:.1f} ms", flush=True)
+        return rows
+    finally:
+        srv.send_signal(signal.SIGTERM)
+        try:
+            srv.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            srv.kill()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--no-build", action="store_true")
+    ap.add_argument("--skip-grpc", action="store_true")
+    ap.add_argument("--skip-torch", action="store_true")
+    a = ap.parse_args()
+    OUT.mkdir(parents=True, exist_ok=True)
+    IMAGES.mkdir(parents=True, exist_ok=True)
+    frames = "5" if a.quick else "15"
+    res: dict = {"machine": machine(), "started": datetime.datetime.utcnow().isoformat() + "Z",
+                 "quick": a.quick, "rows": []}
+    rows = res["rows"]
+    meshes = OUT / "meshes"
+    paper = OUT / "paper.safetensors"
+    if not paper.exists():
+        subprocess.run([PY, REPO / "bench" / "torch_bench.py", "--paper-out", paper], check=True)
+    fb = [FRAME_BENCH]
+    for model, name in ((SMALL, "small"), (paper, "paper")):
+        extra = ["--gemm", "--wire", "--dump", meshes] if name == "small" else []
+        for r in run_json_lines(fb + ["--weights", model, "--source-faces", "1500,5000",
+                                      "--target-vertices", "10000,100000", "--frames", frames] + extra):
+            r.update(model=name, series="main")
+            rows.append(r)
+    src_sweep = "1000,2500,5000,10000" if a.quick else "1000,1500,2500,3500,5000,7500,10000"
+    tgt_sweep = "1000,10000,100000" if a.quick else "1000,3000,10000,30000,100000,250000,500000"
+    for r in run_json_lines(fb + ["--weights", SMALL, "--source-faces", src_sweep,
+                                  "--target-vertices", "10000", "--frames", frames]):
+        r.update(model="small", series="source_sweep")
+        rows.append(r)
+    for r in run_json_lines(fb + ["--weights", SMALL, "--source-faces", "1500",
+                                  "--target-vertices", tgt_sweep, "--frames", frames]):
+        r.update(model="small", series="target_sweep")
+        rows.append(r)
+    x = Path("/usr/share/assimp/models/X")
+    if (x / "BCN_Epileptic.X").exists():
+        for r in run_json_lines(fb + ["--weights", SMALL, "--source-faces", "0", "--source-mesh",
+                                      x / "BCN_Epileptic.X", "--target-mesh", x / "Testwuson.X",
+                                      "--frames", frames]):
+            r.update(model="small", series="load_pair")
+            rows.append(r)
+    if not a.skip_torch:
+        for model, name in ((SMALL, "small"), (paper, "paper")):
+            for budget in (1500, 5000):
+                for tv in (10000, 100000):
+                    for r in run_json_lines([PY, REPO / "bench" / "torch_bench.py", "--weights", model,
+                                             "--meshes", meshes, "--budget", str(budget),
+                                             "--target-vertices", str(tv), "--frames", frames]):
+                        r.update(model=name, series="main")
+                        rows.append(r)
+    if not a.skip_grpc:
+        rows.extend(grpc([1, 2, 4, 8], 20 if a.quick else 60))
+    res["finished"] = datetime.datetime.utcnow().isoformat() + "Z"
+    res["machine"]["loadavg_end"] = loadavg()
+    stamp = datetime.datetime.utcnow().strftime("%Y%m%dT%H%M%SZ")
+    path = OUT / f"bench-{stamp}.json"
+    path.write_text(json.dumps(res, indent=1))
+    (OUT / "latest.json").write_text(json.dumps(res, indent=1))
+    print(f"wrote {path}")
+    sys.path.insert(0, str(REPO / "bench"))
+    import report  # noqa: E402
+
+    print(report.render(res, REPO))
+
+
+if __name__ == "__main__":
+    main()

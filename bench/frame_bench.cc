@@ -1,0 +1,369 @@
+// Single-thread per-frame benchmark of Retargeter::Transfer, stage by stage, plus
+// prepare time, wire coding and an sgemm reference. Prints one JSON object per line.
+//
+//   rigless_frame_bench --weights W [--source-faces 1500,5000] [--target-vertices 10000,100000]
+//                       [--frames 15] [--gemm] [--wire] [--dump DIR]
+//
+// Meshes are procedural (tests/testing/test_meshes.h): the source is StickFigure(4)
+// (~50k faces) run on a proxy of the requested face budget; targets are tori of about
+// the requested vertex count (PrepareMesh gives them their own proxy). Medians,
+// min and max of --frames timed frames after one warm-up; everything on one thread.
+#include <Eigen/Core>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/codec/draco_codec.h"
+#include "core/codec/frame_codec.h"
+#include "core/io/character.h"
+#include "core/io/mesh_io.h"
+#include "core/model/network.h"
+#include "core/retarget/retargeter.h"
+#include "tests/testing/test_meshes.h"
+
+namespace {
+
+// A rest mesh from an OBJ/PLY/OFF/STL file, or a character file (glTF, .x, FBX, ...).
+absl::StatusOr<rigless::Mesh> LoadAnyMesh(const std::string& path) {
+  auto m = rigless::ReadMesh(path);
+  if (m.ok()) return m;
+  auto c = rigless::LoadCharacter(path);
+  if (!c.ok()) return c.status();
+  return std::move(c->rest);
+}
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+struct Stats {
+  double median = 0, min = 0, max = 0, q1 = 0, q3 = 0;
+};
+Stats Summarise(std::vector<double> v) {
+  Stats s;
+  if (v.empty()) return s;
+  std::sort(v.begin(), v.end());
+  const auto at = [&](double f) { return v[static_cast<size_t>(std::lround(f * (v.size() - 1)))]; };
+  s.median = v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+  s.min = v.front();
+  s.max = v.back();
+  s.q1 = at(0.25);
+  s.q3 = at(0.75);
+  return s;
+}
+std::string Json(const Stats& s, double scale = 1e3) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "{\"median\": %.4f, \"min\": %.4f, \"max\": %.4f, \"q1\": %.4f, \"q3\": %.4f}",
+                s.median * scale, s.min * scale, s.max * scale, s.q1 * scale, s.q3 * scale);
+  return buf;
+}
+
+std::vector<int> ParseList(const std::string& s) {
+  std::vector<int> out;
+  size_t pos = 0;
+  while (pos < s.size()) {
+    size_t end = s.find(',', pos);
+    if (end == std::string::npos) end = s.size();
+    out.push_back(std::atoi(s.substr(pos, end - pos).c_str()));
+    pos = end + 1;
+  }
+  return out;
+}
+
+// Multiply-adds ×2 of the encoder's GEMMs (as core/model/network_benchmark.cc).
+double EncoderFlops(const rigless::ModelConfig& c, double n, double e) {
+  double flops = 0;
+  int c_in = c.in_features;
+  for (int w : c.trunk_widths) {
+    flops += 2 * (2 * n * c_in * w) + 2 * e * w * w + 2 * n * w * w;
+    c_in = w;
+  }
+  flops += 2 * n * c.trunk_out() * c.encoder_local_width;
+  flops += 2 * n * c.num_parts * c.encoder_local_width;
+  return flops;
+}
+
+// A torus with about n vertices (nu ≈ 2 nv), upright, height ≈ 1.8.
+rigless::Mesh TargetOfSize(int n) {
+  const int nv = std::max(3, static_cast<int>(std::lround(std::sqrt(n / 2.0))));
+  const int nu = std::max(3, static_cast<int>(std::lround(static_cast<double>(n) / nv)));
+  rigless::Mesh m = rigless::testing::Torus(nu, nv, 0.6f, 0.3f, Eigen::Vector3f(0, 0.9f, 0));
+  // Stand it up (ring in the XY plane) so Y is its height.
+  for (int i = 0; i < m.num_vertices(); ++i) {
+    const float y = m.vertices(i, 1), z = m.vertices(i, 2);
+    m.vertices(i, 1) = z + 0.9f;
+    m.vertices(i, 2) = y - 0.9f;
+  }
+  return m;
+}
+
+// Frame f of a waist bend animation of `mesh`.
+rigless::Vertices Frame(const rigless::Mesh& mesh, int f) {
+  return rigless::testing::BendUpperHalf(mesh, 0.6f * std::sin(0.15f * static_cast<float>(f)));
+}
+
+double Height(const rigless::Vertices& v) {
+  return v.col(1).maxCoeff() - v.col(1).minCoeff();
+}
+
+void Die(const absl::Status& s) {
+  std::fprintf(stderr, "error: %s\n", s.ToString().c_str());
+  std::exit(1);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string weights;
+  std::vector<int> source_faces = {1500, 5000};
+  std::vector<int> target_vertices = {10000, 100000};
+  int frames = 15;
+  bool gemm = false, wire = false;
+  std::string dump, source_path, target_path;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "%s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--weights") weights = next();
+    else if (a == "--source-faces") source_faces = ParseList(next());
+    else if (a == "--target-vertices") target_vertices = ParseList(next());
+    else if (a == "--frames") frames = std::atoi(next().c_str());
+    else if (a == "--gemm") gemm = true;
+    else if (a == "--wire") wire = true;
+    else if (a == "--dump") dump = next();
+    else if (a == "--source-mesh") source_path = next();
+    else if (a == "--target-mesh") target_path = next();
+    else {
+      std::fprintf(stderr,
+                   "usage: %s --weights W [--source-faces A,B] [--target-vertices A,B] "
+                   "[--frames N] [--gemm] [--wire] [--dump DIR] [--source-mesh F] "
+                   "[--target-mesh F]\n",
+                   argv[0]);
+      return 2;
+    }
+  }
+  if (weights.empty()) {
+    std::fprintf(stderr, "--weights is required\n");
+    return 2;
+  }
+  Eigen::setNbThreads(1);
+
+  if (gemm) {
+    // Single-core sgemm reference: Eigen GEMM of a large square matrix, float32.
+    const int n = 1024;
+    const rigless::RowMatrixXf a = rigless::RowMatrixXf::Random(n, n);
+    const rigless::RowMatrixXf b = rigless::RowMatrixXf::Random(n, n);
+    rigless::RowMatrixXf c(n, n);
+    c.noalias() = a * b;
+    std::vector<double> t;
+    for (int r = 0; r < 9; ++r) {
+      const auto s = Clock::now();
+      c.noalias() = a * b;
+      t.push_back(Since(s));
+    }
+    const Stats st = Summarise(t);
+    const double gf = 2.0 * n * n * n * 1e-9;
+    std::printf("{\"kind\": \"gemm\", \"n\": %d, \"gflops_median\": %.2f, \"gflops_best\": %.2f, "
+                "\"checksum\": %.3f}\n",
+                n, gf / st.median, gf / st.min, static_cast<double>(c(0, 0)));
+    std::fflush(stdout);
+  }
+
+  auto loaded = rigless::PoseTransferNetwork::Load(weights);
+  if (!loaded.ok()) Die(loaded.status());
+  auto net = std::make_shared<const rigless::PoseTransferNetwork>(*std::move(loaded));
+  rigless::Mesh source_mesh = rigless::testing::StickFigure(4);
+  if (!source_path.empty()) {
+    auto m = LoadAnyMesh(source_path);
+    if (!m.ok()) Die(m.status());
+    source_mesh = *std::move(m);
+  }
+  rigless::Mesh target_file;
+  if (!target_path.empty()) {
+    auto m = LoadAnyMesh(target_path);
+    if (!m.ok()) Die(m.status());
+    target_file = *std::move(m);
+    target_vertices = {-1};  // -1: the file
+  }
+  // A budget of 0 is the model's own (RetargeterOptions::proxy_max_faces).
+
+  // Targets are prepared once per size (with the model's default budget).
+  for (int sf : source_faces) {
+    rigless::RetargeterOptions ro;
+    ro.proxy_max_faces = sf;
+    auto retargeter = rigless::Retargeter::Create(net, ro);
+    if (!retargeter.ok()) Die(retargeter.status());
+    auto t0 = Clock::now();
+    auto source = (*retargeter)->PrepareMesh(source_mesh, "source");
+    const double prepare_source = Since(t0);
+    if (!source.ok()) Die(source.status());
+    const rigless::PreparedMesh& src = **source;
+    // Prepare breakdown: predictor and rest encoding re-timed on the proxy.
+    rigless::Workspace ws;
+    t0 = Clock::now();
+    auto w = net->PredictSkinning(src.proxy_rest.features, src.proxy_rest.graph, &ws);
+    const double predictor = Since(t0);
+    t0 = Clock::now();
+    auto z = net->Encode(src.proxy_rest.features, src.proxy_rest.graph, src.proxy_pooling, &ws);
+    const double rest_encode = Since(t0);
+    t0 = Clock::now();
+    rigless::ProxyOptions po;
+    po.max_faces = sf > 0 ? sf : net->config().proxy_face_budget;
+    auto proxy = rigless::BuildProxy(source_mesh, po);
+    const double proxy_s = Since(t0);
+    if (!w.ok() || !z.ok() || !proxy.ok()) Die(absl::InternalError("prepare breakdown failed"));
+    const int proxy_v = src.proxy.mesh.num_vertices(), proxy_f = src.proxy.mesh.num_faces();
+    std::printf("{\"kind\": \"prepare\", \"mesh\": \"source\", \"source_faces_budget\": %d, "
+                "\"vertices\": %d, \"faces\": %d, \"proxy_vertices\": %d, \"proxy_faces\": %d, "
+                "\"total_ms\": %.2f, \"proxy_ms\": %.2f, \"predictor_ms\": %.2f, "
+                "\"rest_encode_ms\": %.2f}\n",
+                sf, source_mesh.num_vertices(), source_mesh.num_faces(), proxy_v, proxy_f,
+                prepare_source * 1e3, proxy_s * 1e3, predictor * 1e3, rest_encode * 1e3);
+    std::fflush(stdout);
+    if (!dump.empty()) {
+      std::filesystem::create_directories(dump);
+      rigless::Mesh posed = src.proxy.mesh;
+      const rigless::Vertices frame = Frame(source_mesh, 3);
+      for (int i = 0; i < posed.num_vertices(); ++i)
+        posed.vertices.row(i) = frame.row(src.proxy.source_vertex[i]);
+      const std::string p = dump + "/source_proxy_" + std::to_string(sf);
+      (void)rigless::WriteMesh(p + "_rest.obj", src.proxy.mesh);
+      (void)rigless::WriteMesh(p + "_posed.obj", posed);
+    }
+
+    for (int tv : target_vertices) {
+      const rigless::Mesh target_mesh = tv < 0 ? target_file : TargetOfSize(tv);
+      t0 = Clock::now();
+      auto target = (*retargeter)->PrepareMesh(target_mesh, "target");
+      const double prepare_target = Since(t0);
+      if (!target.ok()) Die(target.status());
+      std::printf("{\"kind\": \"prepare\", \"mesh\": \"target\", \"source_faces_budget\": %d, "
+                  "\"vertices\": %d, \"faces\": %d, \"proxy_vertices\": %d, \"proxy_faces\": %d, "
+                  "\"total_ms\": %.2f}\n",
+                  sf, target_mesh.num_vertices(), target_mesh.num_faces(),
+                  (*target)->proxy.mesh.num_vertices(), (*target)->proxy.mesh.num_faces(),
+                  prepare_target * 1e3);
+      std::fflush(stdout);
+      if (!dump.empty() && tv == target_vertices.front()) {
+        (void)rigless::WriteMesh(dump + "/target_proxy_" + std::to_string(sf) + ".obj",
+                                 (*target)->proxy.mesh);
+      }
+      std::vector<double> feat, enc, kab, dec, lbs, total;
+      std::vector<rigless::Vertices> outputs;
+      for (int f = 0; f <= frames; ++f) {
+        const rigless::Vertices posed = Frame(source_mesh, f);
+        rigless::TransferTimings tt;
+        t0 = Clock::now();
+        auto out = (*retargeter)->Transfer(src, posed, **target, {}, &tt);
+        const double wall = Since(t0);
+        if (!out.ok()) Die(out.status());
+        if (wire) outputs.push_back(*std::move(out));
+        if (f == 0) continue;  // warm-up
+        feat.push_back(tt.features);
+        enc.push_back(tt.encoder);
+        kab.push_back(tt.kabsch);
+        dec.push_back(tt.decoder);
+        lbs.push_back(tt.lbs);
+        total.push_back(wall);
+      }
+      const Stats e = Summarise(enc);
+      const double flops = EncoderFlops(net->config(), proxy_v, src.proxy_rest.graph.num_edges());
+      std::printf("{\"kind\": \"frame\", \"source_faces_budget\": %d, \"source_proxy_vertices\": %d, "
+                  "\"source_proxy_faces\": %d, \"source_vertices\": %d, \"target_vertices\": %d, "
+                  "\"frames\": %d, \"ms\": {\"features\": %s, \"encoder\": %s, \"kabsch\": %s, "
+                  "\"decoder\": %s, \"lbs\": %s, \"total\": %s}, \"encoder_gflop\": %.4f, "
+                  "\"encoder_gflops\": %.2f}\n",
+                  sf, proxy_v, proxy_f, source_mesh.num_vertices(), target_mesh.num_vertices(),
+                  frames, Json(Summarise(feat)).c_str(), Json(e).c_str(),
+                  Json(Summarise(kab)).c_str(), Json(Summarise(dec)).c_str(),
+                  Json(Summarise(lbs)).c_str(), Json(Summarise(total)).c_str(), flops * 1e-9,
+                  flops * 1e-9 / e.median);
+      std::fflush(stdout);
+
+      if (!wire) continue;
+      // Wire: upload = source frames, download = target frames, per bit depth.
+      struct Dir {
+        const char* name;
+        const rigless::Vertices rest;
+        std::vector<rigless::Vertices> frames;
+      };
+      std::vector<rigless::Vertices> up;
+      for (int f = 0; f <= frames; ++f) up.push_back(Frame(source_mesh, f));
+      const Dir dirs[] = {{"upload", source_mesh.vertices, up},
+                          {"download", target_mesh.vertices, outputs}};
+      for (const Dir& d : dirs) {
+        const rigless::QuantizationBox box = rigless::BoxAround(d.rest);
+        const double height = Height(d.rest);
+        for (int bits : {8, 10, 12, 14, 16}) {
+          rigless::FrameCodecOptions fo;
+          fo.bits = bits;
+          auto encoder = rigless::FrameEncoder::Create(box, fo);
+          auto decoder = rigless::FrameDecoder::Create(box, fo);
+          if (!encoder.ok() || !decoder.ok()) Die(absl::InternalError("codec create failed"));
+          std::vector<double> bpv, enc_t, dec_t;
+          double key_bpv = 0, max_err = 0;
+          for (size_t f = 0; f < d.frames.size(); ++f) {
+            t0 = Clock::now();
+            auto ef = encoder->Encode(d.frames[f]);
+            const double te = Since(t0);
+            if (!ef.ok()) Die(ef.status());
+            t0 = Clock::now();
+            auto dv = decoder->Decode(*ef);
+            const double td = Since(t0);
+            if (!dv.ok()) Die(dv.status());
+            max_err = std::max(max_err,
+                               static_cast<double>((*dv - d.frames[f]).cwiseAbs().maxCoeff()));
+            const double b = static_cast<double>(ef->bytes.size()) / d.frames[f].rows();
+            if (f == 0) {
+              key_bpv = b;
+            } else {
+              bpv.push_back(b);
+              enc_t.push_back(te);
+              dec_t.push_back(td);
+            }
+          }
+          const Stats s = Summarise(bpv);
+          std::printf("{\"kind\": \"wire\", \"direction\": \"%s\", \"source_faces_budget\": %d, "
+                      "\"vertices\": %d, \"bits\": %d, \"key_bytes_per_vertex\": %.3f, "
+                      "\"delta_bytes_per_vertex\": %s, \"raw_bytes_per_vertex\": 12, "
+                      "\"max_error_over_height\": %.3g, \"encode_ms\": %s, \"decode_ms\": %s}\n",
+                      d.name, sf, static_cast<int>(d.rest.rows()), bits, key_bpv,
+                      Json(s, 1.0).c_str(), max_err / height, Json(Summarise(enc_t)).c_str(),
+                      Json(Summarise(dec_t)).c_str());
+          std::fflush(stdout);
+        }
+      }
+      wire = false;  // once is enough (the first size pair)
+    }
+  }
+
+  // Draco upload of the rest meshes vs raw float32 + int32 faces.
+  for (int tv : target_vertices) {
+    const rigless::Mesh m = tv < 0 ? target_file : TargetOfSize(tv);
+    for (const rigless::Mesh* mesh : {static_cast<const rigless::Mesh*>(&source_mesh), &m}) {
+
+      auto start = Clock::now();
+      auto bytes = rigless::EncodeDraco(*mesh);
+      const double te = Since(start);
+      if (!bytes.ok()) Die(bytes.status());
+      const double raw = 12.0 * mesh->num_vertices() + 12.0 * mesh->num_faces();
+      std::printf("{\"kind\": \"draco\", \"mesh\": \"%s\", \"vertices\": %d, \"faces\": %d, "
+                  "\"draco_bytes\": %zu, \"raw_bytes\": %.0f, \"ratio\": %.2f, \"encode_ms\": %.2f}\n",
+                  mesh == &source_mesh ? "source" : "target", mesh->num_vertices(),
+                  mesh->num_faces(), bytes->size(), raw, raw / bytes->size(), te * 1e3);
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
