@@ -3,3 +3,13 @@ add_executable(rigless_frame_bench frame_bench.cc ${CMAKE_SOURCE_DIR}/tests/test
 target_include_directories(rigless_frame_bench PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(rigless_frame_bench PRIVATE rigless_core)
 rigless_target_warnings(rigless_frame_bench)
+
+# Eigen sgemm reference with the project's flags and with -march=native (bench/gemm_peak.cc).
+add_executable(rigless_gemm_peak gemm_peak.cc)
+target_link_libraries(rigless_gemm_peak PRIVATE Eigen3::Eigen)
+rigless_target_warnings(rigless_gemm_peak)
+add_executable(rigless_gemm_peak_native gemm_peak.cc)
+target_link_libraries(rigless_gemm_peak_native PRIVATE Eigen3::Eigen)
+rigless_target_warnings(rigless_gemm_peak_native)
+# GCC 12 warns falsely inside its own AVX-512 intrinsics headers (-Wmaybe-uninitialized).
+target_compile_options(rigless_gemm_peak_native PRIVATE -march=native -Wno-maybe-uninitialized)

@@ -9,6 +9,7 @@ import json
 import os
 import platform
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -127,6 +128,29 @@ def grpc(streams_list: list[int], frames: int) -> list[dict]:
             srv.kill()
 
 
+def profile(frames: str) -> dict:
+    """perf record (no call graphs: the build keeps no frame pointers) of the per-frame loop at
+    a 5k-face proxy; the top symbols by self time. Prepare (OpenMesh decimation) is in the
+    same process, so its symbols appear too (about 15 % of the samples)."""
+    data = OUT / "perf.data"
+    cmd = ["perf", "record", "-q", "-o", str(data), str(FRAME_BENCH), "--weights", str(SMALL),
+           "--source-faces", "5000", "--target-vertices", "10000", "--frames", frames]
+    print("+", " ".join(cmd), flush=True)
+    before = loadavg()
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    if p.returncode != 0:
+        return {"kind": "profile", "error": p.stderr[-500:]}
+    rep = subprocess.run(["perf", "report", "-i", str(data), "--sort", "symbol", "--stdio"],
+                         capture_output=True, text=True).stdout
+    top = []
+    for line in rep.splitlines():
+        m = re.match(r"\s+([0-9.]+)%\s+\[(.)\]\s+(.*\S)", line)
+        if m:
+            top.append({"percent": float(m.group(1)), "space": m.group(2), "symbol": m.group(3)[:160]})
+    return {"kind": "profile", "command": " ".join(cmd[4:]), "top": top[:12],
+            "loadavg_before": before, "loadavg_after": loadavg()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
@@ -145,6 +169,12 @@ def main() -> None:
     if not paper.exists():
         subprocess.run([PY, REPO / "bench" / "torch_bench.py", "--paper-out", paper], check=True)
     fb = [FRAME_BENCH]
+    for exe in ("rigless_gemm_peak", "rigless_gemm_peak_native"):
+        for r in run_json_lines([BUILD / "bench" / exe]):
+            r.update(build=exe)
+            rows.append(r)
+    if not a.skip_torch:
+        rows.extend(run_json_lines([PY, REPO / "bench" / "torch_bench.py", "--gemm"]))
     for model, name in ((SMALL, "small"), (paper, "paper")):
         extra = ["--gemm", "--wire", "--dump", meshes] if name == "small" else []
         for r in run_json_lines(fb + ["--weights", model, "--source-faces", "1500,5000",
@@ -177,6 +207,8 @@ def main() -> None:
                                              "--target-vertices", str(tv), "--frames", frames]):
                         r.update(model=name, series="main")
                         rows.append(r)
+    if shutil.which("perf"):
+        rows.append(profile(frames="60" if a.quick else "150"))
     if not a.skip_grpc:
         rows.extend(grpc([1, 2, 4, 8], 20 if a.quick else 60))
     res["finished"] = datetime.datetime.utcnow().isoformat() + "Z"

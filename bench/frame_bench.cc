@@ -39,7 +39,9 @@ absl::StatusOr<rigless::Mesh> LoadAnyMesh(const std::string& path) {
 }
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double Since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 struct Stats {
   double median = 0, min = 0, max = 0, q1 = 0, q3 = 0;
@@ -108,9 +110,7 @@ rigless::Vertices Frame(const rigless::Mesh& mesh, int f) {
   return rigless::testing::BendUpperHalf(mesh, 0.6f * std::sin(0.15f * static_cast<float>(f)));
 }
 
-double Height(const rigless::Vertices& v) {
-  return v.col(1).maxCoeff() - v.col(1).minCoeff();
-}
+double Height(const rigless::Vertices& v) { return v.col(1).maxCoeff() - v.col(1).minCoeff(); }
 
 void Die(const absl::Status& s) {
   std::fprintf(stderr, "error: %s\n", s.ToString().c_str());
@@ -135,15 +135,24 @@ int main(int argc, char** argv) {
       }
       return argv[++i];
     };
-    if (a == "--weights") weights = next();
-    else if (a == "--source-faces") source_faces = ParseList(next());
-    else if (a == "--target-vertices") target_vertices = ParseList(next());
-    else if (a == "--frames") frames = std::atoi(next().c_str());
-    else if (a == "--gemm") gemm = true;
-    else if (a == "--wire") wire = true;
-    else if (a == "--dump") dump = next();
-    else if (a == "--source-mesh") source_path = next();
-    else if (a == "--target-mesh") target_path = next();
+    if (a == "--weights")
+      weights = next();
+    else if (a == "--source-faces")
+      source_faces = ParseList(next());
+    else if (a == "--target-vertices")
+      target_vertices = ParseList(next());
+    else if (a == "--frames")
+      frames = std::atoi(next().c_str());
+    else if (a == "--gemm")
+      gemm = true;
+    else if (a == "--wire")
+      wire = true;
+    else if (a == "--dump")
+      dump = next();
+    else if (a == "--source-mesh")
+      source_path = next();
+    else if (a == "--target-mesh")
+      target_path = next();
     else {
       std::fprintf(stderr,
                    "usage: %s --weights W [--source-faces A,B] [--target-vertices A,B] "
@@ -174,9 +183,10 @@ int main(int argc, char** argv) {
     }
     const Stats st = Summarise(t);
     const double gf = 2.0 * n * n * n * 1e-9;
-    std::printf("{\"kind\": \"gemm\", \"n\": %d, \"gflops_median\": %.2f, \"gflops_best\": %.2f, "
-                "\"checksum\": %.3f}\n",
-                n, gf / st.median, gf / st.min, static_cast<double>(c(0, 0)));
+    std::printf(
+        "{\"kind\": \"gemm\", \"n\": %d, \"gflops_median\": %.2f, \"gflops_best\": %.2f, "
+        "\"checksum\": %.3f}\n",
+        n, gf / st.median, gf / st.min, static_cast<double>(c(0, 0)));
     std::fflush(stdout);
   }
 
@@ -224,12 +234,13 @@ int main(int argc, char** argv) {
     const double proxy_s = Since(t0);
     if (!w.ok() || !z.ok() || !proxy.ok()) Die(absl::InternalError("prepare breakdown failed"));
     const int proxy_v = src.proxy.mesh.num_vertices(), proxy_f = src.proxy.mesh.num_faces();
-    std::printf("{\"kind\": \"prepare\", \"mesh\": \"source\", \"source_faces_budget\": %d, "
-                "\"vertices\": %d, \"faces\": %d, \"proxy_vertices\": %d, \"proxy_faces\": %d, "
-                "\"total_ms\": %.2f, \"proxy_ms\": %.2f, \"predictor_ms\": %.2f, "
-                "\"rest_encode_ms\": %.2f}\n",
-                sf, source_mesh.num_vertices(), source_mesh.num_faces(), proxy_v, proxy_f,
-                prepare_source * 1e3, proxy_s * 1e3, predictor * 1e3, rest_encode * 1e3);
+    std::printf(
+        "{\"kind\": \"prepare\", \"mesh\": \"source\", \"source_faces_budget\": %d, "
+        "\"vertices\": %d, \"faces\": %d, \"proxy_vertices\": %d, \"proxy_faces\": %d, "
+        "\"total_ms\": %.2f, \"proxy_ms\": %.2f, \"predictor_ms\": %.2f, "
+        "\"rest_encode_ms\": %.2f}\n",
+        sf, source_mesh.num_vertices(), source_mesh.num_faces(), proxy_v, proxy_f,
+        prepare_source * 1e3, proxy_s * 1e3, predictor * 1e3, rest_encode * 1e3);
     std::fflush(stdout);
     if (!dump.empty()) {
       std::filesystem::create_directories(dump);
@@ -248,12 +259,13 @@ int main(int argc, char** argv) {
       auto target = (*retargeter)->PrepareMesh(target_mesh, "target");
       const double prepare_target = Since(t0);
       if (!target.ok()) Die(target.status());
-      std::printf("{\"kind\": \"prepare\", \"mesh\": \"target\", \"source_faces_budget\": %d, "
-                  "\"vertices\": %d, \"faces\": %d, \"proxy_vertices\": %d, \"proxy_faces\": %d, "
-                  "\"total_ms\": %.2f}\n",
-                  sf, target_mesh.num_vertices(), target_mesh.num_faces(),
-                  (*target)->proxy.mesh.num_vertices(), (*target)->proxy.mesh.num_faces(),
-                  prepare_target * 1e3);
+      std::printf(
+          "{\"kind\": \"prepare\", \"mesh\": \"target\", \"source_faces_budget\": %d, "
+          "\"vertices\": %d, \"faces\": %d, \"proxy_vertices\": %d, \"proxy_faces\": %d, "
+          "\"total_ms\": %.2f}\n",
+          sf, target_mesh.num_vertices(), target_mesh.num_faces(),
+          (*target)->proxy.mesh.num_vertices(), (*target)->proxy.mesh.num_faces(),
+          prepare_target * 1e3);
       std::fflush(stdout);
       if (!dump.empty() && tv == target_vertices.front()) {
         (void)rigless::WriteMesh(dump + "/target_proxy_" + std::to_string(sf) + ".obj",
@@ -279,16 +291,16 @@ int main(int argc, char** argv) {
       }
       const Stats e = Summarise(enc);
       const double flops = EncoderFlops(net->config(), proxy_v, src.proxy_rest.graph.num_edges());
-      std::printf("{\"kind\": \"frame\", \"source_faces_budget\": %d, \"source_proxy_vertices\": %d, "
-                  "\"source_proxy_faces\": %d, \"source_vertices\": %d, \"target_vertices\": %d, "
-                  "\"frames\": %d, \"ms\": {\"features\": %s, \"encoder\": %s, \"kabsch\": %s, "
-                  "\"decoder\": %s, \"lbs\": %s, \"total\": %s}, \"encoder_gflop\": %.4f, "
-                  "\"encoder_gflops\": %.2f}\n",
-                  sf, proxy_v, proxy_f, source_mesh.num_vertices(), target_mesh.num_vertices(),
-                  frames, Json(Summarise(feat)).c_str(), Json(e).c_str(),
-                  Json(Summarise(kab)).c_str(), Json(Summarise(dec)).c_str(),
-                  Json(Summarise(lbs)).c_str(), Json(Summarise(total)).c_str(), flops * 1e-9,
-                  flops * 1e-9 / e.median);
+      std::printf(
+          "{\"kind\": \"frame\", \"source_faces_budget\": %d, \"source_proxy_vertices\": %d, "
+          "\"source_proxy_faces\": %d, \"source_vertices\": %d, \"target_vertices\": %d, "
+          "\"frames\": %d, \"ms\": {\"features\": %s, \"encoder\": %s, \"kabsch\": %s, "
+          "\"decoder\": %s, \"lbs\": %s, \"total\": %s}, \"encoder_gflop\": %.4f, "
+          "\"encoder_gflops\": %.2f}\n",
+          sf, proxy_v, proxy_f, source_mesh.num_vertices(), target_mesh.num_vertices(), frames,
+          Json(Summarise(feat)).c_str(), Json(e).c_str(), Json(Summarise(kab)).c_str(),
+          Json(Summarise(dec)).c_str(), Json(Summarise(lbs)).c_str(),
+          Json(Summarise(total)).c_str(), flops * 1e-9, flops * 1e-9 / e.median);
       std::fflush(stdout);
 
       if (!wire) continue;
@@ -322,8 +334,8 @@ int main(int argc, char** argv) {
             auto dv = decoder->Decode(*ef);
             const double td = Since(t0);
             if (!dv.ok()) Die(dv.status());
-            max_err = std::max(max_err,
-                               static_cast<double>((*dv - d.frames[f]).cwiseAbs().maxCoeff()));
+            max_err =
+                std::max(max_err, static_cast<double>((*dv - d.frames[f]).cwiseAbs().maxCoeff()));
             const double b = static_cast<double>(ef->bytes.size()) / d.frames[f].rows();
             if (f == 0) {
               key_bpv = b;
@@ -334,13 +346,13 @@ int main(int argc, char** argv) {
             }
           }
           const Stats s = Summarise(bpv);
-          std::printf("{\"kind\": \"wire\", \"direction\": \"%s\", \"source_faces_budget\": %d, "
-                      "\"vertices\": %d, \"bits\": %d, \"key_bytes_per_vertex\": %.3f, "
-                      "\"delta_bytes_per_vertex\": %s, \"raw_bytes_per_vertex\": 12, "
-                      "\"max_error_over_height\": %.3g, \"encode_ms\": %s, \"decode_ms\": %s}\n",
-                      d.name, sf, static_cast<int>(d.rest.rows()), bits, key_bpv,
-                      Json(s, 1.0).c_str(), max_err / height, Json(Summarise(enc_t)).c_str(),
-                      Json(Summarise(dec_t)).c_str());
+          std::printf(
+              "{\"kind\": \"wire\", \"direction\": \"%s\", \"source_faces_budget\": %d, "
+              "\"vertices\": %d, \"bits\": %d, \"key_bytes_per_vertex\": %.3f, "
+              "\"delta_bytes_per_vertex\": %s, \"raw_bytes_per_vertex\": 12, "
+              "\"max_error_over_height\": %.3g, \"encode_ms\": %s, \"decode_ms\": %s}\n",
+              d.name, sf, static_cast<int>(d.rest.rows()), bits, key_bpv, Json(s, 1.0).c_str(),
+              max_err / height, Json(Summarise(enc_t)).c_str(), Json(Summarise(dec_t)).c_str());
           std::fflush(stdout);
         }
       }
@@ -352,16 +364,16 @@ int main(int argc, char** argv) {
   for (int tv : target_vertices) {
     const rigless::Mesh m = tv < 0 ? target_file : TargetOfSize(tv);
     for (const rigless::Mesh* mesh : {static_cast<const rigless::Mesh*>(&source_mesh), &m}) {
-
       auto start = Clock::now();
       auto bytes = rigless::EncodeDraco(*mesh);
       const double te = Since(start);
       if (!bytes.ok()) Die(bytes.status());
       const double raw = 12.0 * mesh->num_vertices() + 12.0 * mesh->num_faces();
-      std::printf("{\"kind\": \"draco\", \"mesh\": \"%s\", \"vertices\": %d, \"faces\": %d, "
-                  "\"draco_bytes\": %zu, \"raw_bytes\": %.0f, \"ratio\": %.2f, \"encode_ms\": %.2f}\n",
-                  mesh == &source_mesh ? "source" : "target", mesh->num_vertices(),
-                  mesh->num_faces(), bytes->size(), raw, raw / bytes->size(), te * 1e3);
+      std::printf(
+          "{\"kind\": \"draco\", \"mesh\": \"%s\", \"vertices\": %d, \"faces\": %d, "
+          "\"draco_bytes\": %zu, \"raw_bytes\": %.0f, \"ratio\": %.2f, \"encode_ms\": %.2f}\n",
+          mesh == &source_mesh ? "source" : "target", mesh->num_vertices(), mesh->num_faces(),
+          bytes->size(), raw, raw / bytes->size(), te * 1e3);
       std::fflush(stdout);
     }
   }

@@ -67,9 +67,23 @@ def main() -> None:
     p.add_argument("--frames", type=int, default=15)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--paper-out")
+    p.add_argument("--gemm", action="store_true", help="time a 1024² float32 torch.mm and exit")
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
+    if a.gemm:
+        x, y = torch.rand(1024, 1024), torch.rand(1024, 1024)
+        x @ y
+        times = []
+        for _ in range(9):
+            t0 = time.perf_counter()
+            x @ y
+            times.append(time.perf_counter() - t0)
+        times.sort()
+        gf = 2 * 1024 ** 3 * 1e-9
+        print(json.dumps({"kind": "gemm_torch", "n": 1024, "threads": a.threads, "blas": blas_libraries(),
+                          "gflops_median": gf / times[4], "gflops_best": gf / times[0]}))
+        return
     if a.paper_out:
         from rigless_train.config import PAPER
         from rigless_train.export import export_weights
