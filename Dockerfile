@@ -28,6 +28,7 @@ COPY server server
 COPY client client
 COPY tools tools
 COPY tests tests
+COPY bench bench
 COPY training/native training/native
 # named by cmake/RiglessInstall.cmake's install rule
 COPY models/default/model.safetensors models/default/model.safetensors
