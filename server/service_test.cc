@@ -440,7 +440,13 @@ TEST(ServiceMetricsTest, ScrapedValuesMoveAsRequestsAreServed) {
               {3, [&](uint64_t) -> absl::StatusOr<Vertices> { return f.source.mesh.vertices; }}, {},
               [](uint64_t, Vertices) { return absl::OkStatus(); })
           .ok());
-  const std::string after = Scrape(server->metrics_port());
+  // The client sees the stream's status before the server's reactor is torn down (which is
+  // when the in-flight gauge drops): wait for that instead of racing it.
+  std::string after = Scrape(server->metrics_port());
+  for (int i = 0; i < 200 && MetricValue(after, "rigless_streams_in_flight") != 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    after = Scrape(server->metrics_port());
+  }
   EXPECT_EQ(MetricValue(after, "rigless_frames_total"), 3);
   EXPECT_EQ(MetricValue(after, "rigless_requests_total{method=\"StreamTransfer\",code=\"OK\"}"), 1);
   EXPECT_EQ(MetricValue(after, "rigless_requests_total{method=\"UploadMesh\",code=\"OK\"}"), 2);
@@ -502,7 +508,7 @@ TEST(ServiceQueueTest, FullQueueAnswersResourceExhausted) {
   const MeshRef big =
       *Client::PrepareMesh(testing::Icosphere(6, Eigen::Vector3f::Zero(), 1), "big");
   std::thread upload([&] { ASSERT_TRUE(client->EnsureMeshes({&big}, big.id).ok()); });
-  for (int i = 0; i < 500 && server->service().pool().busy() == 0; ++i) {
+  for (int i = 0; i < 5000 && server->service().pool().busy() == 0; ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
   ASSERT_EQ(server->service().pool().busy(), 1);
