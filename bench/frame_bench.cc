@@ -78,19 +78,6 @@ std::vector<int> ParseList(const std::string& s) {
   return out;
 }
 
-// Multiply-adds ×2 of the encoder's GEMMs (as core/model/network_benchmark.cc).
-double EncoderFlops(const rigless::ModelConfig& c, double n, double e) {
-  double flops = 0;
-  int c_in = c.in_features;
-  for (int w : c.trunk_widths) {
-    flops += 2 * (2 * n * c_in * w) + 2 * e * w * w + 2 * n * w * w;
-    c_in = w;
-  }
-  flops += 2 * n * c.trunk_out() * c.encoder_local_width;
-  flops += 2 * n * c.num_parts * c.encoder_local_width;
-  return flops;
-}
-
 // A torus with about n vertices (nu ≈ 2 nv), upright, height ≈ 1.8.
 rigless::Mesh TargetOfSize(int n) {
   const int nv = std::max(3, static_cast<int>(std::lround(std::sqrt(n / 2.0))));
@@ -290,7 +277,8 @@ int main(int argc, char** argv) {
         total.push_back(wall);
       }
       const Stats e = Summarise(enc);
-      const double flops = EncoderFlops(net->config(), proxy_v, src.proxy_rest.graph.num_edges());
+      const double flops =
+          rigless::EncoderFlops(net->config(), proxy_v, src.proxy_rest.graph.num_edges());
       std::printf(
           "{\"kind\": \"frame\", \"source_faces_budget\": %d, \"source_proxy_vertices\": %d, "
           "\"source_proxy_faces\": %d, \"source_vertices\": %d, \"target_vertices\": %d, "

@@ -1,15 +1,14 @@
 #include "server/flags.h"
 
 #include <cstdlib>
-#include <fstream>
 #include <functional>
-#include <sstream>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/strip.h"
+#include "core/io/read_file.h"
 
 namespace rigless::server {
 namespace {
@@ -141,11 +140,11 @@ std::vector<Flag> Flags() {
        "file holding the bearer token clients must send (authorization: Bearer <token>); the "
        "token is never logged",
        [](const std::string& v, const std::string& s, C* c) -> S {
-         std::ifstream in(v);
-         if (!in) return absl::InvalidArgumentError(absl::StrCat(s, ": cannot read '", v, "'"));
-         std::stringstream buffer;
-         buffer << in.rdbuf();
-         std::string token(absl::StripAsciiWhitespace(buffer.str()));
+         absl::StatusOr<std::string> bytes = ReadFileBytes(v, "token file");
+         if (!bytes.ok()) {
+           return absl::InvalidArgumentError(absl::StrCat(s, ": ", bytes.status().message()));
+         }
+         std::string token(absl::StripAsciiWhitespace(*bytes));
          if (token.empty())
            return absl::InvalidArgumentError(absl::StrCat(s, ": '", v, "' is empty"));
          c->options.service.auth_token = token;

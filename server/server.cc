@@ -4,9 +4,7 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <unistd.h>
 
-#include <fstream>
 #include <mutex>
-#include <sstream>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -14,6 +12,7 @@
 #include "core/base/version.h"
 #include "core/codec/content_hash.h"
 #include "core/codec/draco_codec.h"
+#include "core/io/read_file.h"
 #include "core/model/weights.h"
 #include "server/log.h"
 #include "server/metrics/http_exposer.h"
@@ -21,14 +20,6 @@
 
 namespace rigless::server {
 namespace {
-
-absl::StatusOr<std::string> ReadFile(const std::string& path, const std::string& what) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", what, " '", path, "'"));
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
-}
 
 std::string HostName() {
   char name[256] = {};
@@ -67,7 +58,7 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
   if (o.service.replica.empty()) o.service.replica = HostName();
 
   // The model first: a server with a bad model never listens, so health is never SERVING.
-  ASSIGN_OR_RETURN(std::string weights_bytes, ReadFile(o.model, "model"));
+  ASSIGN_OR_RETURN(std::string weights_bytes, ReadFileBytes(o.model, "model"));
   absl::StatusOr<PoseTransferNetwork> network = PoseTransferNetwork::Load(o.model);
   if (!network.ok()) {
     return absl::Status(network.status().code(),
@@ -140,11 +131,11 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
     }
     grpc::SslServerCredentialsOptions ssl;
     grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
-    ASSIGN_OR_RETURN(pair.cert_chain, ReadFile(o.tls_cert, "TLS certificate"));
-    ASSIGN_OR_RETURN(pair.private_key, ReadFile(o.tls_key, "TLS key"));
+    ASSIGN_OR_RETURN(pair.cert_chain, ReadFileBytes(o.tls_cert, "TLS certificate"));
+    ASSIGN_OR_RETURN(pair.private_key, ReadFileBytes(o.tls_key, "TLS key"));
     ssl.pem_key_cert_pairs.push_back(pair);
     if (!o.tls_client_ca.empty()) {
-      ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadFile(o.tls_client_ca, "TLS client CA"));
+      ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadFileBytes(o.tls_client_ca, "TLS client CA"));
       ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
     }
     credentials = grpc::SslServerCredentials(ssl);

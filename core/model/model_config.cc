@@ -156,4 +156,17 @@ std::string ModelConfigToJson(const ModelConfig& c) {
   return object.dump();
 }
 
+double EncoderFlops(const ModelConfig& config, double vertices, double edges) {
+  const double n = vertices;
+  double flops = 0;
+  int c_in = config.in_features;
+  for (int w : config.trunk_widths) {
+    flops += 2 * (2 * n * c_in * w) + 2 * edges * w * w + 2 * n * w * w;
+    c_in = w;
+  }
+  flops += 2 * n * config.trunk_out() * config.encoder_local_width;
+  flops += 2 * n * config.num_parts * config.encoder_local_width;
+  return flops;
+}
+
 }  // namespace rigless

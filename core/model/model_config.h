@@ -50,4 +50,9 @@ absl::StatusOr<ModelConfig> ParseModelConfig(std::string_view json);
 // ModelConfig.to_json writes them).
 std::string ModelConfigToJson(const ModelConfig& config);
 
+// Floating-point operations (2 × multiply-adds) of the encoder's GEMMs for one mesh of
+// `vertices` vertices and `edges` directed graph edges, with the EdgeConv first layer split
+// into per-vertex products (core/model/layers.h). What benchmarks divide by time for GFLOP/s.
+double EncoderFlops(const ModelConfig& config, double vertices, double edges);
+
 }  // namespace rigless

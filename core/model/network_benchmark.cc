@@ -29,19 +29,6 @@ double MedianSeconds(const std::function<void()>& fn, int repeats) {
   return times[times.size() / 2];
 }
 
-// Multiply-adds ×2 of the encoder's GEMMs with the EdgeConv split.
-double EncoderFlops(const rigless::ModelConfig& c, double n, double e) {
-  double flops = 0;
-  int c_in = c.in_features;
-  for (int w : c.trunk_widths) {
-    flops += 2 * (2 * n * c_in * w) + 2 * e * w * w + 2 * n * w * w;
-    c_in = w;
-  }
-  flops += 2 * n * c.trunk_out() * c.encoder_local_width;
-  flops += 2 * n * c.num_parts * c.encoder_local_width;
-  return flops;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -73,7 +60,7 @@ int main(int argc, char** argv) {
       MedianSeconds([&] { (void)net->Encode(input->features, input->graph, h, &ws); }, repeats);
   const double decoder = MedianSeconds([&] { (void)net->Decode(z, z, t); }, repeats);
   const double flops =
-      EncoderFlops(net->config(), input->vertices.rows(), input->graph.num_edges());
+      rigless::EncoderFlops(net->config(), input->vertices.rows(), input->graph.num_edges());
   // The roofline reference: a plain Eigen GEMM of the dominant shape (one block
   // of edge messages times the last GCU's lin1).
   const int width = net->config().trunk_widths.back();

@@ -34,6 +34,7 @@
 #include "core/io/character.h"
 #include "core/io/gltf_writer.h"
 #include "core/io/mesh_io.h"
+#include "core/io/read_file.h"
 #include "core/render/contact_sheet.h"
 #include "core/render/palette.h"
 #include "server/log.h"
@@ -156,12 +157,11 @@ absl::StatusOr<Mesh> LoadRest(const fs::path& path) {
   return std::move(character.rest);
 }
 
+// A file named on the command line: unreadable is a usage error (exit code 2).
 absl::StatusOr<std::string> ReadText(const std::string& path, const std::string& what) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::InvalidArgumentError(absl::StrCat("cannot read ", what, " '", path, "'"));
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
+  absl::StatusOr<std::string> bytes = ReadFileBytes(path, what);
+  if (!bytes.ok()) return absl::InvalidArgumentError(bytes.status().message());
+  return bytes;
 }
 
 // The server to talk to: --server, or an in-process one that lives as long as this.
