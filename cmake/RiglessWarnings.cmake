@@ -6,6 +6,26 @@ function(rigless_target_warnings target)
   endif()
 endfunction()
 
+if((RIGLESS_SANITIZE AND RIGLESS_TSAN) OR (RIGLESS_TSAN AND RIGLESS_FUZZ))
+  message(FATAL_ERROR "RIGLESS_TSAN cannot be combined with RIGLESS_SANITIZE or RIGLESS_FUZZ (ASan)")
+endif()
+
+if(RIGLESS_TSAN)
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer -Wno-maybe-uninitialized)
+  add_link_options(-fsanitize=thread)
+endif()
+
+if(RIGLESS_FUZZ)
+  # Every library is coverage-instrumented for libFuzzer (fuzzer-no-link); only the fuzz
+  # targets link libFuzzer's main (-fsanitize=fuzzer, see fuzz/CMakeLists.txt).
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "RIGLESS_FUZZ needs clang (libFuzzer): use the fuzz preset")
+  endif()
+  add_compile_options(-fsanitize=address,undefined,fuzzer-no-link -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 if(RIGLESS_SANITIZE)
   # GCC 12 raises false -Wmaybe-uninitialized in OpenMesh headers under sanitizers.
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
