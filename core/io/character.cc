@@ -198,29 +198,28 @@ int Skeleton::FindJoint(std::string_view name) const {
   return -1;
 }
 
-absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
-                                        const CharacterLoadOptions& options) {
-  const std::string file = path.string();
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) {
-    return absl::NotFoundError(absl::StrCat("character file ", file, " does not exist"));
-  }
+namespace {
 
-  Assimp::Importer importer;
+// The importer as LoadCharacter and LoadCharacterFromMemory use it.
+void ConfigureImporter(Assimp::Importer& importer) {
   // Bones without weights still carry the bind matrix of a joint that other
   // joints hang from; without it the rest-pose local transforms would come from
   // node transforms, which are not the bind pose in every file.
   importer.SetPropertyBool(AI_CONFIG_IMPORT_REMOVE_EMPTY_BONES, false);
   // FBX pivots would otherwise become extra, separately animated helper nodes.
   importer.SetPropertyBool(AI_CONFIG_IMPORT_FBX_PRESERVE_PIVOTS, false);
-  // No other post-processing: vertex merging, the bind pose and node transforms
-  // are ours (aiProcess_PreTransformVertices would discard the bones).
-  const aiScene* scene = importer.ReadFile(file, aiProcess_Triangulate);
-  if (scene == nullptr || scene->mRootNode == nullptr) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("assimp cannot read character file ", file, ": ", importer.GetErrorString()));
-  }
+}
 
+// No other post-processing: vertex merging, the bind pose and node transforms
+// are ours (aiProcess_PreTransformVertices would discard the bones).
+constexpr unsigned kImportFlags = aiProcess_Triangulate;
+
+// The character of an imported scene. `file` names it in messages, `extension` is its
+// lower-case extension with the dot (".x" changes how skins are anchored), `name`
+// becomes Character::name.
+absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::string& file,
+                                             const std::string& extension, std::string name,
+                                             const CharacterLoadOptions& options) {
   NodeTable table;
   table.Add(scene->mRootNode, -1);
   const int num_nodes = static_cast<int>(table.nodes.size());
@@ -253,7 +252,7 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
   // there would turn the rest pose away from the clips' frames, which the bone
   // frames alone define, and give joints first listed by the head a different
   // anchor from the others.
-  const bool skin_ignores_mesh_node = absl::AsciiStrToLower(path.extension().string()) == ".x";
+  const bool skin_ignores_mesh_node = extension == ".x";
   auto skinned_mesh_space = [&](int mesh_node) {
     return skin_ignores_mesh_node ? table.global[0] : table.global[mesh_node];
   };
@@ -314,7 +313,7 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
   };
 
   Character character;
-  character.name = path.stem().string();
+  character.name = std::move(name);
   Skeleton& skeleton = character.skeleton;
   skeleton.joint_names.resize(num_joints);
   skeleton.parents.resize(num_joints);
@@ -551,6 +550,49 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
     character.clips.push_back(std::move(clip));
   }
   return character;
+}
+
+}  // namespace
+
+absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
+                                        const CharacterLoadOptions& options) {
+  const std::string file = path.string();
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    return absl::NotFoundError(absl::StrCat("character file ", file, " does not exist"));
+  }
+  Assimp::Importer importer;
+  ConfigureImporter(importer);
+  const aiScene* scene = importer.ReadFile(file, kImportFlags);
+  if (scene == nullptr || scene->mRootNode == nullptr) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("assimp cannot read character file ", file, ": ", importer.GetErrorString()));
+  }
+  return CharacterFromScene(scene, file, absl::AsciiStrToLower(path.extension().string()),
+                            path.stem().string(), options);
+}
+
+absl::StatusOr<Character> LoadCharacterFromMemory(std::string_view bytes,
+                                                  std::string_view extension, std::string_view name,
+                                                  const CharacterLoadOptions& options) {
+  std::string ext = absl::AsciiStrToLower(std::string(extension));
+  if (!ext.empty() && ext[0] != '.') ext.insert(0, ".");
+  const std::string file =
+      absl::StrCat(std::string(name), " (", ext.empty() ? "no extension" : ext, " bytes)");
+  if (bytes.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat("character ", file, " is empty"));
+  }
+  Assimp::Importer importer;
+  ConfigureImporter(importer);
+  // assimp picks the reader by the hint (the extension without its dot), then by content.
+  const std::string hint = ext.empty() ? std::string() : ext.substr(1);
+  const aiScene* scene =
+      importer.ReadFileFromMemory(bytes.data(), bytes.size(), kImportFlags, hint.c_str());
+  if (scene == nullptr || scene->mRootNode == nullptr) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("assimp cannot read character ", file, ": ", importer.GetErrorString()));
+  }
+  return CharacterFromScene(scene, file, ext, std::string(name), options);
 }
 
 std::vector<Eigen::Affine3f> SampleClipLocal(const Character& character, int clip_index,

@@ -167,6 +167,15 @@ struct CharacterLoadOptions {
 absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
                                         const CharacterLoadOptions& options = {});
 
+// LoadCharacter on a file's bytes in memory (what the fuzz targets feed, fuzz/). `extension`
+// ("glb" or ".glb", case-insensitive) tells assimp the format, as the file name would (assimp
+// falls back to sniffing the content); `name` becomes Character::name and starts messages.
+// A file that refers to others (a .gltf with external buffers or images) cannot reach them.
+// Errors: as LoadCharacter, plus INVALID_ARGUMENT for empty `bytes`; no NOT_FOUND.
+absl::StatusOr<Character> LoadCharacterFromMemory(std::string_view bytes,
+                                                  std::string_view extension, std::string_view name,
+                                                  const CharacterLoadOptions& options = {});
+
 // Local joint transforms (J) of clip `clip_index` at `time_s` seconds, keys
 // interpolated (slerp for rotations), time clamped to the keys' range.
 // Precondition: 0 <= clip_index < character.clips.size().

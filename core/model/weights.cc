@@ -78,7 +78,13 @@ absl::StatusOr<ModelWeights> ValidateWeights(SafetensorsFile file) {
   return ModelWeights{*std::move(config), std::move(file)};
 }
 
+absl::StatusOr<ModelWeights> ParseWeights(std::string bytes, std::string_view what) {
+  ASSIGN_OR_RETURN(SafetensorsFile file, SafetensorsFile::Parse(std::move(bytes), what));
+  return ValidateWeights(std::move(file));
+}
+
 absl::StatusOr<ModelWeights> LoadWeights(const std::filesystem::path& path) {
+  // SafetensorsFile::Read reads the bytes and hands them to Parse, as ParseWeights does.
   ASSIGN_OR_RETURN(SafetensorsFile file, SafetensorsFile::Read(path));
   return ValidateWeights(std::move(file));
 }

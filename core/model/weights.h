@@ -40,6 +40,9 @@ struct ModelWeights {
 //                    missing, unknown, not F32 or wrongly shaped (the message
 //                    names the tensor and the expected vs actual shape).
 absl::StatusOr<ModelWeights> LoadWeights(const std::filesystem::path& path);
+// The same on a file's bytes in memory; `what` names them in messages (LoadWeights passes
+// the path). Errors: as LoadWeights but never NotFound.
+absl::StatusOr<ModelWeights> ParseWeights(std::string bytes, std::string_view what);
 // The same checks on an already parsed container.
 absl::StatusOr<ModelWeights> ValidateWeights(SafetensorsFile file);
 
