@@ -33,8 +33,12 @@ if(RIGLESS_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-# A unit test beside its code: rigless_add_test(name SOURCES a_test.cc LIBS rigless_core)
+# A unit test beside its code: rigless_add_test(name SOURCES a_test.cc LIBS rigless_core).
+# Nothing when tests are off (RIGLESS_BUILD_TESTS=OFF, e.g. the fuzz preset).
 function(rigless_add_test name)
+  if(NOT RIGLESS_BUILD_TESTS)
+    return()
+  endif()
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} rigless_testing GTest::gtest GTest::gmock GTest::gtest_main)
