@@ -575,8 +575,8 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
 absl::StatusOr<Character> LoadCharacterFromMemory(std::string_view bytes,
                                                   std::string_view extension, std::string_view name,
                                                   const CharacterLoadOptions& options) {
-  std::string ext = absl::AsciiStrToLower(std::string(extension));
-  if (!ext.empty() && ext[0] != '.') ext.insert(0, ".");
+  const std::string lower = absl::AsciiStrToLower(std::string(extension));
+  const std::string ext = lower.empty() || lower[0] == '.' ? lower : absl::StrCat(".", lower);
   const std::string file =
       absl::StrCat(std::string(name), " (", ext.empty() ? "no extension" : ext, " bytes)");
   if (bytes.empty()) {
