@@ -24,8 +24,11 @@ namespace {
 constexpr int kMinBits = 8;
 constexpr int kMaxBits = 24;
 constexpr int kMaxMaxVertices = 100'000'000;
+// Levels per axis of a step-quantised box: the same bound as 24 bits, so a
+// linear residual (|r| <= 2 levels) zigzags into 26 bits, 4 varint bytes.
+constexpr double kMaxStepLevels = (1 << 24) - 1;
 // The decoder's bound on inflated bytes per coordinate. The encoder writes at
-// most 4 (a zigzagged 25-bit difference) and a raw frame 4 per coordinate, so 5
+// most 4 (a zigzagged residual of at most 26 bits) and a raw frame 4 per coordinate, so 5
 // leaves headroom for other writers while still capping what a zip bomb can
 // make the decoder allocate.
 constexpr size_t kMaxBytesPerCoordinate = 5;
@@ -38,6 +41,42 @@ constexpr int kDeflateLevel = Z_BEST_SPEED;
 constexpr const char* kAxisNames[3] = {"x", "y", "z"};
 
 int32_t MaxLevel(int bits) { return static_cast<int32_t>((uint32_t{1} << bits) - 1); }
+
+// Levels of a step-quantised axis of `extent`: 0..StepLevels(extent, step).
+double StepLevels(double extent, double step) { return std::max(1.0, std::ceil(extent / step)); }
+
+// How each axis maps to levels: q = round((x - lo) * scale), x = lo + q * step,
+// q in 0..max, decoded values capped at hi.
+struct AxisLevels {
+  double lo[3], hi[3], scale[3], step[3];
+  int32_t max[3];
+};
+
+// `box` and `options` as ValidateConfig accepted them.
+AxisLevels LevelsOf(const QuantizationBox& box, const FrameCodecOptions& options) {
+  AxisLevels l;
+  for (int a = 0; a < 3; ++a) {
+    const double extent = static_cast<double>(box.max[a]) - box.min[a];
+    l.lo[a] = box.min[a];
+    l.hi[a] = box.max[a];
+    if (options.step > 0) {
+      l.max[a] = static_cast<int32_t>(StepLevels(extent, options.step));
+      l.scale[a] = 1 / options.step;
+      l.step[a] = options.step;
+    } else {
+      l.max[a] = MaxLevel(options.bits);
+      l.scale[a] = l.max[a] / extent;
+      l.step[a] = extent / l.max[a];
+    }
+  }
+  return l;
+}
+
+// "(2^16-1)" or "(levels of step 0.00036 on this axis)": why `max` is the top level.
+std::string LevelsWhy(const FrameCodecOptions& options) {
+  return options.step > 0 ? absl::StrFormat("(the levels of step %g on this axis)", options.step)
+                          : absl::StrFormat("(2^%d-1)", options.bits);
+}
 
 uint32_t ZigZag(int32_t d) {
   return (static_cast<uint32_t>(d) << 1) ^ static_cast<uint32_t>(d >> 31);
@@ -75,6 +114,23 @@ absl::Status ValidateConfig(const QuantizationBox& box, const FrameCodecOptions&
       return absl::InvalidArgumentError(absl::StrFormat(
           "QuantizationBox.max.%s (%g) must be greater than QuantizationBox.min.%s (%g)",
           kAxisNames[a], box.max[a], kAxisNames[a], box.min[a]));
+    }
+  }
+  if (!std::isfinite(options.step) || options.step < 0) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "FrameCodecOptions.step is %g; it must be finite and >= 0 (0: quantise by bits)",
+        options.step));
+  }
+  if (options.step > 0) {
+    const Eigen::Vector3d extent = box.max.cast<double>() - box.min.cast<double>();
+    int axis = 0;
+    const double largest = extent.maxCoeff(&axis);
+    if (!(StepLevels(largest, options.step) <= kMaxStepLevels)) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "FrameCodecOptions.step is %g; on this box it must be at least %.9g (axis %s spans %g, "
+          "and an axis has at most 2^24-1 = %d levels)",
+          options.step, largest / kMaxStepLevels, kAxisNames[axis], largest,
+          static_cast<int>(kMaxStepLevels)));
     }
   }
   return absl::OkStatus();
@@ -191,6 +247,30 @@ double QuantizationStep(const QuantizationBox& box, int bits) {
   return extent.maxCoeff() / MaxLevel(bits);
 }
 
+double QuantizationStep(const QuantizationBox& box, const FrameCodecOptions& options) {
+  return options.step > 0 ? options.step : QuantizationStep(box, options.bits);
+}
+
+float StepForMaxError(double max_error, const QuantizationBox& box) {
+  if (!std::isfinite(max_error) || !(max_error > 0) || !box.min.allFinite() ||
+      !box.max.allFinite()) {
+    return 0;
+  }
+  // Decoded values lie in the box, so their float32 rounding is at most half
+  // an ulp of its largest magnitude.
+  const float magnitude = std::max(box.min.cwiseAbs().maxCoeff(), box.max.cwiseAbs().maxCoeff());
+  const double half_ulp =
+      0.5 *
+      (static_cast<double>(std::nextafter(magnitude, std::numeric_limits<float>::infinity())) -
+       magnitude);
+  const double step = 2 * (max_error - half_ulp);
+  if (!(step > 0)) return 0;
+  if (step > std::numeric_limits<float>::max()) return std::numeric_limits<float>::max();
+  float f = static_cast<float>(step);
+  if (static_cast<double>(f) > step) f = std::nextafter(f, 0.0f);
+  return f;
+}
+
 // ---------------------------------------------------------------------------
 // FrameEncoder
 
@@ -203,17 +283,15 @@ absl::StatusOr<FrameEncoder> FrameEncoder::Create(const QuantizationBox& box,
   return FrameEncoder(box, options);
 }
 
-void FrameEncoder::Reset() { previous_.clear(); }
+void FrameEncoder::Reset() {
+  previous_.clear();
+  previous2_.clear();
+}
 
 absl::StatusOr<EncodedFrame> FrameEncoder::Encode(const Vertices& v) {
   RETURN_IF_ERROR(ValidateVertexCount(v.rows(), options_.max_vertices, "frame to encode"));
   const int n = static_cast<int>(v.rows());
-  const int32_t levels = MaxLevel(options_.bits);
-  double lo[3], scale[3];
-  for (int a = 0; a < 3; ++a) {
-    lo[a] = box_.min[a];
-    scale[a] = levels / (static_cast<double>(box_.max[a]) - box_.min[a]);
-  }
+  const AxisLevels levels = LevelsOf(box_, options_);
 
   // One pass quantises into planar order and checks the box; the comparison
   // is written so that NaN fails it too, and only then is the slower
@@ -229,9 +307,9 @@ absl::StatusOr<EncodedFrame> FrameEncoder::Encode(const Vertices& v) {
         continue;
       }
       // x >= min, so the +0.5 truncation is round-half-up; the clamp absorbs a
-      // product a rounding error above `levels`.
-      const auto q = static_cast<int32_t>((x - lo[a]) * scale[a] + 0.5);
-      current_[a * static_cast<size_t>(n) + i] = std::min(q, levels);
+      // product a rounding error above the top level.
+      const auto q = static_cast<int32_t>((x - levels.lo[a]) * levels.scale[a] + 0.5);
+      current_[a * static_cast<size_t>(n) + i] = std::min(q, levels.max[a]);
     }
   }
 
@@ -258,17 +336,35 @@ absl::StatusOr<EncodedFrame> FrameEncoder::Encode(const Vertices& v) {
       }
     }
   } else {
-    const bool delta = options_.delta && previous_.size() == current_.size();
-    frame.encoding = delta ? FrameEncoding::kQuantizedDelta : FrameEncoding::kQuantized;
-    // A zigzagged value or difference of <= 24 bits has <= 25 bits: 4 varint bytes.
-    frame.bytes.resize(4 * current_.size());
-    char* out = frame.bytes.data();
-    if (delta) {
-      for (size_t k = 0; k < current_.size(); ++k) {
-        out = PutVarint(ZigZag(current_[k] - previous_[k]), out);
+    const size_t count = current_.size();
+    const bool delta = options_.delta && previous_.size() == count;
+    bool linear = false;
+    if (delta && options_.linear && previous2_.size() == count) {
+      // The cheaper predictor by the sum of |residual|: a proxy for the varint
+      // bytes, one pass for both.
+      int64_t cost_delta = 0, cost_linear = 0;
+      for (size_t k = 0; k < count; ++k) {
+        const int64_t c = current_[k], p = previous_[k];
+        cost_delta += std::abs(c - p);
+        cost_linear += std::abs(c - 2 * p + previous2_[k]);
       }
+      linear = cost_linear < cost_delta;
+    }
+    frame.encoding = linear  ? FrameEncoding::kQuantizedLinear
+                     : delta ? FrameEncoding::kQuantizedDelta
+                             : FrameEncoding::kQuantized;
+    // Levels are < 2^24, so a residual is within ±2^25 (linear) and zigzags into
+    // <= 26 bits: 4 varint bytes.
+    frame.bytes.resize(4 * count);
+    char* out = frame.bytes.data();
+    if (linear) {
+      for (size_t k = 0; k < count; ++k) {
+        out = PutVarint(ZigZag(current_[k] - 2 * previous_[k] + previous2_[k]), out);
+      }
+    } else if (delta) {
+      for (size_t k = 0; k < count; ++k) out = PutVarint(ZigZag(current_[k] - previous_[k]), out);
     } else {
-      for (size_t k = 0; k < current_.size(); ++k) out = PutVarint(ZigZag(current_[k]), out);
+      for (size_t k = 0; k < count; ++k) out = PutVarint(ZigZag(current_[k]), out);
     }
     frame.bytes.resize(out - frame.bytes.data());
   }
@@ -279,7 +375,12 @@ absl::StatusOr<EncodedFrame> FrameEncoder::Encode(const Vertices& v) {
   // Commit the stream state only now that the frame is complete.
   if (frame.encoding == FrameEncoding::kRawFloat32 || !options_.delta) {
     previous_.clear();
+    previous2_.clear();
+  } else if (frame.encoding == FrameEncoding::kQuantized) {
+    previous2_.clear();
+    previous_.swap(current_);
   } else {
+    previous2_.swap(previous_);
     previous_.swap(current_);
   }
   return frame;
@@ -297,7 +398,10 @@ absl::StatusOr<FrameDecoder> FrameDecoder::Create(const QuantizationBox& box,
   return FrameDecoder(box, options);
 }
 
-void FrameDecoder::Reset() { previous_.clear(); }
+void FrameDecoder::Reset() {
+  previous_.clear();
+  previous2_.clear();
+}
 
 absl::StatusOr<Vertices> FrameDecoder::Decode(const EncodedFrame& frame) {
   RETURN_IF_ERROR(ValidateVertexCount(frame.vertex_count, options_.max_vertices, "frame"));
@@ -305,7 +409,7 @@ absl::StatusOr<Vertices> FrameDecoder::Decode(const EncodedFrame& frame) {
   const size_t count = 3 * static_cast<size_t>(n);  // coordinates
   const FrameEncoding encoding = frame.encoding;
   if (encoding != FrameEncoding::kRawFloat32 && encoding != FrameEncoding::kQuantized &&
-      encoding != FrameEncoding::kQuantizedDelta) {
+      encoding != FrameEncoding::kQuantizedDelta && encoding != FrameEncoding::kQuantizedLinear) {
     return absl::InvalidArgumentError(
         absl::StrFormat("frame has unknown encoding %d", static_cast<int>(encoding)));
   }
@@ -318,6 +422,18 @@ absl::StatusOr<Vertices> FrameDecoder::Decode(const EncodedFrame& frame) {
     if (previous_.size() != count) {
       return absl::InvalidArgumentError(absl::StrFormat(
           "delta frame has %d vertices but the previous frame had %d", n, previous_.size() / 3));
+    }
+  }
+  if (encoding == FrameEncoding::kQuantizedLinear) {
+    if (previous2_.empty()) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "linear frame without two previous quantised frames to extrapolate (%s since the last "
+          "key frame; none after Reset or a raw frame)",
+          previous_.empty() ? "none decoded" : "only one decoded"));
+    }
+    if (previous_.size() != count || previous2_.size() != count) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "linear frame has %d vertices but the previous frames had %d", n, previous_.size() / 3));
     }
   }
 
@@ -357,18 +473,21 @@ absl::StatusOr<Vertices> FrameDecoder::Decode(const EncodedFrame& frame) {
       }
     }
     previous_.clear();
+    previous2_.clear();
     return out;
   }
 
   const bool delta = encoding == FrameEncoding::kQuantizedDelta;
-  const int32_t levels = MaxLevel(options_.bits);
+  const bool linear = encoding == FrameEncoding::kQuantizedLinear;
+  const char* const kind = linear ? "linear" : delta ? "delta" : "key";
+  const AxisLevels levels = LevelsOf(box_, options_);
   const auto* const begin = reinterpret_cast<const uint8_t*>(payload.data());
   const auto* const end = begin + payload.size();
   const auto* p = begin;
   const auto truncated = [&](size_t k) {
     return absl::InvalidArgumentError(
-        absl::StrFormat("%s frame data ends after %d of %d coordinates (%d bytes)",
-                        delta ? "delta" : "key", k, count, payload.size()));
+        absl::StrFormat("%s frame data ends after %d of %d coordinates (%d bytes)", kind, k, count,
+                        payload.size()));
   };
   current_.resize(count);
   for (size_t k = 0; k < count; ++k) {
@@ -391,31 +510,47 @@ absl::StatusOr<Vertices> FrameDecoder::Decode(const EncodedFrame& frame) {
       }
     }
     const int32_t d = UnZigZag(z);
-    const int64_t q = delta ? int64_t{previous_[k]} + d : int64_t{d};
-    if (q < 0 || q > levels) {
+    const int64_t prediction = linear  ? 2 * int64_t{previous_[k]} - previous2_[k]
+                               : delta ? int64_t{previous_[k]}
+                                       : 0;
+    const int64_t q = prediction + d;
+    const int axis = static_cast<int>(k / n);
+    if (q < 0 || q > levels.max[axis]) {
+      if (linear) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "linear frame: vertex %d, axis %s: prediction %d (2 * %d - %d) + residual %d = %d is "
+            "outside 0..%d %s",
+            k % n, kAxisNames[axis], prediction, previous_[k], previous2_[k], d, q,
+            levels.max[axis], LevelsWhy(options_)));
+      }
       if (delta) {
         return absl::InvalidArgumentError(absl::StrFormat(
             "delta frame: vertex %d, axis %s: previous value %d + difference %d = %d is outside "
-            "0..%d (2^%d-1)",
-            k % n, kAxisNames[k / n], previous_[k], d, q, levels, options_.bits));
+            "0..%d %s",
+            k % n, kAxisNames[axis], previous_[k], d, q, levels.max[axis], LevelsWhy(options_)));
       }
       return absl::InvalidArgumentError(
-          absl::StrFormat("key frame: vertex %d, axis %s: value %d is outside 0..%d (2^%d-1)",
-                          k % n, kAxisNames[k / n], q, levels, options_.bits));
+          absl::StrFormat("key frame: vertex %d, axis %s: value %d is outside 0..%d %s", k % n,
+                          kAxisNames[axis], q, levels.max[axis], LevelsWhy(options_)));
     }
     current_[k] = static_cast<int32_t>(q);
   }
   if (p != end) {
-    return absl::InvalidArgumentError(
-        absl::StrFormat("%s frame data has %d bytes after the last of %d coordinates",
-                        delta ? "delta" : "key", end - p, count));
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "%s frame data has %d bytes after the last of %d coordinates", kind, end - p, count));
   }
 
   for (int a = 0; a < 3; ++a) {
-    const double lo = box_.min[a];
-    const double step = (static_cast<double>(box_.max[a]) - box_.min[a]) / levels;
+    const double lo = levels.lo[a], hi = levels.hi[a], step = levels.step[a];
     const int32_t* q = current_.data() + a * static_cast<size_t>(n);
-    for (int i = 0; i < n; ++i) xyz[3 * i + a] = static_cast<float>(lo + q[i] * step);
+    // The top level of a step-quantised axis may lie up to a step past max;
+    // capping at max only moves the value closer to the input (which was <= max).
+    for (int i = 0; i < n; ++i) xyz[3 * i + a] = static_cast<float>(std::min(lo + q[i] * step, hi));
+  }
+  if (encoding == FrameEncoding::kQuantized) {
+    previous2_.clear();
+  } else {
+    previous2_.swap(previous_);
   }
   previous_.swap(current_);
   return out;

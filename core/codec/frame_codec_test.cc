@@ -5,6 +5,7 @@
 #include <zlib.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -199,9 +200,15 @@ TEST_P(RoundTripTest, MovingRandomMeshWithinHalfStep) {
     absl::StatusOr<EncodedFrame> encoded = codec.encoder.Encode(frames[f]);
     ASSERT_TRUE(encoded.ok()) << where << ": " << encoded.status();
     EXPECT_EQ(encoded->vertex_count, 3000);
-    EXPECT_EQ(encoded->encoding,
-              f > 0 && delta ? FrameEncoding::kQuantizedDelta : FrameEncoding::kQuantized)
-        << where;
+    if (f == 0 || !delta) {
+      EXPECT_EQ(encoded->encoding, FrameEncoding::kQuantized) << where;
+    } else if (f == 1) {
+      EXPECT_EQ(encoded->encoding, FrameEncoding::kQuantizedDelta) << where;
+    } else {
+      EXPECT_THAT(encoded->encoding,
+                  ::testing::AnyOf(FrameEncoding::kQuantizedDelta, FrameEncoding::kQuantizedLinear))
+          << where;
+    }
     if (!deflate) {
       EXPECT_FALSE(encoded->deflated);
     }
@@ -456,7 +463,8 @@ TEST_F(FrameDecoderErrorTest, CorruptAndTruncatedZlib) {
 }
 
 TEST_F(FrameDecoderErrorTest, DeltaWithoutPrevious) {
-  const std::vector<EncodedFrame> frames = Encode({});
+  const std::vector<EncodedFrame> frames = Encode({.linear = false});
+  ASSERT_EQ(frames[2].encoding, FrameEncoding::kQuantizedDelta);
   ASSERT_EQ(frames[1].encoding, FrameEncoding::kQuantizedDelta);
   FrameDecoder decoder = Decoder();
   ExpectError(decoder, frames[1], "delta frame without a previous");
@@ -568,6 +576,335 @@ TEST_F(FrameDecoderErrorTest, UnknownEncodingAndBadRawFrames) {
 }
 
 // ---------------------------------------------------------------------------
+// Step quantisation and linear prediction
+
+TEST(StepForMaxErrorTest, LargestFloatWhoseErrorWithRoundingIsWithinTheBound) {
+  const QuantizationBox box{{-1.5f, -0.2f, -1}, {1, 3.5f, 1}};  // largest |coordinate| 3.5
+  const double half_ulp = 0.5 * (std::nextafter(3.5f, 4.0f) - 3.5f);
+  for (const double e : {1e-4, 1.8e-4, 3.3e-6, 0.05, 1.0 / 3}) {
+    const float step = StepForMaxError(e, box);
+    EXPECT_GT(step, 0) << e;
+    EXPECT_LE(static_cast<double>(step) / 2 + half_ulp, e) << e;
+    const float next = std::nextafter(step, std::numeric_limits<float>::infinity());
+    EXPECT_GT(static_cast<double>(next) / 2 + half_ulp, e) << e;
+  }
+  EXPECT_EQ(StepForMaxError(half_ulp, box), 0);  // nothing left for quantisation
+  EXPECT_EQ(StepForMaxError(0, box), 0);
+  EXPECT_EQ(StepForMaxError(-1, box), 0);
+  EXPECT_EQ(StepForMaxError(std::numeric_limits<double>::quiet_NaN(), box), 0);
+  EXPECT_EQ(StepForMaxError(std::numeric_limits<double>::infinity(), box), 0);
+  EXPECT_EQ(StepForMaxError(1e-4, BoxAround(Vertices(0, 3))), 0);
+}
+
+TEST(QuantizationStepTest, StepOverridesBits) {
+  const QuantizationBox box{{0, 0, 0}, {1, 3, 2}};
+  EXPECT_DOUBLE_EQ(QuantizationStep(box, FrameCodecOptions{.bits = 12}), 3.0 / 4095);
+  EXPECT_DOUBLE_EQ(QuantizationStep(box, FrameCodecOptions{.bits = 12, .step = 0.01}), 0.01);
+}
+
+TEST(FrameCodecOptionsTest, CreateRejectsBadStepNamingTheFieldAndTheLimit) {
+  const auto expect_rejected = [](double step, const std::string& text) {
+    const FrameCodecOptions options{.step = step};
+    const absl::StatusOr<FrameEncoder> encoder = FrameEncoder::Create(UnitBox(), options);
+    EXPECT_EQ(encoder.status().code(), absl::StatusCode::kInvalidArgument) << step;
+    EXPECT_THAT(encoder.status().ToString(), HasSubstr("FrameCodecOptions.step is")) << step;
+    EXPECT_THAT(encoder.status().ToString(), HasSubstr(text)) << step;
+    const absl::StatusOr<FrameDecoder> decoder = FrameDecoder::Create(UnitBox(), options);
+    EXPECT_EQ(decoder.status().code(), absl::StatusCode::kInvalidArgument) << step;
+    EXPECT_THAT(decoder.status().ToString(), HasSubstr(text)) << step;
+  };
+  expect_rejected(-0.01, "finite and >= 0");
+  expect_rejected(std::numeric_limits<double>::quiet_NaN(), "finite and >= 0");
+  expect_rejected(std::numeric_limits<double>::infinity(), "finite and >= 0");
+  // The unit box spans 2 on every axis: at most 2^24-1 levels needs step >= 2 / (2^24-1).
+  const double smallest = 2.0 / ((1 << 24) - 1);
+  expect_rejected(smallest / 2, "must be at least 1.192092");
+  expect_rejected(smallest / 2, "2^24-1 = 16777215 levels");
+  expect_rejected(1e-300, "must be at least");
+  EXPECT_TRUE(FrameEncoder::Create(UnitBox(), {.step = smallest * 1.000001}).ok());
+  EXPECT_TRUE(FrameDecoder::Create(UnitBox(), {.step = smallest * 1.000001}).ok());
+  EXPECT_TRUE(FrameEncoder::Create(UnitBox(), {.step = 100}).ok());  // one level per axis
+  // bits is still checked, though step overrides it.
+  EXPECT_FALSE(FrameEncoder::Create(UnitBox(), {.bits = 30, .step = 0.01}).ok());
+}
+
+class StepRoundTripTest : public ::testing::TestWithParam<std::tuple<double, bool, bool>> {};
+
+TEST_P(StepRoundTripTest, MovingRandomMeshWithinHalfStepOnEveryAxis) {
+  const auto [step, linear, deflate] = GetParam();
+  std::mt19937 rng(static_cast<unsigned>(step * 1e6) + linear * 2 + deflate);
+  const Vertices rest = RandomVertices(3000, rng);
+  const QuantizationBox box = BoxAround(rest);
+  Codec codec = MakeCodec(box, {.step = step, .linear = linear, .deflate = deflate});
+  const std::vector<Vertices> frames = MovingSequence(rest, 12, rng);
+  for (size_t f = 0; f < frames.size(); ++f) {
+    const std::string where = absl::StrCat("step ", step, " frame ", f);
+    absl::StatusOr<EncodedFrame> encoded = codec.encoder.Encode(frames[f]);
+    ASSERT_TRUE(encoded.ok()) << where << ": " << encoded.status();
+    ASSERT_NE(encoded->encoding, FrameEncoding::kRawFloat32) << where;
+    if (!linear) {
+      EXPECT_NE(encoded->encoding, FrameEncoding::kQuantizedLinear) << where;
+    }
+    absl::StatusOr<Vertices> decoded = codec.decoder.Decode(*encoded);
+    ASSERT_TRUE(decoded.ok()) << where << ": " << decoded.status();
+    ExpectWithinHalfStep(frames[f], *decoded, step, where);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(StepLinearDeflate, StepRoundTripTest,
+                         ::testing::Combine(::testing::Values(1e-2, 3.6e-4, 1e-5),
+                                            ::testing::Bool(), ::testing::Bool()),
+                         [](const auto& info) {
+                           return absl::StrCat(
+                               "step", static_cast<int>(std::get<0>(info.param) * 1e5), "e_5",
+                               std::get<1>(info.param) ? "_linear" : "_deltaonly",
+                               std::get<2>(info.param) ? "_deflate" : "_plain");
+                         });
+
+// The top level of a step-quantised axis lies past max when the step does not divide the
+// extent; a coordinate at max decodes within half a step and inside the box.
+TEST(FrameCodecTest, StepQuantisedBoxCornersStayInTheBox) {
+  const QuantizationBox box{{-1, -2, 0}, {1, 2, 0.5f}};
+  for (const double step : {0.3, 0.07, 1e-3, 1.0}) {
+    Codec codec = MakeCodec(box, {.step = step});
+    Vertices v(3, 3);
+    v << -1, -2, 0,  //
+        1, 2, 0.5f,  //
+        0.123f, -0.456f, 0.25f;
+    absl::StatusOr<EncodedFrame> encoded = codec.encoder.Encode(v);
+    ASSERT_TRUE(encoded.ok()) << encoded.status();
+    ASSERT_EQ(encoded->encoding, FrameEncoding::kQuantized);
+    absl::StatusOr<Vertices> decoded = codec.decoder.Decode(*encoded);
+    ASSERT_TRUE(decoded.ok()) << decoded.status();
+    EXPECT_EQ(decoded->row(0), v.row(0)) << step;  // min is level 0
+    ExpectWithinHalfStep(v, *decoded, step, absl::StrCat(step));
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_LE(decoded->col(a).maxCoeff(), box.max[a]) << step;
+      EXPECT_GE(decoded->col(a).minCoeff(), box.min[a]) << step;
+    }
+  }
+}
+
+// `rest` moved by a smooth motion (rotation at a constant rate plus a drift).
+Vertices SmoothFrame(const Vertices& rest, int f) {
+  const Eigen::Matrix3f r =
+      Eigen::AngleAxisf(0.02f * f, Eigen::Vector3f::UnitY()).toRotationMatrix();
+  Vertices v = rest * r.transpose();
+  v.col(0).array() += 0.01f * f;
+  v.col(1).array() += 0.002f * f * f * 0.1f;
+  return v;
+}
+
+// `rest` shaken back and forth: a direction reversal every frame.
+Vertices AlternatingFrame(const Vertices& rest, int f) {
+  Vertices v = rest;
+  v.col(0).array() += (f % 2 == 0 ? 0.02f : -0.02f);
+  v.col(2).array() += (f % 2 == 0 ? -0.01f : 0.01f);
+  return v;
+}
+
+TEST(FrameCodecLinearTest, SmoothMotionIsLinearAlternatingMotionIsDelta) {
+  std::mt19937 rng(21);
+  const Vertices rest = RandomVertices(2000, rng);
+  const QuantizationBox box = BoxAround(rest);
+  for (const FrameCodecOptions& options :
+       {FrameCodecOptions{}, FrameCodecOptions{.step = 2e-4}, FrameCodecOptions{.bits = 12}}) {
+    const std::string where = absl::StrCat("bits ", options.bits, " step ", options.step);
+    Codec smooth = MakeCodec(box, options);
+    Codec jerky = MakeCodec(box, options);
+    FrameCodecOptions no_linear = options;
+    no_linear.linear = false;
+    Codec smooth_delta = MakeCodec(box, no_linear);
+    size_t linear_bytes = 0, delta_bytes = 0;
+    for (int f = 0; f < 8; ++f) {
+      const Vertices s = SmoothFrame(rest, f);
+      const Vertices j = AlternatingFrame(rest, f);
+      const EncodedFrame es = *smooth.encoder.Encode(s);
+      const EncodedFrame ej = *jerky.encoder.Encode(j);
+      const EncodedFrame ed = *smooth_delta.encoder.Encode(s);
+      const FrameEncoding expected_smooth = f == 0   ? FrameEncoding::kQuantized
+                                            : f == 1 ? FrameEncoding::kQuantizedDelta
+                                                     : FrameEncoding::kQuantizedLinear;
+      EXPECT_EQ(es.encoding, expected_smooth) << where << " frame " << f;
+      EXPECT_EQ(ej.encoding, f == 0 ? FrameEncoding::kQuantized : FrameEncoding::kQuantizedDelta)
+          << where << " frame " << f;
+      EXPECT_NE(ed.encoding, FrameEncoding::kQuantizedLinear);
+      if (f >= 2) {
+        linear_bytes += es.bytes.size();
+        delta_bytes += ed.bytes.size();
+      }
+      const double step = QuantizationStep(box, options);
+      ExpectWithinHalfStep(s, *smooth.decoder.Decode(es), step, where);
+      ExpectWithinHalfStep(j, *jerky.decoder.Decode(ej), step, where);
+    }
+    EXPECT_LT(linear_bytes, delta_bytes) << where;
+  }
+}
+
+// A chain that switches between linear and delta frames decodes to exactly the
+// positions a key frame of the same input gives (same integers on both sides).
+TEST(FrameCodecLinearTest, MixedChainsDecodeExactly) {
+  std::mt19937 rng(22);
+  const Vertices rest = RandomVertices(1500, rng);
+  const QuantizationBox box = BoxAround(rest);
+  for (const FrameCodecOptions& options :
+       {FrameCodecOptions{.step = 3e-4}, FrameCodecOptions{.bits = 16},
+        FrameCodecOptions{.step = 3e-4, .deflate = false}}) {
+    Codec chain = MakeCodec(box, options);
+    FrameCodecOptions key_options = options;
+    key_options.delta = false;
+    Codec keys = MakeCodec(box, key_options);
+    std::vector<FrameEncoding> seen;
+    for (int f = 0; f < 24; ++f) {
+      // Smooth for a while, then shaking, then smooth again.
+      const Vertices v = (f / 6) % 2 == 0 ? SmoothFrame(rest, f) : AlternatingFrame(rest, f);
+      const EncodedFrame encoded = *chain.encoder.Encode(v);
+      seen.push_back(encoded.encoding);
+      absl::StatusOr<Vertices> decoded = chain.decoder.Decode(encoded);
+      ASSERT_TRUE(decoded.ok()) << "frame " << f << ": " << decoded.status();
+      const Vertices reference = *keys.decoder.Decode(*keys.encoder.Encode(v));
+      ASSERT_EQ(*decoded, reference) << "frame " << f;
+    }
+    EXPECT_NE(std::count(seen.begin(), seen.end(), FrameEncoding::kQuantizedLinear), 0);
+    EXPECT_GT(std::count(seen.begin() + 2, seen.end(), FrameEncoding::kQuantizedDelta), 0);
+  }
+}
+
+TEST(FrameCodecLinearTest, LinearFrameLayoutIsResidualToTheExtrapolation) {
+  const QuantizationBox box{{0, 0, 0}, {255, 255, 255}};  // at 8 bits, q == x
+  Codec codec = MakeCodec(box, {.bits = 8, .deflate = false});
+  const std::vector<std::vector<float>> q = {
+      {10, 100, 50, 20, 30, 200}, {12, 104, 50, 21, 33, 190}, {14, 109, 51, 22, 36, 180}};
+  std::vector<EncodedFrame> frames;
+  for (const std::vector<float>& values : q) {
+    Vertices v(2, 3);
+    v << values[0], values[2], values[4],  //
+        values[1], values[3], values[5];
+    frames.push_back(*codec.encoder.Encode(v));
+    absl::StatusOr<Vertices> decoded = codec.decoder.Decode(frames.back());
+    ASSERT_TRUE(decoded.ok()) << decoded.status();
+    EXPECT_EQ(*decoded, v);
+  }
+  ASSERT_EQ(frames[2].encoding, FrameEncoding::kQuantizedLinear);
+  std::string expected;
+  for (size_t k = 0; k < 6; ++k) AppendVarint(q[2][k] - 2 * q[1][k] + q[0][k], expected);
+  EXPECT_EQ(frames[2].bytes, expected);  // 0, 1, 1, 0, 0, 0
+}
+
+// Reset, raw frames and a change of vertex count all restart the chain; linear
+// frames come back two frames after the key frame.
+TEST(FrameCodecLinearTest, ResetRawFallbackAndVertexCountRestartTheChain) {
+  std::mt19937 rng(23);
+  const Vertices rest = RandomVertices(400, rng);
+  const QuantizationBox box = BoxAround(rest);
+  Codec codec = MakeCodec(box, {.step = 1e-3});
+  using E = FrameEncoding;
+  struct Step {
+    Vertices v;
+    E expected;
+    bool reset = false;
+  };
+  Vertices escaped = SmoothFrame(rest, 3);
+  escaped(7, 1) = box.max.y() + 0.1f;
+  const Vertices fewer = rest.topRows(399);
+  std::vector<Step> steps = {
+      {SmoothFrame(rest, 0), E::kQuantized},
+      {SmoothFrame(rest, 1), E::kQuantizedDelta},
+      {SmoothFrame(rest, 2), E::kQuantizedLinear},
+      {escaped, E::kRawFloat32},
+      {SmoothFrame(rest, 4), E::kQuantized},
+      {SmoothFrame(rest, 5), E::kQuantizedDelta},
+      {SmoothFrame(rest, 6), E::kQuantizedLinear},
+      {SmoothFrame(rest, 7), E::kQuantized, /*reset=*/true},
+      {SmoothFrame(rest, 8), E::kQuantizedDelta},
+      {SmoothFrame(rest, 9), E::kQuantizedLinear},
+      {SmoothFrame(fewer, 10), E::kQuantized},
+      {SmoothFrame(fewer, 11), E::kQuantizedDelta},
+      {SmoothFrame(fewer, 12), E::kQuantizedLinear},
+  };
+  for (size_t f = 0; f < steps.size(); ++f) {
+    if (steps[f].reset) {
+      codec.encoder.Reset();
+      codec.decoder.Reset();
+    }
+    absl::StatusOr<EncodedFrame> encoded = codec.encoder.Encode(steps[f].v);
+    ASSERT_TRUE(encoded.ok()) << encoded.status();
+    EXPECT_EQ(encoded->encoding, steps[f].expected) << "frame " << f;
+    absl::StatusOr<Vertices> decoded = codec.decoder.Decode(*encoded);
+    ASSERT_TRUE(decoded.ok()) << "frame " << f << ": " << decoded.status();
+    if (encoded->encoding == E::kRawFloat32) {
+      EXPECT_EQ(*decoded, steps[f].v);
+    } else {
+      ExpectWithinHalfStep(steps[f].v, *decoded, 1e-3, absl::StrCat("frame ", f));
+    }
+  }
+}
+
+TEST_F(FrameDecoderErrorTest, LinearWithoutTwoPreviousOrMismatchedOrOutOfRange) {
+  // Frames 0..3 of a smooth motion: key, delta, linear, linear.
+  std::vector<Vertices> smooth;
+  for (int f = 0; f < 4; ++f) smooth.push_back(SmoothFrame(rest_, f));
+  FrameEncoder encoder = *FrameEncoder::Create(box_, {.step = 1e-3});
+  std::vector<EncodedFrame> frames;
+  for (const Vertices& v : smooth) frames.push_back(*encoder.Encode(v));
+  ASSERT_EQ(frames[2].encoding, FrameEncoding::kQuantizedLinear);
+  ASSERT_EQ(frames[3].encoding, FrameEncoding::kQuantizedLinear);
+  FrameDecoder decoder = Decoder({.step = 1e-3, .max_vertices = kN});
+  ExpectError(decoder, frames[2], "linear frame without two previous quantised frames");
+  ASSERT_TRUE(decoder.Decode(frames[0]).ok());
+  ExpectError(decoder, frames[2], "(only one decoded since the last key frame");
+  ASSERT_TRUE(decoder.Decode(frames[1]).ok());
+  EncodedFrame fewer = frames[2];
+  fewer.vertex_count = kN - 1;
+  ExpectError(decoder, fewer, "linear frame has 1023 vertices but the previous frames had 1024");
+  EncodedFrame truncated = frames[2];
+  truncated.deflated = false;
+  truncated.bytes = "\x02";
+  ExpectError(decoder, truncated, "linear frame data ends after 1 of 3072 coordinates");
+  // None of that disturbed the chain.
+  ASSERT_TRUE(decoder.Decode(frames[2]).ok());
+  ASSERT_TRUE(decoder.Decode(frames[3]).ok());
+  decoder.Reset();
+  ExpectError(decoder, frames[3], "linear frame without two previous");
+  // A raw frame ends the chain.
+  ASSERT_TRUE(decoder.Decode(frames[0]).ok());
+  ASSERT_TRUE(decoder.Decode(frames[1]).ok());
+  Vertices escaped = rest_;
+  escaped(0, 0) = 1e6f;
+  const EncodedFrame raw = *FrameEncoder::Create(box_, {.step = 1e-3})->Encode(escaped);
+  ASSERT_TRUE(decoder.Decode(raw).ok());
+  ExpectError(decoder, frames[2], "linear frame without two previous");
+
+  // Reconstructed values outside the axis' levels, forged on a box of 0..10 with step 1
+  // (levels 0..10).
+  const QuantizationBox ten{{0, 0, 0}, {10, 10, 10}};
+  FrameDecoder small = *FrameDecoder::Create(ten, {.step = 1});
+  EncodedFrame key{FrameEncoding::kQuantized, false, 1, {}};
+  for (const int64_t q : {11, 0, 0}) AppendVarint(q, key.bytes);
+  ExpectError(small, key,
+              "key frame: vertex 0, axis x: value 11 is outside 0..10 (the levels of step 1");
+  key.bytes.clear();
+  for (const int64_t q : {2, 5, 9}) AppendVarint(q, key.bytes);
+  ASSERT_TRUE(small.Decode(key).ok());
+  EncodedFrame delta{FrameEncoding::kQuantizedDelta, false, 1, {}};
+  for (const int64_t d : {4, 0, 0}) AppendVarint(d, delta.bytes);  // x: 2 → 6
+  ASSERT_TRUE(small.Decode(delta).ok());
+  EncodedFrame linear{FrameEncoding::kQuantizedLinear, false, 1, {}};
+  for (const int64_t r : {0, 0, 0}) AppendVarint(r, linear.bytes);  // x: 2·6 − 2 = 10
+  absl::StatusOr<Vertices> at_top = small.Decode(linear);
+  ASSERT_TRUE(at_top.ok()) << at_top.status();
+  EXPECT_EQ((*at_top)(0, 0), 10);
+  linear.bytes.clear();
+  for (const int64_t r : {1, 0, 0}) AppendVarint(r, linear.bytes);  // x: 2·10 − 6 + 1 = 15
+  ExpectError(small, linear,
+              "linear frame: vertex 0, axis x: prediction 14 (2 * 10 - 6) + residual 1 = 15 is "
+              "outside 0..10");
+  linear.bytes.clear();
+  for (const int64_t r : {-4, 0, -14}) AppendVarint(r, linear.bytes);  // z: 2·9 − 9 − 14 = −5
+  ExpectError(small, linear, "axis z: prediction 9 (2 * 9 - 9) + residual -14 = -5");
+}
+
+// ---------------------------------------------------------------------------
 // Size
 
 // Stick figure at 30 fps swinging its arms and legs, bobbing and turning.
@@ -648,6 +985,65 @@ TEST(FrameCodecSizeTest, DeltaDeflateFramesOfSmoothMotionAreMuchSmallerThanKeyFr
   EXPECT_LT(delta, 0.6 * key) << "delta+deflate " << delta << " vs key+deflate " << key;
   EXPECT_LT(delta, 0.6 * variants[0].bytes);
   EXPECT_LT(variants[3].bytes, variants[2].bytes);  // deflate helps delta frames
+}
+
+// The issue-6 target: ≤ 2 bytes/vertex/frame at an error ≤ 1e-4 of the height. Step from
+// the error bound vs 16 bits, each with and without linear prediction.
+TEST(FrameCodecSizeTest, StepFromTheErrorBoundWithLinearPredictionIsSmallest) {
+  const std::vector<Vertices> frames = WalkCycle(31);
+  const int n = static_cast<int>(frames[0].rows());
+  const QuantizationBox box = BoxAround(frames[0]);
+  const double height = frames[0].col(1).maxCoeff() - frames[0].col(1).minCoeff();
+  const double step = StepForMaxError(1e-4 * height, box);
+  struct Variant {
+    std::string name;
+    FrameCodecOptions options;
+    double bytes = 0;  // mean over frames 1..
+    double max_error = 0;
+  };
+  std::vector<Variant> variants = {
+      {"16 bits, delta", {.bits = 16, .linear = false}},
+      {"16 bits, delta/linear", {.bits = 16}},
+      {"step 2e-4 h, delta", {.step = step, .linear = false}},
+      {"step 2e-4 h, delta/linear", {.step = step}},
+  };
+  for (Variant& variant : variants) {
+    Codec codec = MakeCodec(box, variant.options);
+    double encode_s = 0, decode_s = 0;
+    int linear_frames = 0;
+    for (size_t f = 0; f < frames.size(); ++f) {
+      const auto t0 = std::chrono::steady_clock::now();
+      absl::StatusOr<EncodedFrame> encoded = codec.encoder.Encode(frames[f]);
+      const auto t1 = std::chrono::steady_clock::now();
+      ASSERT_TRUE(encoded.ok()) << encoded.status();
+      ASSERT_NE(encoded->encoding, FrameEncoding::kRawFloat32) << "frame " << f << " left the box";
+      absl::StatusOr<Vertices> decoded = codec.decoder.Decode(*encoded);
+      const auto t2 = std::chrono::steady_clock::now();
+      ASSERT_TRUE(decoded.ok()) << decoded.status();
+      ExpectWithinHalfStep(frames[f], *decoded, QuantizationStep(box, variant.options),
+                           variant.name);
+      variant.max_error = std::max(
+          variant.max_error, static_cast<double>((*decoded - frames[f]).cwiseAbs().maxCoeff()));
+      linear_frames += encoded->encoding == FrameEncoding::kQuantizedLinear;
+      if (f == 0) continue;
+      variant.bytes += encoded->bytes.size();
+      encode_s += std::chrono::duration<double>(t1 - t0).count();
+      decode_s += std::chrono::duration<double>(t2 - t1).count();
+    }
+    const int coded = static_cast<int>(frames.size()) - 1;
+    variant.bytes /= coded;
+    std::printf(
+        "%-26s: %5.2f bytes/vertex/frame, max error %.2e of the height, %2d/%d linear frames; "
+        "encode %.2f ms, decode %.2f ms per frame of %d vertices\n",
+        variant.name.c_str(), variant.bytes / n, variant.max_error / height, linear_frames, coded,
+        1e3 * encode_s / coded, 1e3 * decode_s / coded, n);
+  }
+  EXPECT_LE(variants[2].max_error, 1e-4 * height);  // rounding to float32 included
+  EXPECT_LE(variants[3].max_error, 1e-4 * height);
+  EXPECT_LT(variants[1].bytes, variants[0].bytes);  // linear helps smooth motion
+  EXPECT_LT(variants[3].bytes, variants[2].bytes);
+  EXPECT_LT(variants[3].bytes, 0.7 * variants[0].bytes);
+  EXPECT_LE(variants[3].bytes / n, 2.0);
 }
 
 }  // namespace
