@@ -31,10 +31,12 @@ def loadavg() -> list[float]:
     return [float(x) for x in Path("/proc/loadavg").read_text().split()[:3]]
 
 
-def run_json_lines(cmd: list[str], timeout: int = 1800) -> list[dict]:
-    print("+", " ".join(str(c) for c in cmd), flush=True)
+def run_json_lines(cmd: list[str], timeout: int = 1800, env: dict | None = None) -> list[dict]:
+    print("+", " ".join(f"{k}={v}" for k, v in (env or {}).items()), " ".join(str(c) for c in cmd),
+          flush=True)
     before = loadavg()
-    p = subprocess.run([str(c) for c in cmd], cwd=REPO, capture_output=True, text=True, timeout=timeout)
+    p = subprocess.run([str(c) for c in cmd], cwd=REPO, capture_output=True, text=True, timeout=timeout,
+                       env={**os.environ, **(env or {})})
     if p.returncode != 0:
         raise SystemExit(f"failed ({p.returncode}): {cmd}\n{p.stderr[-3000:]}")
     after = loadavg()
@@ -181,6 +183,13 @@ def main() -> None:
                                       "--target-vertices", "10000,100000", "--frames", frames] + extra):
             r.update(model=name, series="main")
             rows.append(r)
+    # The same main rows on the portable kernels (RIGLESS_SIMD=baseline, SSE2): the speed-up
+    # of the run-time dispatched AVX2/AVX-512 copies, measured in the same run.
+    for r in run_json_lines(fb + ["--weights", SMALL, "--source-faces", "1500,5000", "--target-vertices",
+                                  "10000,100000", "--frames", frames, "--gemm"],
+                            env={"RIGLESS_SIMD": "baseline"}):
+        r.update(model="small", series="baseline_kernels")
+        rows.append(r)
     src_sweep = "1000,2500,5000,10000" if a.quick else "1000,1500,2500,3500,5000,7500,10000"
     tgt_sweep = "1000,10000,100000" if a.quick else "1000,3000,10000,30000,100000,250000,500000"
     for r in run_json_lines(fb + ["--weights", SMALL, "--source-faces", src_sweep,

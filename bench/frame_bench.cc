@@ -24,6 +24,7 @@
 #include "core/io/character.h"
 #include "core/io/mesh_io.h"
 #include "core/model/network.h"
+#include "core/model/simd_kernels.h"
 #include "core/retarget/retargeter.h"
 #include "tests/testing/test_meshes.h"
 
@@ -155,25 +156,30 @@ int main(int argc, char** argv) {
   }
   Eigen::setNbThreads(1);
 
+  const char* kernels = rigless::simd::ActiveKernels().isa;
   if (gemm) {
-    // Single-core sgemm reference: Eigen GEMM of a large square matrix, float32.
+    // Single-core sgemm reference through the kernels the network runs (simd_kernels.h): a
+    // plain Linear (zero bias) of a large square matrix, float32.
     const int n = 1024;
     const rigless::RowMatrixXf a = rigless::RowMatrixXf::Random(n, n);
     const rigless::RowMatrixXf b = rigless::RowMatrixXf::Random(n, n);
+    const std::vector<float> zero(n, 0.0f);
     rigless::RowMatrixXf c(n, n);
-    c.noalias() = a * b;
+    const rigless::simd::DenseArgs args{
+        {a.data(), n, n, n}, b.data(), zero.data(), nullptr, nullptr, {c.data(), n, n, n}};
+    rigless::simd::ActiveKernels().dense(args);
     std::vector<double> t;
     for (int r = 0; r < 9; ++r) {
       const auto s = Clock::now();
-      c.noalias() = a * b;
+      rigless::simd::ActiveKernels().dense(args);
       t.push_back(Since(s));
     }
     const Stats st = Summarise(t);
     const double gf = 2.0 * n * n * n * 1e-9;
     std::printf(
-        "{\"kind\": \"gemm\", \"n\": %d, \"gflops_median\": %.2f, \"gflops_best\": %.2f, "
-        "\"checksum\": %.3f}\n",
-        n, gf / st.median, gf / st.min, static_cast<double>(c(0, 0)));
+        "{\"kind\": \"gemm\", \"kernels\": \"%s\", \"n\": %d, \"gflops_median\": %.2f, "
+        "\"gflops_best\": %.2f, \"checksum\": %.3f}\n",
+        kernels, n, gf / st.median, gf / st.min, static_cast<double>(c(0, 0)));
     std::fflush(stdout);
   }
 
@@ -280,13 +286,14 @@ int main(int argc, char** argv) {
       const double flops =
           rigless::EncoderFlops(net->config(), proxy_v, src.proxy_rest.graph.num_edges());
       std::printf(
-          "{\"kind\": \"frame\", \"source_faces_budget\": %d, \"source_proxy_vertices\": %d, "
+          "{\"kind\": \"frame\", \"kernels\": \"%s\", \"source_faces_budget\": %d, "
+          "\"source_proxy_vertices\": %d, "
           "\"source_proxy_faces\": %d, \"source_vertices\": %d, \"target_vertices\": %d, "
           "\"frames\": %d, \"ms\": {\"features\": %s, \"encoder\": %s, \"kabsch\": %s, "
           "\"decoder\": %s, \"lbs\": %s, \"total\": %s}, \"encoder_gflop\": %.4f, "
           "\"encoder_gflops\": %.2f}\n",
-          sf, proxy_v, proxy_f, source_mesh.num_vertices(), target_mesh.num_vertices(), frames,
-          Json(Summarise(feat)).c_str(), Json(e).c_str(), Json(Summarise(kab)).c_str(),
+          kernels, sf, proxy_v, proxy_f, source_mesh.num_vertices(), target_mesh.num_vertices(),
+          frames, Json(Summarise(feat)).c_str(), Json(e).c_str(), Json(Summarise(kab)).c_str(),
           Json(Summarise(dec)).c_str(), Json(Summarise(lbs)).c_str(),
           Json(Summarise(total)).c_str(), flops * 1e-9, flops * 1e-9 / e.median);
       std::fflush(stdout);

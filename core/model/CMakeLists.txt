@@ -5,8 +5,42 @@ target_sources(rigless_core PRIVATE
   safetensors.cc
   weights.cc
   layers.cc
+  simd_kernels.cc
   network.cc
   transfer.cc)
+
+# The layers' arithmetic, compiled once per instruction set and chosen at run time
+# (simd_kernels.h): the baseline copy with the project's flags, and on x86-64 an AVX2+FMA
+# and an AVX-512 copy, each with Eigen's namespace renamed so the copies cannot be mixed.
+function(rigless_simd_kernels isa)
+  set(target rigless_simd_${isa})
+  add_library(${target} OBJECT simd_kernels_impl.cc)
+  target_link_libraries(${target} PRIVATE Eigen3::Eigen)
+  target_include_directories(${target} PRIVATE ${CMAKE_SOURCE_DIR})
+  target_compile_definitions(${target} PRIVATE RIGLESS_SIMD_NS=${isa})
+  if(NOT isa STREQUAL "baseline")
+    target_compile_definitions(${target} PRIVATE RIGLESS_SIMD_EIGEN_NS=rigless_eigen_${isa})
+  endif()
+  target_compile_options(${target} PRIVATE ${ARGN})
+  rigless_target_warnings(${target})
+  target_sources(rigless_core PRIVATE $<TARGET_OBJECTS:${target}>)
+endfunction()
+rigless_simd_kernels(baseline)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  rigless_simd_kernels(avx2 -mavx2 -mfma)
+  # GCC 12's own avx512fintrin.h trips its -Wmaybe-uninitialized (the `__Y` of the
+  # undefined-vector helpers); not our code.
+  rigless_simd_kernels(avx512 -mavx2 -mfma -mavx512f -mavx512dq -mavx512bw -mavx512vl
+                       $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
+  target_compile_definitions(rigless_core PRIVATE RIGLESS_SIMD_HAVE_AVX2 RIGLESS_SIMD_HAVE_AVX512)
+  if(RIGLESS_BUILD_TESTS)
+    add_test(NAME simd_kernels_symbols
+             COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM}
+                     "-DOBJECTS=$<TARGET_OBJECTS:rigless_simd_avx2>;$<TARGET_OBJECTS:rigless_simd_avx512>"
+                     "-DALLOWED=rigless_eigen_avx2|rigless_eigen_avx512|rigless::simd::avx2::|rigless::simd::avx512::|DW.ref.__gxx_personality_v0"
+                     -P ${CMAKE_CURRENT_SOURCE_DIR}/check_simd_symbols.cmake)
+  endif()
+endif()
 
 if(RIGLESS_BUILD_TESTS)
   rigless_add_test(weights_test SOURCES weights_test.cc LIBS rigless_core nlohmann_json::nlohmann_json)

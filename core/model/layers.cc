@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "core/model/simd_kernels.h"
 
 namespace rigless {
 namespace {
@@ -50,16 +51,23 @@ absl::StatusOr<DenseLayer> DenseLayer::Create(const RowMatrixXf& weight, const R
   return layer;
 }
 
-void DenseLayer::Forward(ConstMatrixRef x, MatrixRef y) const {
-  y.noalias() = x * weight_t_;
-  for (Eigen::Index r = 0; r < y.rows(); ++r) {
-    if (relu_bn_) {
-      y.row(r).array() =
-          (y.row(r).array() + bias_.array()).max(0.0f) * bn_.scale.array() + bn_.shift.array();
-    } else {
-      y.row(r) += bias_;
-    }
-  }
+namespace {
+
+simd::ConstMatrixView ConstView(ConstMatrixRef m) {
+  return {m.data(), static_cast<int>(m.rows()), static_cast<int>(m.cols()),
+          static_cast<int>(m.outerStride())};
+}
+simd::MatrixView View(MatrixRef m) {
+  return {m.data(), static_cast<int>(m.rows()), static_cast<int>(m.cols()),
+          static_cast<int>(m.outerStride())};
+}
+
+}  // namespace
+
+void DenseLayer::Forward(ConstMatrixRef x, MatrixRef y, const simd::KernelTable* kernels) const {
+  (kernels ? *kernels : simd::ActiveKernels())
+      .dense({ConstView(x), weight_t_.data(), bias_.data(), relu_bn_ ? bn_.scale.data() : nullptr,
+              relu_bn_ ? bn_.shift.data() : nullptr, View(y)});
 }
 
 absl::StatusOr<EdgeConv> EdgeConv::Create(const EdgeConvParams& p, double eps) {
@@ -87,50 +95,33 @@ absl::StatusOr<EdgeConv> EdgeConv::Create(const EdgeConvParams& p, double eps) {
   return e;
 }
 
-void EdgeConv::Forward(ConstMatrixRef x, const VertexGraph& graph, Workspace* ws,
-                       MatrixRef out) const {
+void EdgeConv::Forward(ConstMatrixRef x, const VertexGraph& graph, Workspace* ws, MatrixRef out,
+                       const simd::KernelTable* kernels) const {
   const int n = static_cast<int>(x.rows());
   const int c = out_channels();
-  Eigen::Map<RowMatrixXf> receiver = ws->Matrix(WorkspaceSlot::kEdgeReceiver, n, c);
-  Eigen::Map<RowMatrixXf> sender = ws->Matrix(WorkspaceSlot::kEdgeSender, n, c);
-  receiver.noalias() = x * receiver_t_;
-  receiver.rowwise() += bias0_;
-  sender.noalias() = x * sender_t_;
   const int32_t* offsets = graph.row_offsets.data();
-  const int32_t* neighbours = graph.neighbours.data();
-  const auto s0 = bn0_.scale.array();
-  const auto t0 = bn0_.shift.array();
-  const auto s1 = bn1_.scale.array();
-  const auto t1 = bn1_.shift.array();
-  int v0 = 0;
-  while (v0 < n) {
-    // Consecutive receivers whose edges fit one block (at least one receiver).
-    int v1 = v0 + 1;
-    while (v1 < n && offsets[v1 + 1] - offsets[v0] <= kEdgeBlockRows) ++v1;
-    const int e0 = offsets[v0];
-    const int rows = offsets[v1] - e0;
-    Eigen::Map<RowMatrixXf> hidden = ws->Matrix(WorkspaceSlot::kEdgeHidden, rows, c);
-    for (int i = v0; i < v1; ++i) {
-      const auto ri = receiver.row(i).array();
-      for (int e = offsets[i]; e < offsets[i + 1]; ++e) {
-        hidden.row(e - e0).array() = (ri + sender.row(neighbours[e]).array()).max(0.0f) * s0 + t0;
-      }
-    }
-    Eigen::Map<RowMatrixXf> messages = ws->Matrix(WorkspaceSlot::kEdgeMessages, rows, c);
-    messages.noalias() = hidden * lin1_t_;
-    for (int i = v0; i < v1; ++i) {
-      auto o = out.row(i).array();
-      for (int e = offsets[i]; e < offsets[i + 1]; ++e) {
-        const auto m = (messages.row(e - e0).array() + bias1_.array()).max(0.0f) * s1 + t1;
-        if (e == offsets[i]) {
-          o = m;
-        } else {
-          o = o.max(m);
-        }
-      }
-    }
-    v0 = v1;
-  }
+  int block_rows = kEdgeBlockRows;
+  for (int i = 0; i < n; ++i) block_rows = std::max(block_rows, offsets[i + 1] - offsets[i]);
+  simd::EdgeConvArgs args{ConstView(x),
+                          receiver_t_.data(),
+                          sender_t_.data(),
+                          bias0_.data(),
+                          bn0_.scale.data(),
+                          bn0_.shift.data(),
+                          lin1_t_.data(),
+                          bias1_.data(),
+                          bn1_.scale.data(),
+                          bn1_.shift.data(),
+                          c,
+                          offsets,
+                          graph.neighbours.data(),
+                          block_rows,
+                          ws->Matrix(WorkspaceSlot::kEdgeReceiver, n, c).data(),
+                          ws->Matrix(WorkspaceSlot::kEdgeSender, n, c).data(),
+                          ws->Matrix(WorkspaceSlot::kEdgeHidden, block_rows, c).data(),
+                          ws->Matrix(WorkspaceSlot::kEdgeMessages, block_rows, c).data(),
+                          View(out)};
+  (kernels ? *kernels : simd::ActiveKernels()).edge_conv(args);
 }
 
 RowMatrixXf EdgeConvReference(const EdgeConvParams& p, double eps, ConstMatrixRef x,

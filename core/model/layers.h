@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
+#include "core/model/simd_kernels.h"
 #include "core/model/workspace.h"
 #include "core/preprocess/graph.h"
 
@@ -43,8 +44,9 @@ class DenseLayer {
   int in_channels() const { return static_cast<int>(weight_t_.rows()); }
   int out_channels() const { return static_cast<int>(weight_t_.cols()); }
 
-  // y (R×out) = layer(x (R×in)); y must not alias x.
-  void Forward(ConstMatrixRef x, MatrixRef y) const;
+  // y (R×out) = layer(x (R×in)); y must not alias x. `kernels` null: the process's
+  // simd::ActiveKernels() (tests pass each supported copy).
+  void Forward(ConstMatrixRef x, MatrixRef y, const simd::KernelTable* kernels = nullptr) const;
 
  private:
   RowMatrixXf weight_t_;  // in×out
@@ -80,8 +82,8 @@ class EdgeConv {
 
   // out (N×C_out) for x (N×C_in) on `graph` (N vertices, every row non-empty,
   // as BuildVertexGraph makes). out must not alias x.
-  void Forward(ConstMatrixRef x, const VertexGraph& graph, Workspace* workspace,
-               MatrixRef out) const;
+  void Forward(ConstMatrixRef x, const VertexGraph& graph, Workspace* workspace, MatrixRef out,
+               const simd::KernelTable* kernels = nullptr) const;
 
  private:
   RowMatrixXf receiver_t_;  // C_in×C_out, (A − B)ᵀ

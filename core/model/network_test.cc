@@ -94,6 +94,67 @@ TEST(EdgeConvTest, FastPathMatchesPerEdgeReference) {
   }
 }
 
+// Every compiled SIMD copy this CPU runs (simd_kernels.h) against the per-edge reference,
+// on a mesh and on a star whose centre has more edges than one GEMM block.
+TEST(EdgeConvTest, EverySupportedKernelCopyMatchesTheReference) {
+  const Mesh mesh = Sphere(30, 40, 2);
+  absl::StatusOr<VertexGraph> sphere = BuildVertexGraph(mesh.num_vertices(), mesh.faces);
+  ASSERT_TRUE(sphere.ok());
+  VertexGraph star;  // vertex 0 receives from all others; each other vertex from 0 only
+  const int n = kEdgeBlockRows + 200;
+  star.row_offsets = {0, n - 1};
+  for (int j = 1; j < n; ++j) star.neighbours.push_back(j);
+  for (int i = 1; i < n; ++i) {
+    star.neighbours.push_back(0);
+    star.row_offsets.push_back(static_cast<int32_t>(star.neighbours.size()));
+  }
+  const std::vector<const simd::KernelTable*> tables = simd::SupportedKernels();
+  ASSERT_FALSE(tables.empty());
+  EXPECT_STREQ(tables.back()->isa, "baseline");
+  for (const VertexGraph* graph : {&*sphere, &star}) {
+    const int vertices = static_cast<int>(graph->row_offsets.size()) - 1;
+    const EdgeConvParams params = RandomEdgeConv(16, 64, 11);
+    absl::StatusOr<EdgeConv> conv = EdgeConv::Create(params, 1e-5);
+    ASSERT_TRUE(conv.ok());
+    const RowMatrixXf x = RowMatrixXf::Random(vertices, 16);
+    const RowMatrixXf reference = EdgeConvReference(params, 1e-5, x, *graph);
+    const float scale = reference.cwiseAbs().maxCoeff();
+    for (const simd::KernelTable* table : tables) {
+      Workspace ws;
+      RowMatrixXf out(vertices, 64);
+      conv->Forward(x, *graph, &ws, out, table);
+      EXPECT_LT((out - reference).cwiseAbs().maxCoeff(), 1e-5f * scale)
+          << table->isa << " on " << vertices << " vertices";
+    }
+  }
+}
+
+TEST(DenseLayerTest, EverySupportedKernelCopyMatchesPlainEigen) {
+  const RowMatrixXf weight = RowMatrixXf::Random(48, 20), bias = RowMatrixXf::Random(1, 48);
+  BatchNormParams bn{Eigen::RowVectorXf::Random(48), Eigen::RowVectorXf::Random(48),
+                     Eigen::RowVectorXf::Random(48),
+                     Eigen::RowVectorXf::Random(48).array().abs() + 0.5f};
+  const RowMatrixXf x = RowMatrixXf::Random(300, 20);
+  const BatchNormParams* none = nullptr;
+  const BatchNormParams* with = &bn;
+  for (const BatchNormParams* norm : {none, with}) {
+    absl::StatusOr<DenseLayer> layer = DenseLayer::Create(weight, bias, norm, 1e-5);
+    ASSERT_TRUE(layer.ok());
+    RowMatrixXf expected = (x * weight.transpose()).rowwise() + Eigen::RowVectorXf(bias);
+    if (norm != nullptr) {
+      const ChannelAffine a = ChannelAffine::FoldBatchNorm(bn, 1e-5);
+      for (Eigen::Index r = 0; r < expected.rows(); ++r) {
+        expected.row(r) = expected.row(r).cwiseMax(0.0f).cwiseProduct(a.scale) + a.shift;
+      }
+    }
+    for (const simd::KernelTable* table : simd::SupportedKernels()) {
+      RowMatrixXf y(300, 48);
+      layer->Forward(x, y, table);
+      EXPECT_LT((y - expected).cwiseAbs().maxCoeff(), 1e-4f) << table->isa;
+    }
+  }
+}
+
 class TinyNetworkTest : public ::testing::Test {
  protected:
   void SetUp() override {

@@ -1,0 +1,110 @@
+// The kernels of simd_kernels.h. core/model/CMakeLists.txt compiles this file once per
+// instruction set with RIGLESS_SIMD_NS (the namespace of the copy's table) and, for the
+// non-baseline copies, RIGLESS_SIMD_EIGEN_NS: Eigen's namespace is renamed by the
+// preprocessor so that no Eigen template instantiated here under AVX flags can be merged
+// by the linker with the baseline instantiation of the same name.
+#ifdef RIGLESS_SIMD_EIGEN_NS
+#define Eigen RIGLESS_SIMD_EIGEN_NS
+#endif
+#include <Eigen/Core>
+
+#include "core/model/simd_kernels.h"
+
+#ifndef RIGLESS_SIMD_NS
+#error "compile with -DRIGLESS_SIMD_NS=<isa> (see core/model/CMakeLists.txt)"
+#endif
+#define RIGLESS_SIMD_STR2(x) #x
+#define RIGLESS_SIMD_STR(x) RIGLESS_SIMD_STR2(x)
+
+namespace rigless::simd::RIGLESS_SIMD_NS {
+namespace {
+
+using Matrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Map = Eigen::Map<Matrix, 0, Eigen::OuterStride<>>;
+using ConstMap = Eigen::Map<const Matrix, 0, Eigen::OuterStride<>>;
+using Row = Eigen::Map<const Eigen::RowVectorXf>;
+
+Map View(const MatrixView& m) {
+  return Map(m.data, m.rows, m.cols, Eigen::OuterStride<>(m.stride));
+}
+ConstMap View(const ConstMatrixView& m) {
+  return ConstMap(m.data, m.rows, m.cols, Eigen::OuterStride<>(m.stride));
+}
+ConstMap Dense(const float* data, int rows, int cols) {
+  return ConstMap(data, rows, cols, Eigen::OuterStride<>(cols));
+}
+Map Dense(float* data, int rows, int cols) {
+  return Map(data, rows, cols, Eigen::OuterStride<>(cols));
+}
+
+void DenseForward(const DenseArgs& a) {
+  const ConstMap x = View(a.x);
+  Map y = View(a.y);
+  const int out = a.y.cols;
+  y.noalias() = x * Dense(a.weight_t, a.x.cols, out);
+  const Row bias(a.bias, out);
+  if (a.scale != nullptr) {
+    const Row scale(a.scale, out), shift(a.shift, out);
+    for (Eigen::Index r = 0; r < y.rows(); ++r) {
+      y.row(r).array() =
+          (y.row(r).array() + bias.array()).max(0.0f) * scale.array() + shift.array();
+    }
+  } else {
+    y.rowwise() += bias;
+  }
+}
+
+void EdgeConvForward(const EdgeConvArgs& a) {
+  const ConstMap x = View(a.x);
+  const int n = a.x.rows;
+  const int c = a.c_out;
+  Map receiver = Dense(a.receiver, n, c);
+  Map sender = Dense(a.sender, n, c);
+  receiver.noalias() = x * Dense(a.receiver_t, a.x.cols, c);
+  receiver.rowwise() += Row(a.bias0, c);
+  sender.noalias() = x * Dense(a.sender_t, a.x.cols, c);
+  Map out = View(a.out);
+  const int32_t* offsets = a.row_offsets;
+  const auto s0 = Row(a.scale0, c).array();
+  const auto t0 = Row(a.shift0, c).array();
+  const auto b1 = Row(a.bias1, c).array();
+  const auto s1 = Row(a.scale1, c).array();
+  const auto t1 = Row(a.shift1, c).array();
+  const ConstMap lin1 = Dense(a.lin1_t, c, c);
+  int v0 = 0;
+  while (v0 < n) {
+    // Consecutive receivers whose edges fit one block (at least one receiver).
+    int v1 = v0 + 1;
+    while (v1 < n && offsets[v1 + 1] - offsets[v0] <= a.block_rows) ++v1;
+    const int e0 = offsets[v0];
+    const int rows = offsets[v1] - e0;
+    Map hidden = Dense(a.hidden, rows, c);
+    for (int i = v0; i < v1; ++i) {
+      const auto ri = receiver.row(i).array();
+      for (int e = offsets[i]; e < offsets[i + 1]; ++e) {
+        hidden.row(e - e0).array() = (ri + sender.row(a.neighbours[e]).array()).max(0.0f) * s0 + t0;
+      }
+    }
+    Map messages = Dense(a.messages, rows, c);
+    messages.noalias() = hidden * lin1;
+    for (int i = v0; i < v1; ++i) {
+      auto o = out.row(i).array();
+      for (int e = offsets[i]; e < offsets[i + 1]; ++e) {
+        const auto m = (messages.row(e - e0).array() + b1).max(0.0f) * s1 + t1;
+        if (e == offsets[i]) {
+          o = m;
+        } else {
+          o = o.max(m);
+        }
+      }
+    }
+    v0 = v1;
+  }
+}
+
+}  // namespace
+
+extern const KernelTable kTable;
+const KernelTable kTable{RIGLESS_SIMD_STR(RIGLESS_SIMD_NS), &DenseForward, &EdgeConvForward};
+
+}  // namespace rigless::simd::RIGLESS_SIMD_NS
