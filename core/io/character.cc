@@ -538,8 +538,23 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
         track.scale_times.push_back(key.mTime / ticks);
         track.scales.emplace_back(key.mValue.x, key.mValue.y, key.mValue.z);
       }
-      for (const auto* times :
-           {&track.translation_times, &track.rotation_times, &track.scale_times}) {
+      // Interpolate and the clip's range need ascending, finite key times; assimp passes
+      // on whatever the file says (glTF requires increasing times, a broken file may not
+      // have them), and a second channel for the same node would append its keys.
+      const std::pair<const std::vector<double>*, const char*> components[] = {
+          {&track.translation_times, "translation"},
+          {&track.rotation_times, "rotation"},
+          {&track.scale_times, "scale"}};
+      for (const auto& [times, what] : components) {
+        for (size_t k = 0; k < times->size(); ++k) {
+          if (!std::isfinite((*times)[k]) || (k > 0 && (*times)[k] < (*times)[k - 1])) {
+            return absl::InvalidArgumentError(
+                absl::StrCat(file, ": clip '", clip.name, "' keys ", what, " of node '",
+                             channel->mNodeName.C_Str(), "' at time ", (*times)[k], " (key ", k,
+                             k > 0 ? absl::StrCat(", after ", (*times)[k - 1]) : std::string(),
+                             "): key times must be finite and ascending, one channel per node"));
+          }
+        }
         if (times->empty()) continue;
         first = std::min(first, times->front());
         last = std::max(last, times->back());
