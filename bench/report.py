@@ -92,6 +92,21 @@ def plots(res, images: Path) -> list[str]:
     made.append("scaling.png")
 
     # 3. Wire.
+    base = {(r["source_faces_budget"], r["target_vertices"]): r
+            for r in _rows(res, "frame", series="baseline_kernels")}
+    if base:
+        L.append("\nThe same small-model rows with the portable kernels forced (`RIGLESS_SIMD=baseline`, "
+                 "SSE2, what a CPU without AVX2 runs), same run:\n")
+        L.append("| source proxy faces | target v | encoder baseline | encoder dispatched | speed-up | "
+                 "total baseline | total dispatched | load |")
+        L.append("|---:|---:|---|---|---:|---|---|---|")
+        for r in _rows(res, "frame", model="small", series="main"):
+            b = base.get((r["source_faces_budget"], r["target_vertices"]))
+            if b:
+                L.append(f"| {r['source_proxy_faces']} | {r['target_vertices']} | {_ms(b['ms']['encoder'])} | "
+                         f"{_ms(r['ms']['encoder'])} ({r.get('kernels', '?')}) | "
+                         f"{b['ms']['encoder']['median'] / r['ms']['encoder']['median']:.1f}× | "
+                         f"{_ms(b['ms']['total'])} | {_ms(r['ms']['total'])} | {_la(b)} |")
     wire = _rows(res, "wire")
     if wire:
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -155,7 +170,10 @@ def render(res, repo: Path) -> str:
     L.append("## Machine\n")
     L.append(f"- CPU: {m['cpu']} ({', '.join(m['simd'])}); nproc {m['nproc_cmd']}; kernel {m['kernel']}")
     L.append(f"- Load average at start {m['loadavg']}, at end {m.get('loadavg_end')}")
-    L.append(f"- {m['compiler']}; {m['cmake']}; Eigen {m['eigen']}; Release (-O3, no -march)")
+    kern = sorted({r["kernels"] for r in res["rows"] if r.get("kind") == "frame" and "kernels" in r})
+    L.append(f"- {m['compiler']}; {m['cmake']}; Eigen {m['eigen']}; Release (-O3, portable x86-64 baseline); "
+             f"the network's layers are dispatched at run time (`core/model/simd_kernels.h`), kernels used: "
+             f"{', '.join(kern) or '?'}")
     L.append(f"- {m['python']} (/usr/bin/python3), torch {m['torch']}, matplotlib {m['matplotlib']}")
     blas = next((r["blas"] for r in res["rows"] if r.get("kind") == "torch_frame"), None)
     if blas:
@@ -170,7 +188,9 @@ def render(res, repo: Path) -> str:
              "vertex count, frames a waist-bend animation. One thread everywhere. Times: median "
              "[min–max] in ms over the timed frames (one warm-up frame dropped).\n")
 
-    gemm = _rows(res, "gemm")
+    gemm_all = _rows(res, "gemm")
+    gemm = [r for r in gemm_all if r.get("kernels", "baseline") != "baseline"] or gemm_all
+    gemm_base = [r for r in gemm_all if r.get("kernels") == "baseline"]
     peak = gemm[0]["gflops_median"] if gemm else None
 
     L.append("## 1. Per frame, per stage (C++, 1 thread)\n")
@@ -180,6 +200,21 @@ def render(res, repo: Path) -> str:
         L.append(f"| {r['model']} | {r['source_proxy_vertices']} / {r['source_proxy_faces']} | "
                  f"{r['target_vertices']} | " + " | ".join(_ms(r["ms"][s]) for s in STAGES + ("total",)) +
                  f" | {r['encoder_gflops']:.1f} | {_la(r)} |")
+    base = {(r["source_faces_budget"], r["target_vertices"]): r
+            for r in _rows(res, "frame", series="baseline_kernels")}
+    if base:
+        L.append("\nThe same small-model rows with the portable kernels forced (`RIGLESS_SIMD=baseline`, "
+                 "SSE2, what a CPU without AVX2 runs), same run:\n")
+        L.append("| source proxy faces | target v | encoder baseline | encoder dispatched | speed-up | "
+                 "total baseline | total dispatched | load |")
+        L.append("|---:|---:|---|---|---:|---|---|---|")
+        for r in _rows(res, "frame", model="small", series="main"):
+            b = base.get((r["source_faces_budget"], r["target_vertices"]))
+            if b:
+                L.append(f"| {r['source_proxy_faces']} | {r['target_vertices']} | {_ms(b['ms']['encoder'])} | "
+                         f"{_ms(r['ms']['encoder'])} ({r.get('kernels', '?')}) | "
+                         f"{b['ms']['encoder']['median'] / r['ms']['encoder']['median']:.1f}× | "
+                         f"{_ms(b['ms']['total'])} | {_ms(r['ms']['total'])} | {_la(b)} |")
     wire = _rows(res, "wire")
     if wire:
         L.append("\nWire coding at 16 bits of the same frames (per frame, ms, median [min–max]): " + "; ".join(
@@ -249,19 +284,21 @@ def render(res, repo: Path) -> str:
         L.append("Float32 GEMM 1024×1024, one thread (GFLOP/s, median / best of 9):\n")
         L.append("| sgemm | SIMD | median | best | load |")
         L.append("|---|---|---:|---:|---|")
-        L.append(f"| Eigen in rigless_frame_bench (project flags, same process as the encoder) | SSE2 | "
-                 f"{g['gflops_median']:.1f} | {g['gflops_best']:.1f} | {_la(g)} |")
+        for r in gemm + gemm_base:
+            L.append(f"| rigless_frame_bench through the network's kernels (same process as the encoder) | "
+                     f"{r.get('kernels', '?')} | {r['gflops_median']:.1f} | {r['gflops_best']:.1f} | {_la(r)} |")
         for name, r in eig.items():
             L.append(f"| Eigen, {name} | {r['simd']} | {r['gflops_median']:.1f} | {r['gflops_best']:.1f} | {_la(r)} |")
         for r in tg:
             L.append(f"| PyTorch torch.mm (OpenBLAS) | runtime dispatch | {r['gflops_median']:.1f} | "
                      f"{r['gflops_best']:.1f} | {_la(r)} |")
-        L.append("\nThe project's Release flags carry no `-march`, so Eigen compiles to SSE2 (its "
-                 "`gebp_kernel<…, 8, 4>` is the 4-wide kernel); the same Eigen code with `-march=native` "
-                 "(AVX-512 + FMA here) is the machine's real single-core sgemm peak. Encoder GFLOP/s "
+        L.append("\nThe build is portable (no `-march`); the network's layers run the widest of the "
+                 "baseline (SSE2), AVX2+FMA and AVX-512 copies of their Eigen code the CPU supports. "
+                 "`rigless_gemm_peak_native` (the same Eigen GEMM with `-march=native`) is the "
+                 "machine's single-core sgemm peak that the encoder is measured against. Encoder GFLOP/s "
                  "from the analytic FLOP count of `core/model/network_benchmark.cc` (GEMMs only; the "
                  "max-aggregation and pooling are extra work not counted):\n")
-        L.append("| model | proxy faces | encoder GFLOP | encoder ms | GFLOP/s | % of same-flags peak |"
+        L.append("| model | proxy faces | encoder GFLOP | encoder ms | GFLOP/s | % of same-kernels GEMM |"
                  " % of -march=native peak |")
         L.append("|---|---:|---:|---:|---:|---:|---:|")
         for r in _rows(res, "frame", series="main"):

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
+#include "core/model/simd_kernels.h"
 #include "core/model/tensor_names.h"
 
 namespace rigless {
@@ -223,7 +224,9 @@ absl::StatusOr<PartCodes> PoseTransferNetwork::Encode(const VertexFeatureMatrix&
   // Z0 = Hᵀ [local, 1 gᵀ] = [Hᵀ local, (Hᵀ 1) g]: the broadcast global code
   // never needs its N×G copy.
   RowMatrixXf pooled(num_parts(), l + g);
-  pooled.leftCols(l).noalias() = pooling.transpose() * local_codes;
+  simd::ActiveKernels().transposed_product(
+      {pooling.data(), n, num_parts(), static_cast<int>(pooling.outerStride())},
+      {local_codes.data(), n, l, l}, {pooled.data(), num_parts(), l, l + g});
   const Eigen::VectorXf mass = pooling.colwise().sum().transpose();
   pooled.rightCols(g).noalias() = mass * global;
   PartCodes z(num_parts(), config_.part_code_width);

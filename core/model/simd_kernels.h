@@ -65,6 +65,10 @@ struct KernelTable {
   const char* isa;  // "avx512", "avx2", "baseline"
   void (*dense)(const DenseArgs&);
   void (*edge_conv)(const EdgeConvArgs&);
+  // c = aᵀ · b (a R × M, b R × N, c M × N; c must not alias a or b): the encoder's part
+  // pooling.
+  void (*transposed_product)(const ConstMatrixView& a, const ConstMatrixView& b,
+                             const MatrixView& c);
 };
 
 // Every copy this CPU can run, widest first (the baseline copy always last).

@@ -7,6 +7,8 @@
 #define Eigen RIGLESS_SIMD_EIGEN_NS
 #endif
 #include <Eigen/Core>
+#include <algorithm>
+#include <cstddef>
 
 #include "core/model/simd_kernels.h"
 
@@ -63,13 +65,7 @@ void EdgeConvForward(const EdgeConvArgs& a) {
   receiver.noalias() = x * Dense(a.receiver_t, a.x.cols, c);
   receiver.rowwise() += Row(a.bias0, c);
   sender.noalias() = x * Dense(a.sender_t, a.x.cols, c);
-  Map out = View(a.out);
   const int32_t* offsets = a.row_offsets;
-  const auto s0 = Row(a.scale0, c).array();
-  const auto t0 = Row(a.shift0, c).array();
-  const auto b1 = Row(a.bias1, c).array();
-  const auto s1 = Row(a.scale1, c).array();
-  const auto t1 = Row(a.shift1, c).array();
   const ConstMap lin1 = Dense(a.lin1_t, c, c);
   int v0 = 0;
   while (v0 < n) {
@@ -78,23 +74,29 @@ void EdgeConvForward(const EdgeConvArgs& a) {
     while (v1 < n && offsets[v1 + 1] - offsets[v0] <= a.block_rows) ++v1;
     const int e0 = offsets[v0];
     const int rows = offsets[v1] - e0;
-    Map hidden = Dense(a.hidden, rows, c);
+    // Plain loops over the channels rather than Eigen row expressions: rows are only 32–256
+    // floats, and per-row expression set-up cost as much as the arithmetic.
     for (int i = v0; i < v1; ++i) {
-      const auto ri = receiver.row(i).array();
+      const float* ri = a.receiver + static_cast<size_t>(i) * c;
       for (int e = offsets[i]; e < offsets[i + 1]; ++e) {
-        hidden.row(e - e0).array() = (ri + sender.row(a.neighbours[e]).array()).max(0.0f) * s0 + t0;
+        const float* sj = a.sender + static_cast<size_t>(a.neighbours[e]) * c;
+        float* h = a.hidden + static_cast<size_t>(e - e0) * c;
+        for (int k = 0; k < c; ++k)
+          h[k] = std::max(ri[k] + sj[k], 0.0f) * a.scale0[k] + a.shift0[k];
       }
     }
-    Map messages = Dense(a.messages, rows, c);
-    messages.noalias() = hidden * lin1;
+    Dense(a.messages, rows, c).noalias() = Dense(a.hidden, rows, c) * lin1;
     for (int i = v0; i < v1; ++i) {
-      auto o = out.row(i).array();
+      float* o = a.out.data + static_cast<size_t>(i) * a.out.stride;
       for (int e = offsets[i]; e < offsets[i + 1]; ++e) {
-        const auto m = (messages.row(e - e0).array() + b1).max(0.0f) * s1 + t1;
+        const float* m = a.messages + static_cast<size_t>(e - e0) * c;
         if (e == offsets[i]) {
-          o = m;
+          for (int k = 0; k < c; ++k)
+            o[k] = std::max(m[k] + a.bias1[k], 0.0f) * a.scale1[k] + a.shift1[k];
         } else {
-          o = o.max(m);
+          for (int k = 0; k < c; ++k) {
+            o[k] = std::max(o[k], std::max(m[k] + a.bias1[k], 0.0f) * a.scale1[k] + a.shift1[k]);
+          }
         }
       }
     }
@@ -102,9 +104,14 @@ void EdgeConvForward(const EdgeConvArgs& a) {
   }
 }
 
+void TransposedProduct(const ConstMatrixView& a, const ConstMatrixView& b, const MatrixView& c) {
+  View(c).noalias() = View(a).transpose() * View(b);
+}
+
 }  // namespace
 
 extern const KernelTable kTable;
-const KernelTable kTable{RIGLESS_SIMD_STR(RIGLESS_SIMD_NS), &DenseForward, &EdgeConvForward};
+const KernelTable kTable{RIGLESS_SIMD_STR(RIGLESS_SIMD_NS), &DenseForward, &EdgeConvForward,
+                         &TransposedProduct};
 
 }  // namespace rigless::simd::RIGLESS_SIMD_NS

@@ -185,7 +185,9 @@ absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
   t.kabsch = SecondsSince(start);
   if (options.use_decoder) {
     start = Clock::now();
-    Workspace workspace;
+    // One per thread, kept: it grows to the largest proxy once instead of allocating and
+    // zeroing megabytes of message buffers every frame.
+    thread_local Workspace workspace;
     ASSIGN_OR_RETURN(PartCodes posed_codes, network_->Encode(features, source.proxy_rest.graph,
                                                              source.proxy_pooling, &workspace));
     t.encoder = SecondsSince(start);
