@@ -143,6 +143,39 @@ struct Client::Impl {
   }
 };
 
+namespace {
+
+// The coding of source frames: frame_bits, or the step of source_max_error_of_height.
+absl::StatusOr<FrameCodecOptions> SourceCoding(const ClientOptions& options, const MeshRef& source,
+                                               const QuantizationBox& box) {
+  FrameCodecOptions coding;
+  coding.bits = options.frame_bits;
+  if (options.source_max_error_of_height > 0) {
+    const double height = wire::MeshHeight(source.mesh.vertices);
+    coding.step = StepForMaxError(options.source_max_error_of_height * height, box);
+    if (!(coding.step > 0)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          source.name, ": ClientOptions.source_max_error_of_height ",
+          options.source_max_error_of_height, " of a height of ", height, " leaves no step"));
+    }
+  }
+  return coding;
+}
+
+// `options`, asking for output_max_error_of_height when they leave output_coding unset.
+v1::TransferOptions WithOutputCoding(const ClientOptions& client,
+                                     const v1::TransferOptions& options) {
+  v1::TransferOptions out = options;
+  if (!out.has_output_coding() && client.output_max_error_of_height > 0) {
+    v1::FrameCoding* coding = out.mutable_output_coding();
+    *coding = wire::DefaultOutputCoding();
+    coding->set_max_error_of_height(static_cast<float>(client.output_max_error_of_height));
+  }
+  return out;
+}
+
+}  // namespace
+
 Client::Client(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Client::~Client() = default;
 
@@ -157,6 +190,16 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Create(const ClientOptions& opti
   }
   if (options.frame_bits < 8 || options.frame_bits > 24) {
     return absl::InvalidArgumentError("ClientOptions.frame_bits must be in 8..24");
+  }
+  if (!(options.source_max_error_of_height >= 0 && options.source_max_error_of_height <= 0.1)) {
+    return absl::InvalidArgumentError(absl::StrCat("ClientOptions.source_max_error_of_height is ",
+                                                   options.source_max_error_of_height,
+                                                   "; it must be in [0, 0.1]"));
+  }
+  if (!(options.output_max_error_of_height >= 0 && options.output_max_error_of_height <= 0.1)) {
+    return absl::InvalidArgumentError(absl::StrCat("ClientOptions.output_max_error_of_height is ",
+                                                   options.output_max_error_of_height,
+                                                   "; it must be in [0, 0.1]"));
   }
   auto impl = std::make_unique<Impl>();
   impl->options = options;
@@ -216,8 +259,7 @@ absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices&
   ASSIGN_OR_RETURN(int uploaded, EnsureMeshes(meshes, target.id));
   (void)uploaded;
   const QuantizationBox source_box = BoxAround(source.mesh.vertices);
-  FrameCodecOptions coding;
-  coding.bits = impl_->options.frame_bits;
+  ASSIGN_OR_RETURN(FrameCodecOptions coding, SourceCoding(impl_->options, source, source_box));
   coding.delta = false;
   ASSIGN_OR_RETURN(FrameEncoder encoder, FrameEncoder::Create(source_box, coding));
   ASSIGN_OR_RETURN(EncodedFrame frame, encoder.Encode(posed));
@@ -225,7 +267,7 @@ absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices&
   v1::TransferRequest request;
   request.set_source_mesh_id(source.id);
   request.set_target_mesh_id(target.id);
-  *request.mutable_options() = options;
+  *request.mutable_options() = WithOutputCoding(impl_->options, options);
   wire::FrameToProto(frame, request.mutable_source_positions());
   wire::BoxToProto(source_box, request.mutable_source_box());
   wire::CodingToProto(coding, request.mutable_source_coding());
@@ -249,8 +291,13 @@ absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices&
   if (!status.ok()) return ToAbsl(status, "Transfer");
   ASSIGN_OR_RETURN(QuantizationBox box, wire::BoxFromProto(response.target_box(), "target_box"));
   FrameCodecOptions out_coding;
-  out_coding.bits =
-      static_cast<int>(options.output_coding().bits() == 0 ? 16 : options.output_coding().bits());
+  if (response.has_target_coding()) {
+    ASSIGN_OR_RETURN(out_coding, wire::CodingFromProto(response.target_coding(), "target_coding"));
+  } else {
+    // A server from before FrameCoding.step: the request's bits (0 = 16).
+    out_coding.bits =
+        static_cast<int>(options.output_coding().bits() == 0 ? 16 : options.output_coding().bits());
+  }
   ASSIGN_OR_RETURN(FrameDecoder decoder, FrameDecoder::Create(box, out_coding));
   ASSIGN_OR_RETURN(EncodedFrame result, wire::FrameFromProto(response.target_positions()));
   return decoder.Decode(result);
@@ -267,8 +314,8 @@ absl::Status Client::Stream(
   ASSIGN_OR_RETURN(int uploaded, EnsureMeshes(meshes, target.id));
   (void)uploaded;
   const QuantizationBox source_box = BoxAround(source.mesh.vertices);
-  FrameCodecOptions source_coding;
-  source_coding.bits = impl_->options.frame_bits;
+  ASSIGN_OR_RETURN(const FrameCodecOptions source_coding,
+                   SourceCoding(impl_->options, source, source_box));
 
   uint64_t next = 0;  // first frame not delivered yet
   int failures = 0;
@@ -287,7 +334,7 @@ absl::Status Client::Stream(
     v1::StreamHeader* header = header_message.mutable_header();
     header->set_source_mesh_id(source.id);
     header->set_target_mesh_id(target.id);
-    *header->mutable_options() = options;
+    *header->mutable_options() = WithOutputCoding(impl_->options, options);
     wire::BoxToProto(source_box, header->mutable_source_box());
     wire::CodingToProto(source_coding, header->mutable_source_coding());
     header->set_first_frame_index(next);

@@ -50,6 +50,17 @@ struct ClientOptions {
   int draco_bits = 14;
   // Bits per coordinate of source frames on the wire. Default 16.
   int frame_bits = 16;
+  // When > 0: source frames are quantised with a step instead of frame_bits, the one that
+  // keeps their error within this fraction of the source rest's height (its Y extent),
+  // e.g. 1e-4, sent as StreamHeader/TransferRequest.source_coding.step. Needs a server
+  // that reads FrameCoding.step (one older than it would misread the frames). Default 0:
+  // frame_bits. At most 0.1.
+  double source_max_error_of_height = 0;
+  // The error bound asked of the server's result frames, as a fraction of the target
+  // rest's height, when a call's TransferOptions leaves output_coding unset (the server
+  // resolves it to a step and reports it; set output_coding to choose otherwise). Default
+  // 1e-4 (the server's own default). 0: send no output_coding at all. At most 0.1.
+  double output_max_error_of_height = 1e-4;
   // Upload chunk size. Default 256 KiB.
   size_t chunk_bytes = 256 << 10;
   // Open a connection of its own instead of sharing one with other Clients of the same

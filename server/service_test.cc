@@ -154,6 +154,50 @@ TEST(ServiceTest, StreamDeliversEveryFrameInOrderAndHitsTheCache) {
   EXPECT_GE(cache.hits, 2u);
 }
 
+// Source frames quantised with a step (ClientOptions.source_max_error_of_height) and
+// results at the default 1e-4 of the height, with linear prediction on both sides.
+TEST(ServiceTest, StreamWithStepCodingsOnBothSides) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  ClientOptions options;
+  options.address = server->address();
+  options.source_max_error_of_height = 1e-4;
+  auto client = *Client::Create(options);
+  Fixture f;
+  const int frames = 10;
+  std::vector<Vertices> results;
+  StreamStats stats;
+  const auto pose = [&](uint64_t i) { return testing::BendUpperHalf(f.source.mesh, 0.05f * i); };
+  absl::Status status = client->Stream(
+      f.source, f.target, {frames, [&](uint64_t i) -> absl::StatusOr<Vertices> { return pose(i); }},
+      {},
+      [&](uint64_t, Vertices v) {
+        results.push_back(std::move(v));
+        return absl::OkStatus();
+      },
+      &stats);
+  ASSERT_TRUE(status.ok()) << status;
+  ASSERT_EQ(results.size(), static_cast<size_t>(frames));
+  const double height = Height(f.target.mesh);
+  for (const int i : {2, 9}) {
+    const Vertices expected = Reference(*server, f.source, pose(i), f.target);
+    // Source error 1e-4 of the source's height moves the result a little; the result's
+    // own quantisation adds at most 1e-4 of the target's height.
+    EXPECT_LT((results[i] - expected).cwiseAbs().maxCoeff(), 3e-4 * height) << i;
+  }
+  std::printf("stream (step codings): %.2f result bytes/vertex/frame, %.2f source\n",
+              static_cast<double>(stats.bytes_received) / (frames * f.target.mesh.num_vertices()),
+              static_cast<double>(stats.bytes_sent) / (frames * f.source.mesh.num_vertices()));
+  // A Transfer decodes with the coding the response reports.
+  absl::StatusOr<Vertices> one = client->Transfer(f.source, pose(4), f.target);
+  ASSERT_TRUE(one.ok()) << one.status();
+  EXPECT_LT((*one - Reference(*server, f.source, pose(4), f.target)).cwiseAbs().maxCoeff(),
+            3e-4 * height);
+  ClientOptions bad = options;
+  bad.output_max_error_of_height = -1;
+  EXPECT_FALSE(Client::Create(bad).ok());
+}
+
 TEST(ServiceTest, ReuploadsAfterTheCacheWasCleared) {
   auto server = StartServer();
   ASSERT_NE(server, nullptr);
@@ -354,6 +398,76 @@ TEST_F(BadInputTest, WrongVertexCountInAFrame) {
   EXPECT_NE(s.error_message().find("frame 1 has " + std::to_string(short_frame.rows())),
             std::string::npos)
       << s.error_message();
+}
+
+// The output coding: unset resolves to a step of 1e-4 of the target's height, reported in
+// StreamStarted and the Transfer response; bad bounds and unresolved source bounds are
+// rejected naming the field.
+TEST_F(BadInputTest, OutputCodingIsResolvedFromTheErrorBound) {
+  const auto started = [&](const v1::StreamTransferRequest& header, v1::FrameCoding* coding) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    auto call = stub_->StreamTransfer(&context);
+    call->Write(header);
+    call->WritesDone();
+    v1::StreamTransferResponse response;
+    while (call->Read(&response)) {
+      if (response.has_started()) *coding = response.started().target_coding();
+    }
+    return call->Finish();
+  };
+  const double height = wire::MeshHeight(f_.target.mesh.vertices);
+  const QuantizationBox box = BoxAround(f_.target.mesh.vertices);
+  v1::FrameCoding coding;
+  ASSERT_TRUE(started(Header(), &coding).ok());
+  EXPECT_FLOAT_EQ(coding.max_error_of_height(), 1e-4f);
+  EXPECT_EQ(coding.step(), StepForMaxError(static_cast<double>(1e-4f) * height, box));
+  EXPECT_LE(coding.step() / 2, 1e-4 * height);
+  EXPECT_TRUE(coding.delta());
+  EXPECT_TRUE(coding.deflate());
+
+  v1::StreamTransferRequest bits = Header();
+  bits.mutable_header()->mutable_options()->mutable_output_coding()->set_bits(14);
+  ASSERT_TRUE(started(bits, &coding).ok());
+  EXPECT_EQ(coding.bits(), 14u);
+  EXPECT_EQ(coding.step(), 0);
+
+  v1::StreamTransferRequest coarse = Header();
+  coarse.mutable_header()->mutable_options()->mutable_output_coding()->set_max_error_of_height(
+      0.5f);
+  grpc::Status s = started(coarse, &coding);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(DetailOf(s).field(), "options.output_coding");
+  EXPECT_NE(s.error_message().find("max_error_of_height is 0.5"), std::string::npos)
+      << s.error_message();
+  v1::StreamTransferRequest fine = Header();
+  fine.mutable_header()->mutable_options()->mutable_output_coding()->set_step(1e-12f);
+  s = started(fine, &coding);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("FrameCodecOptions.step is"), std::string::npos)
+      << s.error_message();
+
+  v1::StreamTransferRequest source = Header();
+  source.mutable_header()->mutable_source_coding()->set_max_error_of_height(1e-4f);
+  s = started(source, &coding);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(DetailOf(s).field(), "header.source_coding");
+
+  // Transfer reports the coding it used.
+  v1::TransferRequest request;
+  request.set_source_mesh_id(f_.source.id);
+  request.set_target_mesh_id(f_.target.id);
+  v1::EncodedPositions* p = request.mutable_source_positions();
+  const Vertices& v = f_.source.mesh.vertices;
+  p->set_encoding(v1::POSITION_ENCODING_RAW_FLOAT32);
+  p->set_vertex_count(static_cast<uint32_t>(v.rows()));
+  p->set_data(std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(float)));
+  grpc::ClientContext context;
+  v1::TransferResponse response;
+  ASSERT_TRUE(stub_->Transfer(&context, request, &response).ok());
+  EXPECT_EQ(response.target_coding().step(),
+            StepForMaxError(static_cast<double>(1e-4f) * height, box));
+  EXPECT_FALSE(response.target_coding().delta());
 }
 
 TEST_F(BadInputTest, NonFiniteFrame) {

@@ -37,21 +37,75 @@ void BoxToProto(const QuantizationBox& box, v1::QuantizationBox* out) {
   }
 }
 
-absl::StatusOr<FrameCodecOptions> CodingFromProto(const v1::FrameCoding& coding,
-                                                  std::string_view field) {
+namespace {
+
+constexpr double kMaxMaxErrorOfHeight = 0.1;
+
+// CodingFromProto, with `height` > 0 to resolve max_error_of_height on `box` (0: reject it).
+absl::StatusOr<FrameCodecOptions> Coding(const v1::FrameCoding& coding, std::string_view field,
+                                         double height, const QuantizationBox* box) {
+  const std::string f(field);
   FrameCodecOptions options;
   options.bits = coding.bits() == 0 ? 16 : static_cast<int>(coding.bits());
   if (options.bits < 8 || options.bits > 24) {
-    return absl::InvalidArgumentError(absl::StrCat(std::string(field), ".bits is ", coding.bits(),
-                                                   "; it must be 8..24 (or 0 for 16)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(f, ".bits is ", coding.bits(), "; it must be 8..24 (or 0 for 16)"));
+  }
+  if (!std::isfinite(coding.step()) || coding.step() < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        f, ".step is ", coding.step(), "; it must be finite and >= 0 (0: quantise by bits)"));
+  }
+  const float max_error = coding.max_error_of_height();
+  if (!std::isfinite(max_error) || max_error < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(f, ".max_error_of_height is ", max_error, "; it must be finite and >= 0"));
+  }
+  options.step = coding.step();
+  if (options.step == 0 && max_error > 0) {
+    if (height <= 0 || box == nullptr) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          f, ".max_error_of_height is ", max_error,
+          " with step 0: only an output coding's error bound is resolved (by the server, on "
+          "the target's height); a coding as given must carry the step its frames use"));
+    }
+    if (max_error > kMaxMaxErrorOfHeight) {
+      return absl::InvalidArgumentError(absl::StrCat(f, ".max_error_of_height is ", max_error,
+                                                     "; allowed are (0, ", kMaxMaxErrorOfHeight,
+                                                     "] (or 0 for bits)"));
+    }
+    options.step = StepForMaxError(static_cast<double>(max_error) * height, *box);
+    if (!(options.step > 0)) {
+      return absl::InvalidArgumentError(absl::StrCat(f, ".max_error_of_height ", max_error,
+                                                     " of a mesh height of ", height,
+                                                     " leaves no positive step"));
+    }
   }
   options.delta = coding.delta();
   options.deflate = coding.deflate();
   return options;
 }
 
+}  // namespace
+
+absl::StatusOr<FrameCodecOptions> CodingFromProto(const v1::FrameCoding& coding,
+                                                  std::string_view field) {
+  return Coding(coding, field, /*height=*/0, /*box=*/nullptr);
+}
+
+absl::StatusOr<FrameCodecOptions> ResolveCoding(const v1::FrameCoding& coding,
+                                                std::string_view field, double height,
+                                                const QuantizationBox& box) {
+  if (coding.step() == 0 && coding.max_error_of_height() > 0 && !(height > 0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        std::string(field), ".max_error_of_height cannot be resolved: the mesh has height ", height,
+        " (no extent in Y)"));
+  }
+  return Coding(coding, field, height, &box);
+}
+
 void CodingToProto(const FrameCodecOptions& options, v1::FrameCoding* out) {
   out->set_bits(static_cast<uint32_t>(options.bits));
+  out->set_step(static_cast<float>(options.step));
   out->set_delta(options.delta);
   out->set_deflate(options.deflate);
 }
@@ -60,6 +114,17 @@ v1::FrameCoding DefaultCoding() {
   v1::FrameCoding coding;
   CodingToProto(FrameCodecOptions{}, &coding);
   return coding;
+}
+
+v1::FrameCoding DefaultOutputCoding() {
+  v1::FrameCoding coding = DefaultCoding();
+  coding.set_max_error_of_height(static_cast<float>(kDefaultMaxErrorOfHeight));
+  return coding;
+}
+
+double MeshHeight(const Vertices& rest) {
+  if (rest.rows() == 0) return 0;
+  return static_cast<double>(rest.col(1).maxCoeff()) - rest.col(1).minCoeff();
 }
 
 absl::StatusOr<EncodedFrame> FrameFromProto(const v1::EncodedPositions& positions) {
@@ -73,6 +138,9 @@ absl::StatusOr<EncodedFrame> FrameFromProto(const v1::EncodedPositions& position
       break;
     case v1::POSITION_ENCODING_QUANTIZED_DELTA:
       frame.encoding = FrameEncoding::kQuantizedDelta;
+      break;
+    case v1::POSITION_ENCODING_QUANTIZED_LINEAR:
+      frame.encoding = FrameEncoding::kQuantizedLinear;
       break;
     default:
       return absl::InvalidArgumentError(absl::StrCat("positions.encoding ",
@@ -99,6 +167,9 @@ void FrameToProto(const EncodedFrame& frame, v1::EncodedPositions* out) {
       break;
     case FrameEncoding::kQuantizedDelta:
       out->set_encoding(v1::POSITION_ENCODING_QUANTIZED_DELTA);
+      break;
+    case FrameEncoding::kQuantizedLinear:
+      out->set_encoding(v1::POSITION_ENCODING_QUANTIZED_LINEAR);
       break;
   }
   out->set_deflated(frame.deflated);

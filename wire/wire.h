@@ -20,13 +20,36 @@ absl::StatusOr<QuantizationBox> BoxFromProto(const v1::QuantizationBox& box,
                                              std::string_view field);
 void BoxToProto(const QuantizationBox& box, v1::QuantizationBox* out);
 
-// bits 0 means the default (16). Errors: InvalidArgument naming `field` for bits
-// outside 8..24.
+// A coding as given (a source coding, or a resolved target coding): bits 0 means the
+// default (16); step > 0 overrides bits. Errors: InvalidArgument naming `field` for bits
+// outside 8..24; a step or max_error_of_height that is negative or not finite; or
+// max_error_of_height > 0 with step 0 (a request only the server resolves, for its output:
+// a source coding must carry the step it was quantised with). With step > 0,
+// max_error_of_height is informational and ignored. Whether the step leaves at most
+// 2^24 - 1 levels per axis depends on the box: FrameEncoder/FrameDecoder::Create check it.
 absl::StatusOr<FrameCodecOptions> CodingFromProto(const v1::FrameCoding& coding,
                                                   std::string_view field);
+// As CodingFromProto, but a max_error_of_height in (0, 0.1] with step 0 is resolved to
+// step = StepForMaxError(max_error_of_height · height, box) (`height`: the rest mesh's Y
+// extent, MeshHeight; `box`: the one the frames are quantised in), so decoded coordinates
+// are within max_error_of_height · height of the input, float32 rounding included.
+// Errors: also max_error_of_height outside (0, 0.1], and a height or box that leaves no
+// positive step (a mesh flat in Y).
+absl::StatusOr<FrameCodecOptions> ResolveCoding(const v1::FrameCoding& coding,
+                                                std::string_view field, double height,
+                                                const QuantizationBox& box);
+// Writes bits, step, delta and deflate (max_error_of_height is left as it is).
 void CodingToProto(const FrameCodecOptions& options, v1::FrameCoding* out);
-// The coding a client gets when it sets none: 16 bits, delta, deflate.
+// 16 bits, delta, deflate: the bits coding of FrameCodecOptions{} (what clients quantise
+// their source frames with by default).
 v1::FrameCoding DefaultCoding();
+// What the server codes its output with when a request leaves output_coding unset:
+// max_error_of_height kDefaultMaxErrorOfHeight (1e-4), delta, deflate; resolve it with
+// ResolveCoding.
+inline constexpr double kDefaultMaxErrorOfHeight = 1e-4;
+v1::FrameCoding DefaultOutputCoding();
+// The height max_error_of_height is a fraction of: the Y extent of `rest` (0 if empty).
+double MeshHeight(const Vertices& rest);
 
 // Errors: InvalidArgument for an unknown encoding value.
 absl::StatusOr<EncodedFrame> FrameFromProto(const v1::EncodedPositions& positions);
