@@ -1,6 +1,8 @@
 """Driver of bench/run (see BENCHMARKS.md): runs rigless_frame_bench, bench/torch_bench.py
 and `rigless load` against a local rigless-server, then writes JSON, plots and BENCHMARKS.md.
-Run through bench/run (it builds first); flags: --quick, --skip-grpc, --skip-torch."""
+Run through bench/run (it builds first); flags: --quick, --skip-grpc, --skip-torch, --wire-only
+(only the frame codec's bytes and errors: procedural frames and the real clip, printed, nothing
+written to BENCHMARKS.md)."""
 from __future__ import annotations
 
 import argparse
@@ -153,14 +155,55 @@ def profile(frames: str) -> dict:
             "loadavg_before": before, "loadavg_after": loadavg()}
 
 
+X_MODELS = Path("/usr/share/assimp/models/X")
+CLIP = "Epileptisch"
+
+
+def wire_rows(frames: str) -> list[dict]:
+    """The wire rows of rigless_frame_bench: the procedural bend (1.5k-face proxy, 10k-vertex
+    torus) and, when assimp-testmodels is installed, the real clip BCN_Epileptic 'Epileptisch'
+    retargeted onto Testwuson."""
+    rows = []
+    for r in run_json_lines([FRAME_BENCH, "--weights", SMALL, "--source-faces", "1500",
+                             "--target-vertices", "10000", "--frames", frames, "--wire"]):
+        if r["kind"] == "wire":
+            r.update(model="small", series="wire")
+            rows.append(r)
+    if (X_MODELS / "BCN_Epileptic.X").exists():
+        for r in run_json_lines([FRAME_BENCH, "--weights", SMALL, "--source-faces", "0",
+                                 "--source-mesh", X_MODELS / "BCN_Epileptic.X", "--clip", CLIP,
+                                 "--target-mesh", X_MODELS / "Testwuson.X", "--frames", frames,
+                                 "--wire"]):
+            if r["kind"] == "wire":
+                r.update(model="small", series="wire_clip")
+                rows.append(r)
+    return rows
+
+
+def print_wire(rows: list[dict]) -> None:
+    print(f"{'motion':12} {'direction':9} {'vertices':>8} {'coding':26} {'B/v/f mean':>10} "
+          f"{'median':>7} {'err/height':>10} {'linear':>7} {'enc ms':>7} {'dec ms':>7}")
+    for r in rows:
+        print(f"{r['motion']:12} {r['direction']:9} {r['vertices']:8d} {r['coding']:26} "
+              f"{r['mean_bytes_per_vertex']:10.2f} {r['delta_bytes_per_vertex']['median']:7.2f} "
+              f"{r['max_error_over_height']:10.2e} {r['linear_frames']:3d}/{r['frames']:<3d} "
+              f"{r['encode_ms']['median']:7.3f} {r['decode_ms']['median']:7.3f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--no-build", action="store_true")
     ap.add_argument("--skip-grpc", action="store_true")
     ap.add_argument("--skip-torch", action="store_true")
+    ap.add_argument("--wire-only", action="store_true")
     a = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
+    if a.wire_only:
+        rows = wire_rows("5" if a.quick else "30")
+        (OUT / "wire.json").write_text(json.dumps(rows, indent=1))
+        print_wire(rows)
+        return
     IMAGES.mkdir(parents=True, exist_ok=True)
     frames = "5" if a.quick else "15"
     res: dict = {"machine": machine(), "started": datetime.datetime.utcnow().isoformat() + "Z",
@@ -178,7 +221,7 @@ def main() -> None:
     if not a.skip_torch:
         rows.extend(run_json_lines([PY, REPO / "bench" / "torch_bench.py", "--gemm"]))
     for model, name in ((SMALL, "small"), (paper, "paper")):
-        extra = ["--gemm", "--wire", "--dump", meshes] if name == "small" else []
+        extra = ["--gemm", "--dump", meshes] if name == "small" else []
         for r in run_json_lines(fb + ["--weights", model, "--source-faces", "1500,5000",
                                       "--target-vertices", "10000,100000", "--frames", frames] + extra):
             r.update(model=name, series="main")
@@ -200,7 +243,8 @@ def main() -> None:
                                   "--target-vertices", tgt_sweep, "--frames", frames]):
         r.update(model="small", series="target_sweep")
         rows.append(r)
-    x = Path("/usr/share/assimp/models/X")
+    rows.extend(wire_rows("30"))
+    x = X_MODELS
     if (x / "BCN_Epileptic.X").exists():
         for r in run_json_lines(fb + ["--weights", SMALL, "--source-faces", "0", "--source-mesh",
                                       x / "BCN_Epileptic.X", "--target-mesh", x / "Testwuson.X",

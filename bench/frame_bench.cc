@@ -3,11 +3,18 @@
 //
 //   rigless_frame_bench --weights W [--source-faces 1500,5000] [--target-vertices 10000,100000]
 //                       [--frames 15] [--gemm] [--wire] [--dump DIR]
+//                       [--source-mesh F [--clip NAME]] [--target-mesh F]
 //
 // Meshes are procedural (tests/testing/test_meshes.h): the source is StickFigure(4)
 // (~50k faces) run on a proxy of the requested face budget; targets are tori of about
 // the requested vertex count (PrepareMesh gives them their own proxy). Medians,
 // min and max of --frames timed frames after one warm-up; everything on one thread.
+// --clip NAME (with a character --source-mesh): the frames are that clip at 30 fps
+// instead of the procedural bend. --wire prints, per direction (upload = source frames,
+// download = the transferred target frames), bytes/vertex/frame and max error/height for
+// the codings of "codings" below: bits 8..16, 16 bits without linear prediction (the
+// coding before FrameCoding.step), and the step of max_error_of_height 1e-4 (the server's
+// default output coding) with and without linear prediction.
 #include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
@@ -15,6 +22,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -113,7 +121,7 @@ int main(int argc, char** argv) {
   std::vector<int> target_vertices = {10000, 100000};
   int frames = 15;
   bool gemm = false, wire = false;
-  std::string dump, source_path, target_path;
+  std::string dump, source_path, target_path, clip_name;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -141,11 +149,13 @@ int main(int argc, char** argv) {
       source_path = next();
     else if (a == "--target-mesh")
       target_path = next();
+    else if (a == "--clip")
+      clip_name = next();
     else {
       std::fprintf(stderr,
                    "usage: %s --weights W [--source-faces A,B] [--target-vertices A,B] "
                    "[--frames N] [--gemm] [--wire] [--dump DIR] [--source-mesh F] "
-                   "[--target-mesh F]\n",
+                   "[--clip NAME] [--target-mesh F]\n",
                    argv[0]);
       return 2;
     }
@@ -191,6 +201,21 @@ int main(int argc, char** argv) {
     auto m = LoadAnyMesh(source_path);
     if (!m.ok()) Die(m.status());
     source_mesh = *std::move(m);
+  }
+  // Frame f of the source motion: the clip (30 fps, held at its end) or the bend.
+  std::function<rigless::Vertices(int)> frame_of = [&](int f) { return Frame(source_mesh, f); };
+  std::shared_ptr<rigless::Character> character;
+  if (!clip_name.empty()) {
+    auto c = rigless::LoadCharacter(source_path);
+    if (!c.ok()) Die(c.status());
+    character = std::make_shared<rigless::Character>(*std::move(c));
+    const int clip = rigless::FindClip(*character, clip_name);
+    if (clip < 0) Die(absl::NotFoundError("no clip " + clip_name + " in " + source_path));
+    const rigless::AnimationClip& ac = character->clips[clip];
+    frame_of = [character, clip, start = ac.start_s, duration = ac.duration_s](int f) {
+      return rigless::PoseAtTime(*character, clip, start + std::min(f / 30.0, duration));
+    };
+    source_mesh = character->rest;
   }
   rigless::Mesh target_file;
   if (!target_path.empty()) {
@@ -238,7 +263,7 @@ int main(int argc, char** argv) {
     if (!dump.empty()) {
       std::filesystem::create_directories(dump);
       rigless::Mesh posed = src.proxy.mesh;
-      const rigless::Vertices frame = Frame(source_mesh, 3);
+      const rigless::Vertices frame = frame_of(3);
       for (int i = 0; i < posed.num_vertices(); ++i)
         posed.vertices.row(i) = frame.row(src.proxy.source_vertex[i]);
       const std::string p = dump + "/source_proxy_" + std::to_string(sf);
@@ -267,7 +292,7 @@ int main(int argc, char** argv) {
       std::vector<double> feat, enc, kab, dec, lbs, total;
       std::vector<rigless::Vertices> outputs;
       for (int f = 0; f <= frames; ++f) {
-        const rigless::Vertices posed = Frame(source_mesh, f);
+        const rigless::Vertices posed = frame_of(f);
         rigless::TransferTimings tt;
         t0 = Clock::now();
         auto out = (*retargeter)->Transfer(src, posed, **target, {}, &tt);
@@ -306,20 +331,32 @@ int main(int argc, char** argv) {
         std::vector<rigless::Vertices> frames;
       };
       std::vector<rigless::Vertices> up;
-      for (int f = 0; f <= frames; ++f) up.push_back(Frame(source_mesh, f));
+      for (int f = 0; f <= frames; ++f) up.push_back(frame_of(f));
       const Dir dirs[] = {{"upload", source_mesh.vertices, up},
                           {"download", target_mesh.vertices, outputs}};
       for (const Dir& d : dirs) {
         const rigless::QuantizationBox box = rigless::BoxAround(d.rest);
         const double height = Height(d.rest);
+        struct Coding {
+          std::string name;
+          rigless::FrameCodecOptions options;
+        };
+        std::vector<Coding> codings;
         for (int bits : {8, 10, 12, 14, 16}) {
-          rigless::FrameCodecOptions fo;
-          fo.bits = bits;
+          codings.push_back({"bits" + std::to_string(bits), {.bits = bits}});
+        }
+        codings.push_back({"bits16_delta_only", {.bits = 16, .linear = false}});
+        const double step = rigless::StepForMaxError(1e-4 * height, box);
+        codings.push_back({"max_error_1e-4", {.step = step}});
+        codings.push_back({"max_error_1e-4_delta_only", {.step = step, .linear = false}});
+        for (const Coding& coding : codings) {
+          const rigless::FrameCodecOptions& fo = coding.options;
           auto encoder = rigless::FrameEncoder::Create(box, fo);
           auto decoder = rigless::FrameDecoder::Create(box, fo);
           if (!encoder.ok() || !decoder.ok()) Die(absl::InternalError("codec create failed"));
           std::vector<double> bpv, enc_t, dec_t;
           double key_bpv = 0, max_err = 0;
+          int linear_frames = 0;
           for (size_t f = 0; f < d.frames.size(); ++f) {
             t0 = Clock::now();
             auto ef = encoder->Encode(d.frames[f]);
@@ -332,6 +369,7 @@ int main(int argc, char** argv) {
             max_err =
                 std::max(max_err, static_cast<double>((*dv - d.frames[f]).cwiseAbs().maxCoeff()));
             const double b = static_cast<double>(ef->bytes.size()) / d.frames[f].rows();
+            linear_frames += ef->encoding == rigless::FrameEncoding::kQuantizedLinear;
             if (f == 0) {
               key_bpv = b;
             } else {
@@ -341,13 +379,22 @@ int main(int argc, char** argv) {
             }
           }
           const Stats s = Summarise(bpv);
+          // bits is 0 for step codings; the mean is what a stream averages to.
+          double mean = 0;
+          for (double b : bpv) mean += b;
+          mean /= std::max<size_t>(1, bpv.size());
           std::printf(
               "{\"kind\": \"wire\", \"direction\": \"%s\", \"source_faces_budget\": %d, "
-              "\"vertices\": %d, \"bits\": %d, \"key_bytes_per_vertex\": %.3f, "
-              "\"delta_bytes_per_vertex\": %s, \"raw_bytes_per_vertex\": 12, "
+              "\"motion\": \"%s\", \"vertices\": %d, \"coding\": \"%s\", \"bits\": %d, "
+              "\"step\": %.6g, \"linear\": %s, \"linear_frames\": %d, \"frames\": %zu, "
+              "\"key_bytes_per_vertex\": %.3f, \"delta_bytes_per_vertex\": %s, "
+              "\"mean_bytes_per_vertex\": %.3f, \"raw_bytes_per_vertex\": 12, "
               "\"max_error_over_height\": %.3g, \"encode_ms\": %s, \"decode_ms\": %s}\n",
-              d.name, sf, static_cast<int>(d.rest.rows()), bits, key_bpv, Json(s, 1.0).c_str(),
-              max_err / height, Json(Summarise(enc_t)).c_str(), Json(Summarise(dec_t)).c_str());
+              d.name, sf, clip_name.empty() ? "bend" : clip_name.c_str(),
+              static_cast<int>(d.rest.rows()), coding.name.c_str(), fo.step > 0 ? 0 : fo.bits,
+              fo.step, fo.linear ? "true" : "false", linear_frames, d.frames.size() - 1, key_bpv,
+              Json(s, 1.0).c_str(), mean, max_err / height, Json(Summarise(enc_t)).c_str(),
+              Json(Summarise(dec_t)).c_str());
           std::fflush(stdout);
         }
       }

@@ -111,7 +111,9 @@ def plots(res, images: Path) -> list[str]:
     if wire:
         fig, ax = plt.subplots(figsize=(6, 4))
         for d in ("upload", "download"):
-            rows = sorted((r for r in wire if r["direction"] == d), key=lambda r: r["bits"])
+            rows = sorted((r for r in wire if r["direction"] == d and r.get("bits", 0) > 0
+                           and r.get("linear", True) and r.get("series", "wire") == "wire"),
+                          key=lambda r: r["bits"])
             ax.plot([r["max_error_over_height"] for r in rows],
                     [r["delta_bytes_per_vertex"]["median"] for r in rows], "o-", label=f"{d} delta frames")
             ax.plot([r["max_error_over_height"] for r in rows],
@@ -316,11 +318,12 @@ def render(res, repo: Path) -> str:
              "upload = posed source frames, download = the transferred target frames (a torus "
              "target moves little, so its deltas are small: real characters compress less). "
              "Error = max |decoded − input| over all coordinates / rest height.\n")
-    L.append("| direction | vertices | bits | key frame B/v | delta frame B/v median [min–max] | max error / height | load |")
+    L.append("| direction (motion) | vertices | coding | key frame B/v | delta frame B/v median [min–max] | max error / height | load |")
     L.append("|---|---:|---:|---:|---|---:|---|")
     for r in wire:
         d = r["delta_bytes_per_vertex"]
-        L.append(f"| {r['direction']} | {r['vertices']} | {r['bits']} | {r['key_bytes_per_vertex']:.2f} | "
+        L.append(f"| {r['direction']} ({r.get('motion', 'bend')}) | {r['vertices']} | {r.get('coding', r['bits'])} | "
+                 f"{r['key_bytes_per_vertex']:.2f} | "
                  f"{d['median']:.2f} [{d['min']:.2f}–{d['max']:.2f}] | {r['max_error_over_height']:.2g} | {_la(r)} |")
     L.append("\nDraco upload of the rest mesh (`EncodeDraco` defaults, 14-bit positions) vs raw float32 "
              "positions + int32 faces:\n")
@@ -403,7 +406,7 @@ def render(res, repo: Path) -> str:
             c = [r for r in ok if r["direction"] == d]
             if c:
                 best[d] = min(c, key=lambda r: r["delta_bytes_per_vertex"]["median"])
-        txt = "; ".join(f"{d}: {r['delta_bytes_per_vertex']['median']:.2f} B/v at {r['bits']} bits "
+        txt = "; ".join(f"{d}: {r['delta_bytes_per_vertex']['median']:.2f} B/v at {r.get('coding', r['bits'])} "
                         f"(err {r['max_error_over_height']:.1g})" for d, r in best.items())
         met = best and all(r["delta_bytes_per_vertex"]["median"] <= 2 for r in best.values())
         L.append(f"| ≤ 2 B/vertex/frame at ≤ 1e-4 height error | {txt} | {'met' if met else 'missed'} | "

@@ -160,6 +160,7 @@ class Encoding(enum.IntEnum):
     RAW_FLOAT32 = 0
     QUANTIZED = 1
     QUANTIZED_DELTA = 2
+    QUANTIZED_LINEAR = 3  # residuals to 2·q[f-1] - q[f-2]
 
 
 @dataclass(frozen=True)
@@ -298,16 +299,17 @@ class FrameEncoder:
 class FrameDecoder:
     """FrameDecoder: decodes one stream's frames in the order they were encoded."""
 
-    def __init__(self, box: Box, bits: int = 16):
-        self.box, self.bits = box, bits
+    def __init__(self, box: Box, bits: int = 16, step: float = 0.0):
+        self.box, self.bits, self.step = box, bits, step
         self._previous: Optional[np.ndarray] = None
+        self._previous2: Optional[np.ndarray] = None  # the frame before, same chain
 
     def decode(self, frame: Frame) -> np.ndarray:
         n = frame.vertex_count
         payload = zlib.decompress(frame.data) if frame.deflated else frame.data
         if frame.encoding == Encoding.RAW_FLOAT32:
             assert len(payload) == 12 * n, f"raw frame of {len(payload)} bytes for {n} vertices"
-            self._previous = None
+            self._previous = self._previous2 = None
             return np.frombuffer(payload, dtype="<f4").reshape(n, 3).astype(np.float32)
         values = unzigzag(read_varints(payload, 3 * n))
         if frame.encoding == Encoding.QUANTIZED_DELTA:
@@ -315,14 +317,26 @@ class FrameDecoder:
                 "delta frame without a previous quantised frame of the same size"
             )
             q = self._previous + values
+        elif frame.encoding == Encoding.QUANTIZED_LINEAR:
+            assert self._previous2 is not None and len(self._previous2) == 3 * n, (
+                "linear frame without two previous quantised frames of the same size"
+            )
+            q = 2 * self._previous - self._previous2 + values
         else:
             q = values
-        levels = (1 << self.bits) - 1
-        assert q.min() >= 0 and q.max() <= levels, f"value outside 0..{levels}"
-        self._previous = q
         lo = self.box.min.astype(np.float64)
-        step = (self.box.max.astype(np.float64) - lo) / levels
-        return (lo + q.reshape(3, n).T * step).astype(np.float32)
+        hi = self.box.max.astype(np.float64)
+        if self.step > 0:  # one step on every axis, levels 0..ceil(extent / step)
+            levels = np.maximum(1, np.ceil((hi - lo) / self.step))
+            step = np.full(3, self.step)
+        else:
+            levels = np.full(3, (1 << self.bits) - 1)
+            step = (hi - lo) / levels
+        q3 = q.reshape(3, n).T
+        assert q3.min() >= 0 and np.all(q3.max(axis=0) <= levels), f"value outside 0..{levels}"
+        self._previous2 = None if frame.encoding == Encoding.QUANTIZED else self._previous
+        self._previous = q
+        return np.minimum(lo + q3 * step, hi).astype(np.float32)
 
 
 # ---------------------------------------------------------------------------------------
@@ -592,7 +606,8 @@ def test_stream_transfer_matches_unary_transfer(
 
     Source frames go up either as raw float32 or quantised by the Python encoder (a key
     frame, then deltas, deflated where smaller); the server answers with its default
-    coding (16 bits, delta, deflate), decoded here. The reference for each pose is a
+    coding (a step of 1e-4 of the target's height, delta or linear frames, deflate),
+    decoded here. The reference for each pose is a
     unary Transfer, with 24-bit key frames out, of the source positions the server should
     have decoded: the raw frame, or the quantised chain as the Python decoder reads it,
     sent raw. So a disagreement between the two sides' codecs shows in the results.
@@ -640,7 +655,11 @@ def test_stream_transfer_matches_unary_transfer(
     started = responses[0].started
     assert started.target_vertex_count == len(TARGET.vertices)
     coding = started.target_coding
-    assert (coding.bits, coding.delta, coding.deflate) == (16, True, True)  # defaults resolved
+    # Defaults resolved: the error bound 1e-4 of the target's height, as a step.
+    assert (coding.delta, coding.deflate) == (True, True)
+    assert coding.max_error_of_height == pytest.approx(1e-4)
+    height = float(TARGET.vertices[:, 1].max() - TARGET.vertices[:, 1].min())
+    assert 0.999 * 2e-4 * height < coding.step <= 2e-4 * height
     assert started.replica == server.flags["replica"]
     target_box = Box.from_proto(started.target_box)
     around_target = Box.around(TARGET.vertices)  # the server's box is BoxAround(target rest)
@@ -652,12 +671,16 @@ def test_stream_transfer_matches_unary_transfer(
     out_frames = [r.frame for r in responses[1:]]
     assert [f.index for f in out_frames] == list(range(first_frame_index, first_frame_index + n))
     coded = [Frame.from_proto(f.positions) for f in out_frames]
-    assert [f.encoding for f in coded] == quantized_encodings
+    # Delta or linear (whichever has the smaller residuals) two frames after a key frame.
+    linear = Encoding.QUANTIZED_LINEAR
+    for k, (got_encoding, want) in enumerate(zip([f.encoding for f in coded], quantized_encodings)):
+        chain = k in (2, 3)  # a key frame and a delta frame before them
+        assert got_encoding == want or (chain and got_encoding == linear), (k, got_encoding)
 
     # Each side is within half its step of the true result, plus float32 rounding.
-    tolerance = target_box.step(16) / 2 + target_box.step(24) / 2
+    tolerance = coding.step / 2 + target_box.step(24) / 2
     tolerance += 2 * float(np.spacing(np.abs(np.stack(expected)).max(), dtype=np.float32))
-    decoder = FrameDecoder(target_box, bits=16)
+    decoder = FrameDecoder(target_box, step=coding.step)
     for k, (frame, reference) in enumerate(zip(coded, expected)):
         got = decoder.decode(frame)
         assert got.shape == (len(TARGET.vertices), 3)
