@@ -7,12 +7,15 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdint>
+#include <fstream>
 #include <mutex>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <system_error>
 #include <vector>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 
 namespace rigless {
@@ -42,6 +45,53 @@ absl::Status UnknownExtension(const std::filesystem::path& path) {
   return absl::InvalidArgumentError(
       absl::StrCat(path.string(), ": unsupported mesh file extension '", path.extension().string(),
                    "'; expected .obj, .ply, .off or .stl (case-insensitive)"));
+}
+
+// OpenMesh 9.0's PLY reader loops forever on a header it cannot finish (a truncated one
+// without end_header, or a line that sets the stream's failbit such as "element vertex x"):
+// found by fuzz/mesh_fuzzer. So the header is checked here first, line by line, against
+// what the reader understands: "ply", "format <kind> <version>", "comment ...",
+// "obj_info ...", "element <name> <count>", "property <type> <name>",
+// "property list <type> <type> <name>", then "end_header", within the first 1 MiB.
+// Returns an empty string when the header is well-formed, else the reason.
+std::string PlyHeaderProblem(const std::filesystem::path& path) {
+  constexpr size_t kMaxHeaderBytes = size_t{1} << 20;
+  std::ifstream in(path, std::ios::binary);
+  std::string line;
+  size_t bytes = 0;
+  for (int number = 1; std::getline(in, line); ++number) {
+    bytes += line.size() + 1;
+    if (bytes > kMaxHeaderBytes) return "no end_header in the first 1 MiB";
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    std::vector<std::string> words;
+    std::istringstream split(line);
+    for (std::string word; split >> word;) words.push_back(word);
+    const std::string keyword = words.empty() ? std::string() : words[0];
+    const auto bad = [&](const std::string& what) {
+      return absl::StrCat("header line ", number, ": ", what);
+    };
+    if (number == 1) {
+      if (keyword != "ply" || words.size() != 1) return bad("expected 'ply'");
+    } else if (keyword == "end_header") {
+      return words.size() == 1 ? std::string() : bad("end_header followed by more");
+    } else if (keyword == "comment" || keyword == "obj_info") {
+      continue;
+    } else if (keyword == "format") {
+      if (words.size() != 3) return bad("expected 'format <kind> <version>'");
+    } else if (keyword == "element") {
+      if (words.size() != 3 ||
+          !std::all_of(words[2].begin(), words[2].end(), absl::ascii_isdigit) ||
+          words[2].size() > 9) {
+        return bad("expected 'element <name> <count>'");
+      }
+    } else if (keyword == "property") {
+      const size_t want = words.size() > 1 && words[1] == "list" ? 5 : 3;
+      if (words.size() != want) return bad("expected 'property [list <type>] <type> <name>'");
+    } else {
+      return bad(absl::StrCat("unknown keyword '", keyword.substr(0, 40), "'"));
+    }
+  }
+  return "the header ends before end_header";
 }
 
 // Receives vertices and faces straight from an OpenMesh reader. Everything but
@@ -261,6 +311,12 @@ absl::StatusOr<Mesh> ReadMesh(const std::filesystem::path& path) {
         absl::StrCat(path.string(), ": not a regular file, cannot read a mesh from it"));
   }
 
+  if (*ext == "ply") {
+    if (const std::string problem = PlyHeaderProblem(path); !problem.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path.string(), ": invalid ply mesh: ", problem));
+    }
+  }
   MeshImporter importer;
   bool parsed = false;
   {
