@@ -1,0 +1,37 @@
+# Fuzz targets (docs/fuzzing.md). Each <name>_fuzzer.cc defines LLVMFuzzerTestOneInput.
+#   RIGLESS_FUZZ (the fuzz preset, clang): rigless_<name>_fuzzer, a libFuzzer binary
+#     (-fsanitize=fuzzer), plus rigless_fuzz_seeds (make_seeds.cc) that scripts/fuzz runs
+#     to build the seed corpora from the shared assets.
+#   Every other build with tests: rigless_<name>_fuzz_regression, the same source with
+#     regression_main.cc, run by ctest on fuzz/regressions/<name>/ (test fuzz_<name>).
+set(rigless_fuzz_targets draco weights mesh character bvh frame proto)
+set(rigless_fuzz_libs_draco rigless_core)
+set(rigless_fuzz_libs_weights rigless_core)
+set(rigless_fuzz_libs_mesh rigless_core)
+set(rigless_fuzz_libs_character rigless_core)
+set(rigless_fuzz_libs_bvh rigless_core)
+set(rigless_fuzz_libs_frame rigless_core)
+set(rigless_fuzz_libs_proto rigless_wire)
+
+if(RIGLESS_FUZZ)
+  add_custom_target(rigless_fuzzers)
+  foreach(name ${rigless_fuzz_targets})
+    add_executable(rigless_${name}_fuzzer ${name}_fuzzer.cc)
+    target_link_libraries(rigless_${name}_fuzzer PRIVATE ${rigless_fuzz_libs_${name}})
+    target_link_options(rigless_${name}_fuzzer PRIVATE -fsanitize=fuzzer)
+    rigless_target_warnings(rigless_${name}_fuzzer)
+    add_dependencies(rigless_fuzzers rigless_${name}_fuzzer)
+  endforeach()
+  add_executable(rigless_fuzz_seeds make_seeds.cc)
+  target_link_libraries(rigless_fuzz_seeds PRIVATE rigless_wire)
+  rigless_target_warnings(rigless_fuzz_seeds)
+  add_dependencies(rigless_fuzzers rigless_fuzz_seeds)
+elseif(RIGLESS_BUILD_TESTS)
+  foreach(name ${rigless_fuzz_targets})
+    add_executable(rigless_${name}_fuzz_regression ${name}_fuzzer.cc regression_main.cc)
+    target_link_libraries(rigless_${name}_fuzz_regression PRIVATE ${rigless_fuzz_libs_${name}})
+    rigless_target_warnings(rigless_${name}_fuzz_regression)
+    add_test(NAME fuzz_${name}
+             COMMAND rigless_${name}_fuzz_regression ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
+  endforeach()
+endif()
