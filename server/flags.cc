@@ -128,6 +128,40 @@ std::vector<Flag> Flags() {
        [](const std::string& v, const std::string& s, C* c) {
          return ParseMillis(v, s, &c->options.max_connection_age);
        }},
+      {"first-message-timeout", "10",
+       "seconds a new connection has for its handshake and a stream or upload for its header; "
+       "then it is cancelled (0 = no limit)",
+       [](const std::string& v, const std::string& s, C* c) {
+         return ParseMillis(v, s, &c->options.service.first_message_timeout);
+       }},
+      {"idle-timeout", "60",
+       "seconds a started stream or upload may wait for the client's next message, or for the "
+       "client to read an answer, before it is cancelled (0 = no limit)",
+       [](const std::string& v, const std::string& s, C* c) {
+         return ParseMillis(v, s, &c->options.service.idle_timeout);
+       }},
+      {"upload-timeout", "300", "seconds one UploadMesh may take in all (0 = no limit)",
+       [](const std::string& v, const std::string& s, C* c) {
+         return ParseMillis(v, s, &c->options.service.upload_timeout);
+       }},
+      {"keepalive-time", "60",
+       "seconds without traffic after which the server pings a connection (0 = never)",
+       [](const std::string& v, const std::string& s, C* c) {
+         return ParseMillis(v, s, &c->options.keepalive_time);
+       }},
+      {"keepalive-timeout", "20",
+       "seconds a ping may go unanswered before the connection (a vanished client) is closed",
+       [](const std::string& v, const std::string& s, C* c) {
+         return ParseMillis(v, s, &c->options.keepalive_timeout);
+       }},
+      {"max-message-mib", std::to_string(d.max_message_bytes >> 20),
+       "largest gRPC message received or sent, MiB (bigger ones get RESOURCE_EXHAUSTED)",
+       [](const std::string& v, const std::string& s, C* c) -> S {
+         uint64_t mib = 0;
+         absl::Status st = ParseInteger<uint64_t>(v, s, 1, 1024, &mib);
+         c->options.max_message_bytes = static_cast<size_t>(mib) << 20;
+         return st;
+       }},
       {"replica", "(host name)", "name of this replica in responses and logs",
        text([](C* c) -> std::string& { return c->options.service.replica; })},
       {"tls-cert", "", "PEM certificate chain: serve TLS (with --tls-key)",

@@ -50,10 +50,34 @@ TEST(ServerFlagsTest, TokenComesFromAFileAndIsTrimmed) {
   EXPECT_FALSE(ParseServerFlags({"--auth-token-file=/nonexistent/token"}).ok());
 }
 
+TEST(ServerFlagsTest, ClientDeadlinesAndMessageSize) {
+  const ServerOptions d;
+  EXPECT_EQ(d.service.first_message_timeout.count(), 10'000);
+  EXPECT_EQ(d.service.idle_timeout.count(), 60'000);
+  EXPECT_EQ(d.service.upload_timeout.count(), 300'000);
+  EXPECT_EQ(d.max_message_bytes, size_t{64} << 20);
+  setenv("RIGLESS_IDLE_TIMEOUT", "2.5", 1);
+  absl::StatusOr<ServerCommandLine> parsed =
+      ParseServerFlags({"--first-message-timeout=0.5", "--upload-timeout=0", "--keepalive-time=7",
+                        "--keepalive-timeout=3", "--max-message-mib=8"});
+  unsetenv("RIGLESS_IDLE_TIMEOUT");
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  EXPECT_EQ(parsed->options.service.first_message_timeout.count(), 500);
+  EXPECT_EQ(parsed->options.service.idle_timeout.count(), 2500);
+  EXPECT_EQ(parsed->options.service.upload_timeout.count(), 0);
+  EXPECT_EQ(parsed->options.keepalive_time.count(), 7000);
+  EXPECT_EQ(parsed->options.keepalive_timeout.count(), 3000);
+  EXPECT_EQ(parsed->options.max_message_bytes, size_t{8} << 20);
+  EXPECT_FALSE(ParseServerFlags({"--max-message-mib=0"}).ok());
+  EXPECT_FALSE(ParseServerFlags({"--idle-timeout=-1"}).ok());
+}
+
 TEST(ServerFlagsTest, HelpListsEveryFlagWithItsVariable) {
   const std::string help = ServerFlagsHelp("rigless-server");
-  for (const char* needle : {"--listen", "RIGLESS_LISTEN", "--metrics-listen", "--tls-client-ca",
-                             "--auth-token-file", "RIGLESS_CACHE_PREPARED_MIB", "--grace"}) {
+  for (const char* needle :
+       {"--listen", "RIGLESS_LISTEN", "--metrics-listen", "--tls-client-ca", "--auth-token-file",
+        "RIGLESS_CACHE_PREPARED_MIB", "--grace", "--first-message-timeout", "RIGLESS_IDLE_TIMEOUT",
+        "--upload-timeout", "--keepalive-time", "--keepalive-timeout", "--max-message-mib"}) {
     EXPECT_NE(help.find(needle), std::string::npos) << needle;
   }
   absl::StatusOr<ServerCommandLine> parsed = ParseServerFlags({"--help"});

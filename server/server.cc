@@ -149,8 +149,23 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
   builder.AddListeningPort(o.listen, credentials, &self->port_);
   builder.RegisterService(p.service.get());
   // Uploads are chunked at ≤ 1 MiB; frames of a 2M-vertex mesh in float32 reach 24 MB.
-  builder.SetMaxReceiveMessageSize(64 << 20);
-  builder.SetMaxSendMessageSize(64 << 20);
+  // Bigger messages are refused by gRPC (RESOURCE_EXHAUSTED) before they are buffered.
+  builder.SetMaxReceiveMessageSize(static_cast<int>(o.max_message_bytes));
+  builder.SetMaxSendMessageSize(static_cast<int>(o.max_message_bytes));
+  if (o.keepalive_time.count() > 0) {
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS,
+                               static_cast<int>(o.keepalive_time.count()));
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS,
+                               static_cast<int>(o.keepalive_timeout.count()));
+    // Keep pinging a connection whose stream is quiet (a pending read sends no data).
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+  }
+  // A connection that has not finished its (TLS and) HTTP/2 handshake by then is closed,
+  // like a call that sends no first message.
+  if (o.service.first_message_timeout.count() > 0) {
+    builder.AddChannelArgument(GRPC_ARG_SERVER_HANDSHAKE_TIMEOUT_MS,
+                               static_cast<int>(o.service.first_message_timeout.count()));
+  }
   if (o.max_connection_age.count() > 0) {
     builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS,
                                static_cast<int>(o.max_connection_age.count()));

@@ -36,6 +36,14 @@ struct ServerOptions {
   // Connections are closed (gracefully) after this age so clients rebalance across
   // replicas after a scale-out; 0 = never. Default 300 s.
   std::chrono::milliseconds max_connection_age{300'000};
+  // HTTP/2 keepalive: the server pings a connection after this long without traffic and
+  // closes it when no answer came within keepalive_timeout (a client that vanished without
+  // closing its socket). 0 = no pings. Defaults 60 s and 20 s.
+  std::chrono::milliseconds keepalive_time{60'000};
+  std::chrono::milliseconds keepalive_timeout{20'000};
+  // Largest gRPC message received or sent. Default 64 MiB (a float32 frame of a
+  // 2M-vertex mesh is 24 MB; uploads come in chunks of at most 1 MiB).
+  size_t max_message_bytes = size_t{64} << 20;
   // TLS: PEM files of the server certificate chain and key; both or neither. With
   // tls_client_ca the server requires and verifies client certificates (mTLS).
   std::string tls_cert;

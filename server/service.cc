@@ -2,6 +2,7 @@
 
 #include <openssl/crypto.h>
 
+#include <algorithm>
 #include <chrono>
 #include <optional>
 #include <vector>
@@ -46,6 +47,33 @@ grpc::Status QueueFull(uint64_t resume_index) {
                    "every worker is busy and the queue is full; retry with backoff or on "
                    "another replica",
                    std::move(detail));
+}
+
+std::string Seconds(std::chrono::milliseconds d) {
+  return absl::StrCat(static_cast<double>(d.count()) / 1000);
+}
+
+// Arms `watch` for a wait on the client of at most `timeout` (0: unbounded), and never past
+// `cap` (then the wait is reported as `cap_what`).
+void ArmWait(CallWatchdog::Watch& watch, std::chrono::milliseconds timeout, std::string what,
+             Clock::time_point cap = Clock::time_point::max(), std::string cap_what = {}) {
+  Clock::time_point deadline = Clock::time_point::max();
+  if (timeout.count() > 0) deadline = Clock::now() + timeout;
+  if (cap < deadline) {
+    deadline = cap;
+    what = std::move(cap_what);
+  }
+  if (deadline != Clock::time_point::max()) watch.Arm(deadline, std::move(what));
+}
+
+// A call the watchdog cancelled because the client made no progress (logged: the client
+// itself only sees the cancellation).
+grpc::Status ClientTimedOut(std::string_view method, const std::string& what) {
+  Log(LogLevel::kWarning, "client_timeout",
+      {{"method", std::string(method)}, {"waiting_for", what}});
+  return MakeError(grpc::StatusCode::DEADLINE_EXCEEDED,
+                   absl::StrCat("cancelled: the client sent nothing in time; waited for ", what),
+                   Detail(kLimitExceeded));
 }
 
 grpc::Status CheckMeshId(const std::string& id, const std::string& field) {
@@ -187,19 +215,29 @@ grpc::Status MakeSourceDecoder(const v1::QuantizationBox& box, bool box_required
 grpc::Status MakeTargetEncoder(const PreparedMesh& target, const v1::TransferOptions& options,
                                bool allow_delta, std::optional<FrameEncoder>* out,
                                v1::QuantizationBox* box_out, v1::FrameCoding* coding_out) {
-  absl::StatusOr<FrameCodecOptions> coding = wire::CodingFromProto(
-      options.has_output_coding() ? options.output_coding() : wire::DefaultCoding(),
-      "options.output_coding");
+  // Unset: an error bound of 1e-4 of the target's height, resolved to a step on its box.
+  const v1::FrameCoding requested =
+      options.has_output_coding() ? options.output_coding() : wire::DefaultOutputCoding();
+  const QuantizationBox box = TargetBox(target);
+  absl::StatusOr<FrameCodecOptions> coding = wire::ResolveCoding(
+      requested, "options.output_coding", wire::MeshHeight(target.mesh.vertices), box);
   if (!coding.ok()) {
     return InvalidRequest(std::string(coding.status().message()), "options.output_coding");
   }
   if (!allow_delta) coding->delta = false;
-  const QuantizationBox box = TargetBox(target);
   absl::StatusOr<FrameEncoder> encoder = FrameEncoder::Create(box, *coding);
-  if (!encoder.ok()) return FromAbsl(encoder.status(), Detail(kInternal));
+  if (!encoder.ok()) {
+    // Only a step too fine for this target's box gets here (bits were checked above).
+    return InvalidRequest(
+        absl::StrCat("options.output_coding on this target: ", encoder.status().message()),
+        "options.output_coding");
+  }
   out->emplace(*std::move(encoder));
   wire::BoxToProto(box, box_out);
-  if (coding_out != nullptr) wire::CodingToProto(*coding, coding_out);
+  if (coding_out != nullptr) {
+    wire::CodingToProto(*coding, coding_out);
+    coding_out->set_max_error_of_height(requested.max_error_of_height());
+  }
   return grpc::Status::OK;
 }
 
@@ -220,16 +258,27 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
   UploadReactor(RetargetService* service, grpc::CallbackServerContext* context,
                 v1::UploadMeshResponse* response)
       : service_(*service), context_(context), response_(response) {
+    watch_ = service_.watchdog().Add([context] { context->TryCancel(); });
     service_.CallStarted();
     if (grpc::Status auth = service_.Admit(context); !auth.ok()) {
       Done(auth);
       return;
     }
+    const ServiceOptions& o = service_.options();
+    if (o.upload_timeout.count() > 0) upload_deadline_ = Clock::now() + o.upload_timeout;
+    ArmWait(*watch_, o.first_message_timeout,
+            absl::StrCat("the upload header (--first-message-timeout ",
+                         Seconds(o.first_message_timeout), " s)"),
+            upload_deadline_, UploadWhat());
     StartRead(&request_);
   }
 
   void OnReadDone(bool ok) override {
+    watch_->Disarm();
     if (!ok) {
+      if (std::string what = watch_->expired(); !what.empty()) {
+        return Done(ClientTimedOut("UploadMesh", what));
+      }
       if (context_->IsCancelled()) return Done(grpc::Status::CANCELLED);
       return EndOfUpload();
     }
@@ -256,7 +305,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
         return Prepare(/*bytes=*/std::nullopt);
       }
       bytes_.reserve(header_.total_bytes());
-      StartRead(&request_);
+      ReadNextChunk();
       return;
     }
     if (!request_.has_chunk()) {
@@ -273,15 +322,30 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
                                  "chunk"));
     }
     bytes_.append(request_.chunk());
-    StartRead(&request_);
+    ReadNextChunk();
   }
 
   void OnDone() override {
+    service_.watchdog().Remove(*watch_);
     service_.CallFinished();
     delete this;
   }
 
  private:
+  std::string UploadWhat() const {
+    return absl::StrCat("the whole upload (--upload-timeout ",
+                        Seconds(service_.options().upload_timeout), " s)");
+  }
+
+  void ReadNextChunk() {
+    const std::chrono::milliseconds idle = service_.options().idle_timeout;
+    ArmWait(*watch_, idle,
+            absl::StrCat("upload chunk ", bytes_.size(), "/", header_.total_bytes(),
+                         " bytes (--idle-timeout ", Seconds(idle), " s)"),
+            upload_deadline_, UploadWhat());
+    StartRead(&request_);
+  }
+
   std::string Name() const {
     return header_.name().empty() ? ShortId(header_.mesh_id())
                                   : absl::StrCat("'", header_.name().substr(0, 80), "' (",
@@ -350,6 +414,8 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
   v1::UploadHeader header_;
   bool have_header_ = false;
   std::string bytes_;
+  std::shared_ptr<CallWatchdog::Watch> watch_;
+  Clock::time_point upload_deadline_ = Clock::time_point::max();
 };
 
 // ---------------------------------------------------------------------------------------
@@ -360,6 +426,7 @@ class StreamReactor final
  public:
   StreamReactor(RetargetService* service, grpc::CallbackServerContext* context)
       : service_(*service), context_(context), opened_(Clock::now()) {
+    watch_ = service_.watchdog().Add([context] { context->TryCancel(); });
     service_.CallStarted();
     if (grpc::Status auth = service_.Admit(context); !auth.ok()) {
       Done(auth);
@@ -374,11 +441,18 @@ class StreamReactor final
     }
     holds_slot_ = true;
     service_.metrics().StreamsInFlight(1);
+    const std::chrono::milliseconds first = service_.options().first_message_timeout;
+    ArmWait(*watch_, first,
+            absl::StrCat("the stream header (--first-message-timeout ", Seconds(first), " s)"));
     StartRead(&request_);
   }
 
   void OnReadDone(bool ok) override {
+    watch_->Disarm();
     if (!ok) {
+      if (std::string what = watch_->expired(); !what.empty()) {
+        return Done(ClientTimedOut("StreamTransfer", what));
+      }
       if (context_->IsCancelled()) return Done(grpc::Status::CANCELLED);
       if (!started_) return Done(InvalidRequest("stream closed before its header", "header"));
       return Done(grpc::Status::OK);  // the client half-closed after its last frame
@@ -422,13 +496,23 @@ class StreamReactor final
   }
 
   void OnWriteDone(bool ok) override {
-    if (!ok) return Done(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+    watch_->Disarm();
+    if (!ok) {
+      if (std::string what = watch_->expired(); !what.empty()) {
+        return Done(ClientTimedOut("StreamTransfer", what));
+      }
+      return Done(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+    }
+    const std::chrono::milliseconds idle = service_.options().idle_timeout;
+    ArmWait(*watch_, idle,
+            absl::StrCat("frame ", next_index_, " (--idle-timeout ", Seconds(idle), " s)"));
     StartRead(&request_);
   }
 
   void OnCancel() override { cancelled_.store(true); }
 
   void OnDone() override {
+    service_.watchdog().Remove(*watch_);
     if (holds_slot_) {
       service_.CloseStream();
       service_.metrics().StreamsInFlight(-1);
@@ -459,6 +543,10 @@ class StreamReactor final
         service_.metrics().FramesInFlight(-1);
       }
       service_.metrics().Sent(response_.ByteSizeLong());
+      const std::chrono::milliseconds idle = service_.options().idle_timeout;
+      ArmWait(
+          *watch_, idle,
+          absl::StrCat("the client to read its answers (--idle-timeout ", Seconds(idle), " s)"));
       StartWrite(&response_);
     });
     if (!accepted) Done(QueueFull(next_index_));
@@ -558,7 +646,17 @@ class StreamReactor final
   std::optional<FrameDecoder> decoder_;
   std::optional<FrameEncoder> encoder_;
   std::optional<PartTransformFilter> filter_;
+  std::shared_ptr<CallWatchdog::Watch> watch_;
 };
+
+// Deadlines are enforced at most a tick late: an eighth of the shortest, 5-250 ms.
+std::chrono::milliseconds WatchdogTick(const ServiceOptions& o) {
+  std::chrono::milliseconds shortest(250 * 8);
+  for (std::chrono::milliseconds t : {o.first_message_timeout, o.idle_timeout, o.upload_timeout}) {
+    if (t.count() > 0) shortest = std::min(shortest, t);
+  }
+  return std::clamp(shortest / 8, std::chrono::milliseconds(5), std::chrono::milliseconds(250));
+}
 
 }  // namespace
 
@@ -570,7 +668,8 @@ RetargetService::RetargetService(const Retargeter* retargeter, MeshCache* cache,
       pool_(pool),
       metrics_(metrics),
       options_(std::move(options)),
-      model_info_(std::move(model_info)) {}
+      model_info_(std::move(model_info)),
+      watchdog_(WatchdogTick(options_)) {}
 
 grpc::Status RetargetService::Admit(const grpc::CallbackServerContext* context) const {
   if (draining_.load()) {
@@ -646,7 +745,8 @@ grpc::ServerUnaryReactor* RetargetService::Transfer(grpc::CallbackServerContext*
     const double queue_seconds = Since(queued);
     metrics_->Queue(queue_seconds);
     auto run = [&]() -> grpc::Status {
-      if (request->source_positions().encoding() == v1::POSITION_ENCODING_QUANTIZED_DELTA) {
+      if (request->source_positions().encoding() == v1::POSITION_ENCODING_QUANTIZED_DELTA ||
+          request->source_positions().encoding() == v1::POSITION_ENCODING_QUANTIZED_LINEAR) {
         return InvalidRequest("Transfer takes raw or quantised key frames, not deltas",
                               "source_positions.encoding");
       }
@@ -675,8 +775,9 @@ grpc::ServerUnaryReactor* RetargetService::Transfer(grpc::CallbackServerContext*
         return s;
       }
       std::optional<FrameEncoder> encoder;
-      if (grpc::Status s = MakeTargetEncoder(*target, request->options(), /*allow_delta=*/false,
-                                             &encoder, response->mutable_target_box(), nullptr);
+      if (grpc::Status s =
+              MakeTargetEncoder(*target, request->options(), /*allow_delta=*/false, &encoder,
+                                response->mutable_target_box(), response->mutable_target_coding());
           !s.ok()) {
         return s;
       }

@@ -12,12 +12,14 @@
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <string>
 
 #include "core/retarget/retargeter.h"
 #include "rigless/v1/rigless.grpc.pb.h"
+#include "server/call_watchdog.h"
 #include "server/mesh_cache.h"
 #include "server/service_metrics.h"
 #include "server/worker_pool.h"
@@ -39,6 +41,14 @@ struct ServiceOptions {
   std::string auth_token;
   // This replica's name in responses and logs (default: the host name).
   std::string replica;
+  // Deadlines on the client (0 = none); a call past one is cancelled, freeing its slot and
+  // pins. The first message (stream or upload header) must arrive within
+  // first_message_timeout (default 10 s); after it, every further message, and every
+  // answer the client has to drain, within idle_timeout (default 60 s); a whole upload
+  // within upload_timeout (default 300 s: 64 MiB at 0.2 MiB/s).
+  std::chrono::milliseconds first_message_timeout{10'000};
+  std::chrono::milliseconds idle_timeout{60'000};
+  std::chrono::milliseconds upload_timeout{300'000};
 };
 
 class RetargetService final : public v1::Retarget::CallbackService {
@@ -83,6 +93,8 @@ class RetargetService final : public v1::Retarget::CallbackService {
   void CallFinished() { calls_.fetch_sub(1); }
   bool TryOpenStream();
   void CloseStream();
+  // Enforces the client deadlines of ServiceOptions (see CallWatchdog).
+  CallWatchdog& watchdog() { return watchdog_; }
 
  private:
   const Retargeter* retargeter_;
@@ -94,6 +106,7 @@ class RetargetService final : public v1::Retarget::CallbackService {
   std::atomic<int> streams_{0};
   std::atomic<int> calls_{0};
   std::atomic<bool> draining_{false};
+  CallWatchdog watchdog_;
 };
 
 }  // namespace rigless::server
