@@ -7,6 +7,8 @@
 #include <thread>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
+
 namespace rigless::server {
 namespace {
 
@@ -101,6 +103,47 @@ TEST(MeshCacheTest, NeverEvictsPinnedEntries) {
   a->reset();
   EXPECT_EQ(cache.stats().prepared_entries, 1u);  // unpinned and over budget: evicted
   EXPECT_EQ((*b)->name, "b");
+}
+
+// Under pressure (a budget of two meshes, forty inserted by four threads) the least
+// recently used entry is pinned the whole time: eviction passes it over and takes unpinned
+// ones, the pinned handle stays valid and Get returns that same object without a rebuild.
+TEST(MeshCacheTest, EvictionUnderPressureNeverEvictsAPinnedEntry) {
+  FakeBuilder builder;
+  const size_t one = [&] {
+    MeshCache probe({}, builder.Make());
+    return (*probe.Insert("p", Bytes(1000)))->ByteSize();
+  }();
+  MeshCacheOptions options;
+  options.prepared_budget_bytes = 2 * one + one / 2;
+  options.upload_budget_bytes = 3000;
+  MeshCache cache(options, builder.Make());
+  absl::StatusOr<PreparedHandle> pinned = cache.Insert("pinned", Bytes(1000));
+  ASSERT_TRUE(pinned.ok());
+  const PreparedMesh* address = pinned->get();
+  const int builds_of_pinned = builder.calls.load();
+  std::vector<std::thread> threads;
+  std::atomic<int> failures{0};
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      for (int i = 0; i < 10; ++i) {
+        const std::string id = absl::StrCat("m", t, "_", i);
+        absl::StatusOr<PreparedHandle> h = cache.Insert(id, Bytes(1000));
+        if (!h.ok()) ++failures;
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(failures.load(), 0);
+  const MeshCacheStats s = cache.stats();
+  EXPECT_GE(s.evictions, 38u) << "forty inserts into room for two must evict";
+  EXPECT_EQ(s.pinned_entries, 1u);
+  EXPECT_LE(s.prepared_entries, 3u);
+  EXPECT_EQ((*pinned)->name, "pinned");
+  absl::StatusOr<PreparedHandle> again = cache.Get("pinned");
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->get(), address) << "the pinned entry was evicted and rebuilt";
+  EXPECT_EQ(builder.calls.load(), builds_of_pinned + 40);
 }
 
 TEST(MeshCacheTest, ConcurrentMissesBuildOnce) {
