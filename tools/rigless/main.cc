@@ -212,6 +212,12 @@ absl::StatusOr<Connection> Connect(const Args& args) {
       return absl::InvalidArgumentError("--window must be 1..64");
     }
   }
+  if (args.Has("attempts")) {
+    if (!absl::SimpleAtoi(args.Get("attempts"), &options.max_attempts) ||
+        options.max_attempts < 1 || options.max_attempts > 100) {
+      return absl::InvalidArgumentError("--attempts must be 1..100");
+    }
+  }
   options.own_connection = args.Has("own-connection");
   ASSIGN_OR_RETURN(c.client, Client::Create(options));
   return c;
@@ -539,6 +545,7 @@ absl::Status Health(const std::vector<std::string>& argv, bool info) {
 constexpr char kLoadUsage[] =
     "usage: rigless load --server ADDR [--streams C] [--rounds R] [--frames F] [--targets N]\n"
     "                    [--window W] [--source FILE --clip NAME] [--target FILE] [--json OUT]\n"
+    "                    [--attempts A] [--token-file F] [--tls-ca F [--tls-cert F --tls-key F]]\n"
     "\n"
     "C concurrent workers (default 4), each with its own connection, run R streams one after\n"
     "the other (default 2) of F frames (default 60) of the source clip onto one of N distinct\n"
@@ -546,7 +553,8 @@ constexpr char kLoadUsage[] =
     "worker w's stream r on target (w + r·C) mod N. W frames in flight per stream (default 1:\n"
     "latency is then one frame's round trip). Checks that every stream's frames arrive exactly\n"
     "once and in order, and reports frames/s, per-frame latency percentiles, resumes and the\n"
-    "replicas that served. Exit 1 on any error or lost/duplicated frame.\n"
+    "replicas that served. Exit 1 on any error or lost/duplicated frame. A attempts per call\n"
+    "or broken stream (default 6; backoff from 50 ms, doubling, at most 2 s between tries).\n"
     "Defaults: source BCN_Epileptic.X 'Epileptisch', target Testwuson.X (assimp-testmodels).\n";
 
 double Percentile(std::vector<double> values, double q) {
@@ -562,7 +570,7 @@ absl::Status LoadTest(const std::vector<std::string>& argv) {
   ASSIGN_OR_RETURN(Args args, ParseArgs(argv,
                                         {"server", "streams", "rounds", "frames", "targets",
                                          "window", "source", "clip", "target", "json", "token-file",
-                                         "tls-ca", "tls-cert", "tls-key"},
+                                         "tls-ca", "tls-cert", "tls-key", "attempts"},
                                         {"help"}));
   if (args.Has("help")) {
     std::cout << kLoadUsage;
