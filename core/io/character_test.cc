@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -224,6 +225,53 @@ TEST(LoadCharacterTest, MissingFileIsNotFound) {
   const absl::StatusOr<Character> c = LoadCharacter("/nonexistent/dir/hero.glb");
   EXPECT_EQ(c.status().code(), absl::StatusCode::kNotFound);
   EXPECT_NE(c.status().message().find("hero.glb"), std::string::npos);
+}
+
+TEST(LoadCharacterTest, FromMemoryMatchesTheFileLoader) {
+  RIGLESS_REQUIRE_SHARED();
+  const fs::path path = *::rigless::testing::SharedDir() / "assets/gltf-samples/Fox.glb";
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const absl::StatusOr<Character> from_file = LoadCharacter(path);
+  const absl::StatusOr<Character> from_memory = LoadCharacterFromMemory(bytes, "GLB", "Fox");
+  ASSERT_TRUE(from_file.ok()) << from_file.status();
+  ASSERT_TRUE(from_memory.ok()) << from_memory.status();
+  EXPECT_EQ(from_memory->name, "Fox");
+  EXPECT_EQ(from_memory->rest.vertices, from_file->rest.vertices);
+  EXPECT_EQ(from_memory->rest.faces, from_file->rest.faces);
+  EXPECT_EQ(from_memory->weights, from_file->weights);
+  EXPECT_EQ(from_memory->skeleton.joint_names, from_file->skeleton.joint_names);
+  EXPECT_EQ(from_memory->clips.size(), from_file->clips.size());
+
+  EXPECT_EQ(LoadCharacterFromMemory("", "glb", "empty").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  const absl::StatusOr<Character> garbage =
+      LoadCharacterFromMemory("this is not a glTF file", ".glb", "garbage");
+  EXPECT_EQ(garbage.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(garbage.status().message().find("garbage"), std::string::npos) << garbage.status();
+}
+
+// Found by fuzz/character_fuzzer: keys out of time order used to load, breaking
+// Interpolate's binary search and the clip's range (JointTrack promises ascending times).
+TEST(LoadCharacterTest, KeyTimesOutOfOrderAreInvalidArgument) {
+  const fs::path path =
+      ::rigless::testing::RepoDir() / "fuzz/regressions/character/descending-key-times.gltf";
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  ASSERT_GT(bytes.size(), 1u) << path;
+  // The first byte is the fuzz target's format selector (1: gltf).
+  const absl::StatusOr<Character> c =
+      LoadCharacterFromMemory(std::string_view(bytes).substr(1), "gltf", "descending");
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << c.status();
+  EXPECT_NE(c.status().message().find("ascending"), std::string::npos) << c.status();
+
+  // The same file with its key times in order loads, with the clip.
+  std::ifstream ok_in(path.parent_path() / "basic-skinned-triangle.gltf", std::ios::binary);
+  const std::string ok((std::istreambuf_iterator<char>(ok_in)), std::istreambuf_iterator<char>());
+  const absl::StatusOr<Character> loaded =
+      LoadCharacterFromMemory(std::string_view(ok).substr(1), "gltf", "basic");
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ(loaded->clips.size(), 1u);
 }
 
 TEST(LoadCharacterTest, UnreadableAndUnskinnedFilesAreInvalidArgument) {

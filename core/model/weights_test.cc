@@ -67,6 +67,18 @@ TEST(WeightsTest, LoadsTheTinyModelWithItsConfig) {
   EXPECT_EQ(t->cols(), 12);
 }
 
+TEST(WeightsTest, ParseWeightsFromBytesMatchesLoadWeights) {
+  absl::StatusOr<ModelWeights> from_file = LoadWeights(TinyModel());
+  absl::StatusOr<ModelWeights> from_bytes = ParseWeights(ReadBytes(TinyModel()), "tiny bytes");
+  ASSERT_TRUE(from_file.ok()) << from_file.status();
+  ASSERT_TRUE(from_bytes.ok()) << from_bytes.status();
+  EXPECT_EQ(from_bytes->config.num_parts, from_file->config.num_parts);
+  EXPECT_EQ(from_bytes->file.tensors().size(), from_file->file.tensors().size());
+  absl::StatusOr<ModelWeights> bad = ParseWeights("not a weights file", "tiny bytes");
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("tiny bytes"), std::string::npos) << bad.status();
+}
+
 TEST(WeightsTest, MissingFileIsNotFound) {
   EXPECT_EQ(LoadWeights("/nonexistent/w.safetensors").status().code(), absl::StatusCode::kNotFound);
 }
