@@ -484,6 +484,13 @@ class HAProxy:
         except subprocess.TimeoutExpired:
             return False
 
+    def restart(self, replicas: list[Replica]) -> None:
+        """SIGKILL (a crashed or restarted proxy: every connection through it breaks), then a
+        new process on the same ports and configuration; returns once every replica is UP."""
+        self.process.kill()
+        self.socket_path.unlink(missing_ok=True)
+        self.process = self._start(replicas, previous=None)
+
     def command(self, line: str, timeout: float = 5.0) -> str:
         """One command on the runtime API ("show stat", "show servers state", ...)."""
         with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
@@ -681,6 +688,11 @@ class Cluster:
         self.haproxy.wait_status(self.replicas.index(new), "UP")
         return new
 
+    def restart_proxy(self) -> None:
+        """HAProxy killed and started again on the same port (HAProxy.restart)."""
+        self.haproxy.restart(self.replicas)
+        self._track()
+
     def stop(self) -> None:
         self._track()
         if self.haproxy is not None:
@@ -720,12 +732,14 @@ class LoadResult:
 
 
 def load_command(server: str, json_path: Path, streams: int, rounds: int, frames: int,
-                 targets: int, window: int | None = None) -> list[str]:
+                 targets: int, window: int | None = None, attempts: int | None = None) -> list[str]:
     command = [str(rigless_binary()), "load", "--server", server, "--streams", str(streams),
                "--rounds", str(rounds), "--frames", str(frames), "--targets", str(targets),
                "--json", str(json_path)]
     if window is not None:
         command += ["--window", str(window)]
+    if attempts is not None:  # per call / broken stream (rigless load --attempts)
+        command += ["--attempts", str(attempts)]
     return command
 
 
