@@ -12,10 +12,12 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <string_view>
 #include <system_error>
 #include <vector>
 
 #include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 
 namespace rigless {
@@ -92,6 +94,150 @@ std::string PlyHeaderProblem(const std::filesystem::path& path) {
     }
   }
   return "the header ends before end_header";
+}
+
+// OpenMesh 9.0's OFF reader trusts the file's counts: it reads the corner count of a face
+// into an unsigned int ("-112" becomes 4294967184) and pushes that many vertex handles, and
+// it keeps looping over the announced vertices and faces after its stream has failed; a
+// 1 KiB file took more than 10 s and gigabytes (found by fuzz/mesh_fuzzer). So the file is
+// scanned here first the way read_ascii consumes it: line 1 "[ST][C][N]OFF"; the counts
+// "<vertices> <faces> <edges>" (digits only, each below 10^9); per vertex 3 coordinates
+// (+3 normal with N, +2 texture coordinates with ST), or with C the coordinates (and
+// normal) and the rest of the line (colour, texture coordinates); per face a corner count
+// 3..max(3, vertices), then as many vertex indices, and nothing more on its line (face
+// colours are not read: OpenMesh would take them for the next face's count). Binary OFF,
+// 4OFF and nOFF are rejected. Returns an empty string when the file is well-formed, else
+// the reason; indices in range are the importer's check.
+class OffScanner {
+ public:
+  explicit OffScanner(std::istream& in) : in_(in) {}
+
+  // The next whitespace-separated token (empty at the end of the file).
+  std::string Token() {
+    int c = in_.get();
+    while (c != EOF && std::isspace(c)) {
+      if (c == '\n') ++line_;
+      c = in_.get();
+    }
+    std::string token;
+    while (c != EOF && !std::isspace(c)) {
+      if (token.size() < kMaxToken) token.push_back(static_cast<char>(c));
+      c = in_.get();
+    }
+    if (c != EOF) in_.unget();
+    return token;
+  }
+  // Whether anything but whitespace follows on the current line; consumes the line.
+  bool RestOfLineHasText() {
+    bool text = false;
+    for (int c = in_.get(); c != EOF && c != '\n'; c = in_.get()) {
+      if (!std::isspace(c)) text = true;
+    }
+    ++line_;
+    return text;
+  }
+  // The line of the last token.
+  int line() const { return line_; }
+
+ private:
+  static constexpr size_t kMaxToken = 64;
+  std::istream& in_;
+  int line_ = 2;  // line 1 is the header
+};
+
+// `token` as a count below 10^9 (digits only), or nullopt.
+std::optional<uint32_t> OffCount(const std::string& token) {
+  if (token.empty() || token.size() > 9 ||
+      !std::all_of(token.begin(), token.end(), absl::ascii_isdigit)) {
+    return std::nullopt;
+  }
+  return static_cast<uint32_t>(std::stoul(token));
+}
+
+std::string Quoted(const std::string& token) {
+  return token.empty() ? std::string("the end of the file")
+                       : absl::StrCat("'", token.substr(0, 40), "'");
+}
+
+std::string OffProblem(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string header;
+  std::getline(in, header);
+  if (!header.empty() && header.back() == '\r') header.pop_back();
+  std::vector<std::string> words;
+  {
+    std::istringstream split(header);
+    for (std::string word; split >> word;) words.push_back(word);
+  }
+  // OpenMesh's prefixes, in its order: ST (texture coordinates), C (colours), N (normals),
+  // 4 (homogeneous), n (dimension).
+  std::string_view keyword = words.empty() ? std::string_view() : std::string_view(words[0]);
+  const auto take = [&](std::string_view prefix) {
+    if (keyword.substr(0, prefix.size()) != prefix) return false;
+    keyword.remove_prefix(prefix.size());
+    return true;
+  };
+  const bool texcoords = take("ST");
+  const bool colors = take("C");
+  const bool normals = take("N");
+  if (keyword == "4OFF" || keyword == "nOFF" || keyword == "4nOFF") {
+    return "line 1: 4OFF and nOFF (homogeneous or n-dimensional) are not supported";
+  }
+  if (keyword != "OFF") return "line 1: expected '[ST][C][N]OFF'";
+  if (words.size() == 2 && words[1] == "BINARY") {
+    return "binary OFF is not supported (write it as ASCII OFF, PLY or OBJ)";
+  }
+  if (words.size() != 1) {
+    return "line 1: expected '[ST][C][N]OFF' alone (the counts go on the next line)";
+  }
+
+  OffScanner scan(in);
+  uint32_t counts[3];
+  for (uint32_t& count : counts) {
+    const std::string token = scan.Token();
+    const std::optional<uint32_t> value = OffCount(token);
+    if (!value) {
+      return absl::StrCat("line ", scan.line(), ": expected the counts '<vertices> <faces> ",
+                          "<edges>' (each 0..999999999), found ", Quoted(token));
+    }
+    count = *value;
+  }
+  const uint32_t num_vertices = counts[0];
+  const uint32_t num_faces = counts[1];
+  const int per_vertex = 3 + (normals ? 3 : 0) + (texcoords && !colors ? 2 : 0);
+  for (uint32_t v = 0; v < num_vertices; ++v) {
+    for (int k = 0; k < per_vertex; ++k) {
+      const std::string token = scan.Token();
+      float value;
+      if (!absl::SimpleAtof(token, &value)) {
+        return absl::StrCat("line ", scan.line(), ": vertex ", v, " of ", num_vertices,
+                            ": expected a number, found ", Quoted(token));
+      }
+    }
+    if (colors) scan.RestOfLineHasText();  // read_ascii's getline of the colour
+  }
+  const uint32_t max_corners = std::max<uint32_t>(3, num_vertices);
+  for (uint32_t f = 0; f < num_faces; ++f) {
+    const std::string token = scan.Token();
+    const std::optional<uint32_t> corners = OffCount(token);
+    if (!corners || *corners < 3 || *corners > max_corners) {
+      return absl::StrCat("line ", scan.line(), ": face ", f, " of ", num_faces,
+                          ": expected a corner count 3..", max_corners, " (the file has ",
+                          num_vertices, " vertices), found ", Quoted(token));
+    }
+    for (uint32_t c = 0; c < *corners; ++c) {
+      const std::string index = scan.Token();
+      if (!OffCount(index)) {
+        return absl::StrCat("line ", scan.line(), ": face ", f, " corner ", c,
+                            ": expected a vertex index, found ", Quoted(index));
+      }
+    }
+    if (scan.RestOfLineHasText()) {
+      return absl::StrCat("line ", scan.line() - 1, ": face ", f, " has more than its ", *corners,
+                          " corners on its line (face colours are not supported)");
+    }
+  }
+  return std::string();
 }
 
 // Receives vertices and faces straight from an OpenMesh reader. Everything but
@@ -315,6 +461,12 @@ absl::StatusOr<Mesh> ReadMesh(const std::filesystem::path& path) {
     if (const std::string problem = PlyHeaderProblem(path); !problem.empty()) {
       return absl::InvalidArgumentError(
           absl::StrCat(path.string(), ": invalid ply mesh: ", problem));
+    }
+  }
+  if (*ext == "off") {
+    if (const std::string problem = OffProblem(path); !problem.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path.string(), ": invalid off mesh: ", problem));
     }
   }
   MeshImporter importer;

@@ -3,12 +3,14 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "tests/testing/shared_assets.h"
@@ -253,7 +255,9 @@ TEST(MeshIoTest, UnparsableFileIsInvalidArgument) {
   absl::StatusOr<Mesh> read = ReadMesh(path);
   EXPECT_EQ(read.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(read.status().message(), HasSubstr("garbage.ply"));
-  EXPECT_THAT(read.status().message(), HasSubstr("could not parse"));
+  // Caught by ReadMesh's own PLY header check, before OpenMesh's reader.
+  EXPECT_THAT(read.status().message(),
+              HasSubstr("invalid ply mesh: header line 1: expected 'ply'"));
 }
 
 TEST(MeshIoTest, TruncatedBinaryStlIsRejected) {
@@ -282,6 +286,87 @@ TEST(MeshIoTest, OffFaceIndexOutOfRangeIsRejectedWithFaceAndIndex) {
   EXPECT_EQ(read.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(read.status().message(), HasSubstr("bad_index.off"));
   EXPECT_THAT(read.status().message(), HasSubstr("face 1 corner 2 refers to vertex 7"));
+}
+
+// ReadMesh checks PLY headers and OFF files before OpenMesh's readers see them: OpenMesh
+// 9.0 loops forever on a PLY header without end_header, and its OFF reader spins for
+// seconds and allocates gigabytes on a corner count like -112 (fuzz/mesh_fuzzer found
+// both; fuzz/regressions/mesh/ holds the inputs). Each rejection names the file and what
+// is wrong with it, and returns at once.
+struct Rejection {
+  std::string name;
+  std::string content;
+  std::string problem;  // a substring of the message
+};
+
+class MeshHeaderRejectionTest : public ::testing::TestWithParam<Rejection> {};
+
+TEST_P(MeshHeaderRejectionTest, IsInvalidArgumentNamingTheFileAndTheProblem) {
+  const Rejection& r = GetParam();
+  const fs::path path = TempPath(r.name);
+  WriteText(path, r.content);
+  absl::StatusOr<Mesh> read = ReadMesh(path);
+  ASSERT_FALSE(read.ok());
+  EXPECT_EQ(read.status().code(), absl::StatusCode::kInvalidArgument);
+  const std::string ext = path.extension().string().substr(1);
+  EXPECT_THAT(read.status().message(), HasSubstr(path.string() + ": invalid " + ext + " mesh: "));
+  EXPECT_THAT(read.status().message(), HasSubstr(r.problem));
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Files, MeshHeaderRejectionTest,
+    ::testing::Values(
+        Rejection{"no_end_header.ply",
+                  "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n",
+                  "the header ends before end_header"},
+        Rejection{"count_not_a_number.ply", "ply\nformat ascii 1.0\nelement vertex x\nend_header\n",
+                  "header line 3: expected 'element <name> <count>'"},
+        Rejection{"negative_corner_count.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n-112 0 1 2\n",
+                  "line 6: face 0 of 1: expected a corner count 3..3 (the file has 3 vertices), "
+                  "found '-112'"},
+        Rejection{"huge_corner_count.off",
+                  "OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n4000000000 0 1 2\n",
+                  "face 0 of 1: expected a corner count 3..4"},
+        Rejection{"more_vertices_than_file.off", "OFF\n999999999 1 0\n0 0 0\n1 0 0\n",
+                  "vertex 2 of 999999999: expected a number, found the end of the file"},
+        Rejection{"more_faces_than_file.off", "OFF\n3 900000000 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
+                  "face 1 of 900000000: expected a corner count 3..3 (the file has 3 vertices), "
+                  "found the end of the file"},
+        Rejection{"negative_count.off", "OFF\n-3 1 0\n", "line 2: expected the counts"},
+        Rejection{"bad_coordinate.off", "OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n",
+                  "line 4: vertex 1 of 3: expected a number, found 'x'"},
+        Rejection{"bad_index.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 one 2\n",
+                  "face 0 corner 1: expected a vertex index, found 'one'"},
+        Rejection{"face_colour.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 255 0 0\n",
+                  "line 6: face 0 has more than its 3 corners on its line"},
+        Rejection{"binary.off", "OFF BINARY\n", "binary OFF is not supported"},
+        Rejection{"four_d.off", "4OFF\n3 1 0\n", "4OFF and nOFF"},
+        Rejection{"no_keyword.off", "3 1 0\n0 0 0\n", "line 1: expected '[ST][C][N]OFF'"},
+        Rejection{"counts_on_header.off", "OFF 3 1 0\n", "the counts go on the next line"}),
+    [](const ::testing::TestParamInfo<Rejection>& info) {
+      std::string name = info.param.name;
+      for (char& c : name) {
+        if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+      }
+      return name;
+    });
+
+TEST(MeshIoTest, OffWithNormalsOrColoursIsRead) {
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"normals.off", "NOFF\n3 1 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n"},
+      {"colours.off", "COFF\n3 1 0\n0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n3 0 1 2\n"},
+  };
+  for (const auto& [name, content] : files) {
+    SCOPED_TRACE(name);
+    const fs::path path = TempPath(name);
+    WriteText(path, content);
+    absl::StatusOr<Mesh> read = ReadMesh(path);
+    ASSERT_TRUE(read.ok()) << read.status();
+    EXPECT_EQ(read->num_vertices(), 3);
+    EXPECT_EQ(read->num_faces(), 1);
+    EXPECT_FLOAT_EQ(read->vertices(1, 0), 1.0f);
+    EXPECT_FLOAT_EQ(read->vertices(2, 1), 1.0f);
+  }
 }
 
 TEST(MeshIoTest, WriteRejectsFaceIndexOutOfRange) {
