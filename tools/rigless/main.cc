@@ -432,7 +432,10 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
   if (Lower(fs::path(out).extension().string()) == ".glb") {
     AnimatedMeshOptions glb;
     glb.name = fs::path(args.Get("target")).stem().string();
-    if (args.Has("fps")) absl::SimpleAtod(args.Get("fps"), &glb.frames_per_second);
+    if (args.Has("fps") && (!absl::SimpleAtod(args.Get("fps"), &glb.frames_per_second) ||
+                            !(glb.frames_per_second > 0))) {
+      return absl::InvalidArgumentError("--fps must be a positive number");
+    }
     RETURN_IF_ERROR(WriteAnimatedGlb(out, target, results, glb));
     std::printf("wrote %s (%zu frames as morph targets)\n", out.c_str(), results.size());
   } else {
@@ -534,7 +537,9 @@ absl::Status Health(const std::vector<std::string>& argv, bool info) {
     return absl::OkStatus();
   }
   double timeout = 5;
-  if (args.Has("timeout")) absl::SimpleAtod(args.Get("timeout"), &timeout);
+  if (args.Has("timeout") && (!absl::SimpleAtod(args.Get("timeout"), &timeout) || !(timeout > 0))) {
+    return absl::InvalidArgumentError("--timeout must be a positive number of seconds");
+  }
   ASSIGN_OR_RETURN(std::string status,
                    connection.client->Health(std::chrono::milliseconds(int64_t(timeout * 1000))));
   std::printf("%s\n", status.c_str());
