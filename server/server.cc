@@ -13,6 +13,7 @@
 #include "core/codec/content_hash.h"
 #include "core/codec/draco_codec.h"
 #include "core/io/read_file.h"
+#include "core/model/simd_kernels.h"
 #include "core/model/weights.h"
 #include "server/log.h"
 #include "server/metrics/http_exposer.h"
@@ -194,6 +195,7 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
        {"model", o.model},
        {"weights_sha256", weights_sha},
        {"threads", p.pool->threads()},
+       {"simd", simd::ActiveKernels().isa},
        {"tls", !o.tls_cert.empty()},
        {"mtls", !o.tls_client_ca.empty()},
        {"auth", !o.service.auth_token.empty()},
