@@ -116,7 +116,8 @@ def test_export_residual_scale_shrinks_only_the_last_decoder_layer(tmp_path):
     for name, tensor in original.items():
         want = 0.5 * tensor if name.startswith(last) else tensor
         assert torch.equal(half[name], want), name
-    assert torch.equal(tuner.model.decoder.state_dict()[last[8:] + "weight"], original[last + "weight"])
+    kept = tuner.model.decoder.state_dict()[last[len("decoder."):] + "weight"]
+    assert torch.equal(kept, original[last + "weight"])  # the model itself is not shrunk
 
 
 def test_cache_is_extended_with_the_extension_data_and_rebuilt_when_its_key_changes(tmp_path):
