@@ -92,21 +92,6 @@ def plots(res, images: Path) -> list[str]:
     made.append("scaling.png")
 
     # 3. Wire.
-    base = {(r["source_faces_budget"], r["target_vertices"]): r
-            for r in _rows(res, "frame", series="baseline_kernels")}
-    if base:
-        L.append("\nThe same small-model rows with the portable kernels forced (`RIGLESS_SIMD=baseline`, "
-                 "SSE2, what a CPU without AVX2 runs), same run:\n")
-        L.append("| source proxy faces | target v | encoder baseline | encoder dispatched | speed-up | "
-                 "total baseline | total dispatched | load |")
-        L.append("|---:|---:|---|---|---:|---|---|---|")
-        for r in _rows(res, "frame", model="small", series="main"):
-            b = base.get((r["source_faces_budget"], r["target_vertices"]))
-            if b:
-                L.append(f"| {r['source_proxy_faces']} | {r['target_vertices']} | {_ms(b['ms']['encoder'])} | "
-                         f"{_ms(r['ms']['encoder'])} ({r.get('kernels', '?')}) | "
-                         f"{b['ms']['encoder']['median'] / r['ms']['encoder']['median']:.1f}× | "
-                         f"{_ms(b['ms']['total'])} | {_ms(r['ms']['total'])} | {_la(b)} |")
     wire = _rows(res, "wire")
     if wire:
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -367,38 +352,34 @@ def render(res, repo: Path) -> str:
         L.append(f"| ≤ 10 ms/frame, 5k-face proxy, 100k-vertex target, 1 core | {t:.1f} ms (small), encoder "
                  f"{enc:.1f} ms = {100 * enc / t:.0f} % | {'met' if t <= 10 else 'missed'} | "
                  + ("" if t <= 10 else
-                    "the encoder (GEMMs of the EdgeConv trunk over all proxy vertices/edges) is > 90 % of the "
-                    "frame and runs at the SSE2 GEMM rate of the build; lbs/kabsch/decoder are ~2 ms together. "
-                    "Closing it: (1) compile with AVX2/AVX-512 + FMA (section 4: Eigen sgemm ×3.5 here, so an "
-                    "estimated ~11–13 ms, not measured), (2) then fewer FLOPs: a 1.5k-face per-frame proxy "
-                    "(~12 ms today, ~4 ms estimated with AVX-512), smaller widths, or skipping the trunk for "
-                    "parts that did not move.") + " |")
+                    f"the encoder (EdgeConv trunk GEMMs over the proxy, AVX-512 kernels at "
+                    f"{main5k[0]['encoder_gflops']:.0f} GFLOP/s, section 4) is {enc:.1f} ms and the top-8 LBS of the "
+                    f"100k-vertex target {main5k[0]['ms']['lbs']['median']:.1f} ms. What would close it: fewer "
+                    "encoder FLOPs (a 1.5k-face per-frame proxy is ~3 ms per frame, section 1) or an LBS "
+                    "that reads less memory (its top-8 weights and indices are ~6 MB per frame at 100k "
+                    "vertices; it runs on the baseline kernels).") + " |")
     if ratios:
         worst = min(ratios.values())
         L.append(f"| ≥ 5× faster than PyTorch per frame | {min(ratios.values()):.1f}× – {max(ratios.values()):.1f}× "
                  f"| {'met' if worst >= 5 else 'missed'} | "
-                 + ("" if worst >= 5 else "the encoder dominates both sides, and PyTorch's GEMMs are OpenBLAS with run-time AVX-512 "
-                    "dispatch while ours are SSE2 Eigen (section 4): C++ wins the small stages by 4–30× but the "
-                    "encoder ratio is only ~1–5× (see the caveat in section 3). Close it with "
-                    "the same ISA fix (AVX2/AVX-512 GEMMs) and by fusing the EdgeConv gather/max into the GEMM "
-                    "blocks.") + " |")
+                 + ("" if worst >= 5 else "the lowest ratios are rows with a 1.5k-face proxy and a 100k-vertex "
+                    "target, where PyTorch's encoder ran ~3× faster than in its other processes doing the "
+                    "identical encoder work (the caveat of section 3) and both sides spend most of the frame "
+                    "in the same kind of AVX-512 GEMM (OpenBLAS vs Eigen, section 4); C++ wins the other "
+                    "stages by 5–130×. What would close it: fusing the EdgeConv gather/max into the GEMM "
+                    "blocks (10 % of the frame is that gather/max, see Hot spot) and a leaner LBS.") + " |")
     if gemm and main5k:
-        pct = [100 * r["encoder_gflops"] / peak for r in _rows(res, "frame", series="main")]
         eig = {r.get("build"): r for r in _rows(res, "gemm_eigen")}
         native = eig.get("rigless_gemm_peak_native")
-        npct = [100 * r["encoder_gflops"] / native["gflops_median"] for r in _rows(res, "frame", series="main")] \
-            if native else []
-        txt = f"{min(pct):.0f} – {max(pct):.0f} % of the same-flags (SSE2) Eigen peak"
-        if npct:
-            txt += f"; {min(npct):.0f} – {max(npct):.0f} % of the -march=native peak ({native['gflops_median']:.0f} GFLOP/s)"
-        met_same = min(pct) >= 50
-        met_native = bool(npct) and min(npct) >= 50
-        L.append(f"| encoder ≥ 50 % of measured sgemm peak | {txt} | "
-                 f"{'met' if met_same and (met_native or not npct) else ('met against the same-flags peak, missed against the CPU' if met_same else 'missed')} | "
-                 "the encoder's GEMMs are as fast as Eigen's GEMM gets with the build's flags; the build has no "
-                 "`-march`, so it leaves the AVX-512/FMA units idle. Close it: build rigless_core with "
-                 "`-march=x86-64-v3` (AVX2+FMA, portable to any x86 server since 2015) or v4/native, or "
-                 "dispatch at run time (separate GEMM kernels per ISA), then re-measure. |")
+        # The machine's sgemm peak: the best single-core GEMM measured in this run (the
+        # dispatched AVX-512 copy in the encoder's process, or Eigen with -march=native).
+        best = max([peak] + ([native["gflops_median"]] if native else []))
+        pct = [100 * r["encoder_gflops"] / best for r in _rows(res, "frame", series="main")]
+        txt = (f"{min(pct):.0f} – {max(pct):.0f} % of the best measured single-core sgemm "
+               f"({best:.0f} GFLOP/s, section 4)")
+        L.append(f"| encoder ≥ 50 % of measured sgemm peak | {txt} | {'met' if min(pct) >= 50 else 'missed'} | "
+                 + ("" if min(pct) >= 50 else "the encoder's GEMMs are small (k = 32–256 channels), so packing "
+                    "and the gather/max between them cost a share of the peak.") + " |")
     if wire:
         ok = [r for r in wire if r["max_error_over_height"] <= 1e-4]
         best = {}
@@ -410,24 +391,25 @@ def render(res, repo: Path) -> str:
                         f"(err {r['max_error_over_height']:.1g})" for d, r in best.items())
         met = best and all(r["delta_bytes_per_vertex"]["median"] <= 2 for r in best.values())
         L.append(f"| ≤ 2 B/vertex/frame at ≤ 1e-4 height error | {txt} | {'met' if met else 'missed'} | "
-                 "14 bits is the lightest depth within 1e-4 (16 bits, the default, is 1.5e-5); measured on a "
-                 "smooth synthetic animation and a torus target: re-measure on real clips (the default-16-bit "
-                 "walking figure of frame_codec_test is ~3 B/v). Closing it on hard clips: default to 14 bits, "
-                 "predict deltas from the previous two frames (velocity) instead of one. |")
+                 "the default download coding: quantisation step from the error bound (1e-4 of the height) "
+                 "and, per frame, first- or second-order temporal prediction, whichever is smaller "
+                 "(section 5 has the real clip too). |")
     if g and pair:
         p99 = g[0]["latency_ms"]["p99"]
         comp = pair[0]["ms"]["total"]["median"]
         why = "" if p99 <= 1.5 * comp else (
             f"p50 is {g[0]['latency_ms']['p50'] / comp:.2f}× compute, so the gRPC + codec overhead is small; "
-            "the tail is the loaded machine (other processes take the core in bursts; the server has one "
-            "worker thread on a 2-core box shared with the client). Re-measure on an idle machine; if it "
-            "persists, pin the worker and give the client its own core.")
+            "the tail is scheduling on the shared 2-core VM (server worker, gRPC threads, the load client and "
+            "other processes share two cores; the load average is in the table), and with ~3 ms of compute "
+            "a few ms of preemption is already several times the compute. What would close it: a "
+            "dedicated core for the worker (CPU pinning, no co-located client) — not possible on this "
+            "machine.")
         L.append(f"| gRPC p99 at 1 stream ≤ 1.5× compute | p99 {p99:.1f} ms / compute {comp:.1f} ms = "
                  f"{p99 / comp:.2f}× | {'met' if p99 <= 1.5 * comp else 'missed'} | {why} |")
     L.append("")
     L.append("## Hot spot\n")
     prof = next((r for r in res["rows"] if r.get("kind") == "profile" and "top" in r), None)
-    L.append("The encoder is > 90 % of every frame (tables above); its cost is arithmetic "
+    L.append("The encoder is most of every frame (tables above); its cost is arithmetic "
              "(FLOPs ∝ proxy vertices × widths²) in Eigen's GEMM kernel.")
     if prof:
         cmdline = prof["command"]
@@ -442,10 +424,13 @@ def render(res, repo: Path) -> str:
             if len(sym) > 110:
                 sym = sym[:110] + "…"
             L.append(f"| {t['percent']:.1f} | `{sym}` |")
-        L.append("\n`gebp_kernel<float, …, 8, 4>` is Eigen's SSE (4-wide) micro-kernel: the GEMMs of the "
-                 "EdgeConv trunk and the encoder MLPs. `EdgeConv::Forward` itself (gather + max over "
-                 "incoming edges) is the next few percent. The lever is the instruction set "
-                 "(section 4: ×3.5 sgemm with -march=native), then fewer FLOPs.\n")
+        L.append("\n`rigless_eigen_avx512::…gebp_kernel` is Eigen's AVX-512 micro-kernel in the run-time "
+                 "dispatched copy (`core/model/simd_kernels.h`): the GEMMs of the EdgeConv trunk and the "
+                 "encoder MLPs. `EdgeConvForward` (gather + max over incoming edges) is next; prepare "
+                 "(OpenMesh decimation, memcmp/malloc) shares the process. History: with the portable "
+                 "SSE2 build the same profile was 64 % in the 4-wide `gebp_kernel<…, 8, 4>`; dispatching "
+                 "to AVX-512, plain channel loops for the gather/max and a per-thread workspace "
+                 "(no per-frame allocation) took the 5k-face frame from 36.6 ms to the number above.\n")
     else:
         L.append(" (perf not available: no per-symbol profile.)\n")
     L.append("Raw results: `out/bench/latest.json` (every row carries its load average).\n")
