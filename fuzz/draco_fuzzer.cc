@@ -11,8 +11,9 @@
 //   * a validated mesh re-encodes with EncodeDraco (kSequential) to bytes that decode to
 //     the same vertex count and faces (the order-preserving round trip draco_codec.h
 //     promises) whenever the encoder accepts it;
-//   * BuildProxy success => proxy indices in range, one triangle and barycentric row per
-//     original vertex, barycentric weights >= 0 summing to 1.
+//   * BuildProxy success (run on meshes of at most 1,000 faces) => proxy indices in range,
+//     one triangle and barycentric row per original vertex, barycentric weights >= 0
+//     summing to 1.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -40,8 +41,11 @@ void CheckIndices(const Mesh& mesh, const char* what) {
 
 void CheckProxy(const Mesh& mesh) {
   // The decimater is the slow part; the server runs it on every upload, the fuzzer on
-  // small meshes only (a larger one would cost seconds per input, see proxy.h).
-  if (mesh.num_faces() > 3000) return;
+  // small meshes only: under ASan + UBSan a seed of 2,988 faces (mrfixit) took 5-10 s per
+  // input on a loaded machine, one of 576 faces (Fox) under a second, so the bound keeps
+  // every input well below scripts/fuzz's -timeout (30 s for this target).
+  constexpr int kMaxProxyFaces = 1000;
+  if (mesh.num_faces() > kMaxProxyFaces) return;
   absl::StatusOr<rigless::Proxy> proxy =
       rigless::BuildProxy(mesh, rigless::ProxyOptions{.max_faces = 200});
   if (!proxy.ok()) return;

@@ -2,8 +2,9 @@
 // what the server runs on every source frame of StreamTransfer and Transfer (RunFrame in
 // server/service.cc) and the client on every result frame.
 //
-// Input layout (fuzz_util.h's FuzzReader):
-//   u8   bits = 8 + (byte & 0x7f) % 17; if byte & 0x80, a f32 step follows (options.step)
+// Input layout (fuzz_util.h's FuzzReader, FrameOptionsByte):
+//   u8   bits = 8 + (byte & 0x3f) % 17; byte & 0x40: options.linear = false; if
+//        byte & 0x80, a f32 step follows (options.step)
 //   6 x f32  box min xyz, max xyz (an invalid box must make Create fail)
 //   then up to 16 frames until the input ends:
 //     u8   bits 0-2: encoding (0 raw, 1 key, 2 delta, 3 linear, 4-7 an unknown value
@@ -17,11 +18,18 @@
 //   * Decode success => a known encoding, vertex_count in 1..max_vertices, vertex_count x 3
 //     finite positions; quantised frames within the box (up to float rounding);
 //   * the decoded positions re-encode (FrameEncoder, same box and options, key frames)
-//     and decode back within half a quantisation step (raw frames: exactly).
+//     and decode back within half a quantisation step (raw frames: exactly);
+//   * the decoded frames, in order, also go through one stream encoder and decoder (delta
+//     on, options.linear as the input says, Reset with the input's resets), which puts
+//     valid delta and linear (second-order) frames through both sides: each frame comes
+//     back within half a step, a stream's first frame (and the first after Reset or a raw
+//     frame) is a key or raw frame, and without options.linear no frame is linear.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <utility>
 
 #include "core/codec/frame_codec.h"
 #include "fuzz/fuzz_util.h"
@@ -70,13 +78,74 @@ void CheckReencode(const QuantizationBox& box, const rigless::FrameCodecOptions&
   }
 }
 
+// The re-encoding stream of every decoded frame (see the file comment).
+class Restream {
+ public:
+  Restream(const QuantizationBox& box, const rigless::FrameCodecOptions& options)
+      : options_(options) {
+    rigless::FrameCodecOptions stream = options;
+    stream.delta = true;
+    absl::StatusOr<rigless::FrameEncoder> encoder = rigless::FrameEncoder::Create(box, stream);
+    absl::StatusOr<rigless::FrameDecoder> decoder = rigless::FrameDecoder::Create(box, stream);
+    FUZZ_CHECK(encoder.ok() && decoder.ok(), "stream codec Create failed on an accepted box");
+    encoder_.emplace(*std::move(encoder));
+    decoder_.emplace(*std::move(decoder));
+    step_ = rigless::QuantizationStep(box, options);
+  }
+
+  void Reset() {
+    encoder_->Reset();
+    decoder_->Reset();
+    key_expected_ = true;
+  }
+
+  void Add(const Vertices& v) {
+    absl::StatusOr<EncodedFrame> encoded = encoder_->Encode(v);
+    FUZZ_CHECK(encoded.ok(), "stream encoding of decoded positions failed: %s",
+               std::string(encoded.status().message()).c_str());
+    const FrameEncoding e = encoded->encoding;
+    if (key_expected_) {
+      FUZZ_CHECK(e == FrameEncoding::kQuantized || e == FrameEncoding::kRawFloat32,
+                 "a stream's first frame (or the first after Reset or a raw frame) is %d",
+                 static_cast<int>(e));
+    }
+    FUZZ_CHECK(options_.linear || e != FrameEncoding::kQuantizedLinear,
+               "a linear frame without options.linear");
+    key_expected_ = e == FrameEncoding::kRawFloat32;
+    absl::StatusOr<Vertices> again = decoder_->Decode(*encoded);
+    FUZZ_CHECK(again.ok(), "decoding the stream's frame (encoding %d) failed: %s",
+               static_cast<int>(e), std::string(again.status().message()).c_str());
+    FUZZ_CHECK(again->rows() == v.rows(), "stream frame: %td rows, expected %td",
+               static_cast<ptrdiff_t>(again->rows()), static_cast<ptrdiff_t>(v.rows()));
+    for (Eigen::Index i = 0; i < v.rows(); ++i) {
+      for (int a = 0; a < 3; ++a) {
+        const double x = v(i, a);
+        const double y = (*again)(i, a);
+        const double tolerance =
+            e == FrameEncoding::kRawFloat32 ? 0.0 : 0.5 * step_ * 1.001 + 4e-7 * std::abs(x);
+        FUZZ_CHECK(std::abs(x - y) <= tolerance,
+                   "stream frame (encoding %d) vertex %td axis %d: %.9g came back as %.9g",
+                   static_cast<int>(e), static_cast<ptrdiff_t>(i), a, x, y);
+      }
+    }
+  }
+
+ private:
+  rigless::FrameCodecOptions options_;
+  std::optional<rigless::FrameEncoder> encoder_;
+  std::optional<rigless::FrameDecoder> decoder_;
+  double step_ = 0;
+  bool key_expected_ = true;
+};
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   rigless::fuzz::FuzzReader in(data, size);
   rigless::FrameCodecOptions options;
   const uint8_t first = in.U8();
-  options.bits = 8 + (first & 0x7f) % 17;
+  options.bits = 8 + (first & 0x3f) % 17;
+  options.linear = (first & 0x40) == 0;
   if (first & 0x80) options.step = in.F32();
   options.max_vertices = rigless::fuzz::kFrameFuzzMaxVertices;
   QuantizationBox box;
@@ -90,7 +159,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (!decoder.ok()) return 0;
   FUZZ_CHECK(ValidBox(box), "FrameDecoder::Create accepted an invalid box");
 
-  // A few frames per input suffice to reach every delta/reset state.
+  Restream restream(box, options);
+  // A few frames per input suffice to reach every delta/linear/reset state.
   for (int frames = 0; frames < 16 && !in.empty(); ++frames) {
     const uint8_t flags = in.U8();
     EncodedFrame frame;
@@ -100,7 +170,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     frame.deflated = (flags & 8) != 0;
     frame.vertex_count = static_cast<int>(in.U32());
     frame.bytes = std::string(in.Framed());
-    if (flags & 16) decoder->Reset();
+    if (flags & 16) {
+      decoder->Reset();
+      restream.Reset();
+    }
 
     absl::StatusOr<Vertices> decoded = decoder->Decode(frame);
     if (!decoded.ok()) continue;
@@ -119,6 +192,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       }
     }
     CheckReencode(box, options, *decoded);
+    restream.Add(*decoded);
   }
   return 0;
 }

@@ -84,6 +84,13 @@ inline void WriteFramed(std::string& out, std::string_view message) {
   out.append(message);
 }
 
+// frame_fuzzer: the first byte of an input holds the codec options: bits = 8 + (byte & 0x3f)
+// % 17; 0x40: options.linear = false (the re-encoding stream uses delta only); 0x80: a f32
+// options.step follows.
+inline uint8_t FrameOptionsByte(int bits, bool linear, bool step) {
+  return static_cast<uint8_t>((bits - 8) | (linear ? 0 : 0x40) | (step ? 0x80 : 0));
+}
+
 // mesh_fuzzer: the first byte picks the OpenMesh format (byte % size).
 inline constexpr const char* kMeshFormats[] = {"obj", "ply", "off", "stl"};
 inline constexpr size_t kNumMeshFormats = sizeof(kMeshFormats) / sizeof(kMeshFormats[0]);

@@ -165,12 +165,15 @@ void FrameSeeds(const std::string& stem, const Mesh& rest, const std::vector<Ver
       {"b24-key-deflate", {.bits = 24, .delta = false, .deflate = true}},
       {"b8-key", {.bits = 8, .delta = false, .deflate = false}},
       {"step-delta-deflate", {.step = 1e-3}},
+      {"b16-delta-no-linear", {.linear = false}},
+      {"step-linear", {.step = 2e-4, .deflate = false}},
   };
   for (const Coding& c : codings) {
     absl::StatusOr<rigless::FrameEncoder> encoder = rigless::FrameEncoder::Create(box, c.options);
     if (!encoder.ok()) continue;
     std::string seed;
-    AppendU8(seed, static_cast<uint8_t>((c.options.bits - 8) | (c.options.step > 0 ? 0x80 : 0)));
+    AppendU8(seed,
+             rigless::fuzz::FrameOptionsByte(c.options.bits, c.options.linear, c.options.step > 0));
     if (c.options.step > 0) AppendF32(seed, static_cast<float>(c.options.step));
     for (int a = 0; a < 3; ++a) AppendF32(seed, box.min[a]);
     for (int a = 0; a < 3; ++a) AppendF32(seed, box.max[a]);
@@ -187,7 +190,7 @@ void FrameSeeds(const std::string& stem, const Mesh& rest, const std::vector<Ver
   absl::StatusOr<rigless::FrameEncoder> encoder = rigless::FrameEncoder::Create(box);
   if (encoder.ok()) {
     std::string seed;
-    AppendU8(seed, 16 - 8);
+    AppendU8(seed, rigless::fuzz::FrameOptionsByte(16, /*linear=*/true, /*step=*/false));
     for (int a = 0; a < 3; ++a) AppendF32(seed, box.min[a]);
     for (int a = 0; a < 3; ++a) AppendF32(seed, box.max[a]);
     Vertices far = frames[0];
@@ -305,7 +308,8 @@ std::string CutBvh(const std::string& text, int frames) {
 
 void SyntheticSeeds() {
   const Mesh sphere = Sphere(8, 12);
-  const std::vector<Vertices> frames = Wave(sphere, 4);
+  // Six frames: enough for linear (second-order) chains after the key frame.
+  const std::vector<Vertices> frames = Wave(sphere, 6);
   DracoSeeds("synthetic-sphere", sphere);
   FrameSeeds("synthetic-sphere", sphere, frames);
   ProtoSeeds("synthetic-sphere", sphere, frames);

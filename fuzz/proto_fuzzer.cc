@@ -1,7 +1,8 @@
 // The rigless.v1 requests the server accepts, from untrusted bytes: a gRPC message is
 // parsed by protobuf, then the server validates and converts it with wire/ (BoxFromProto,
 // CodingFromProto, FrameFromProto), content ids (IsSha256Hex, Sha256Hex), the codecs
-// (FrameDecoder, FrameEncoder::Create) and, for uploads, DecodeDraco + ValidateMesh. The
+// (FrameDecoder, and MakeTargetEncoder's ResolveCoding + FrameEncoder::Create on a stand-in
+// target mesh) and, for uploads, DecodeDraco + ValidateMesh. The
 // fuzzer replays the order of checks of server/service.cc's UploadMesh, Transfer and
 // StreamTransfer handlers without the gRPC transport and the mesh cache (ids are only
 // checked for form; a stream's "source mesh" has the vertex count of its first frame).
@@ -13,7 +14,10 @@
 // Invariants checked beyond "no crash":
 //   * a parsed message re-serializes to bytes that parse to the same message;
 //   * wire/ and the codecs agree: a box BoxFromProto accepts and a bits coding (no step)
-//     CodingFromProto accepts make FrameDecoder::Create and FrameEncoder::Create succeed;
+//     CodingFromProto accepts make FrameDecoder::Create succeed; an output coding
+//     ResolveCoding accepts makes FrameEncoder::Create succeed or, only with a step too fine
+//     for the target's box, fail with INVALID_ARGUMENT (the server's answer, not a bug);
+//     the target coding the server reports back parses and decodes on the client;
 //   * options the server's range checks accept make PartTransformFilter::Create succeed;
 //   * FrameFromProto + FrameToProto round-trip the fields;
 //   * a decoded frame has vertex_count x 3 finite positions;
@@ -57,6 +61,19 @@ bool Parse(std::string_view bytes, Message* out) {
   return true;
 }
 
+// The target mesh the fuzzer's requests are transferred to (the server looks it up in its
+// cache): the corners of a 0.5 x 1.8 x 0.3 m box, a character's size.
+const rigless::Vertices& StandInTarget() {
+  static const rigless::Vertices* target = [] {
+    auto* v = new rigless::Vertices(8, 3);
+    for (int i = 0; i < 8; ++i) {
+      v->row(i) << (i & 1 ? 0.25f : -0.25f), (i & 2 ? 1.8f : 0.0f), (i & 4 ? 0.15f : -0.15f);
+    }
+    return v;
+  }();
+  return *target;
+}
+
 // ToTransferOptions's checks, then the filter a stream builds from them.
 bool TransferOptionsOk(const v1::TransferOptions& options) {
   if (options.refine_iterations() > kMaxRefineIterations) return false;
@@ -67,15 +84,46 @@ bool TransferOptionsOk(const v1::TransferOptions& options) {
     FUZZ_CHECK(filter.ok(), "smoothing %g passes the server's check but not the filter's: %s",
                options.temporal_smoothing(), std::string(filter.status().message()).c_str());
   }
-  // MakeTargetEncoder: the output coding, on a target's box.
-  absl::StatusOr<rigless::FrameCodecOptions> coding = wire::CodingFromProto(
-      options.has_output_coding() ? options.output_coding() : wire::DefaultCoding(),
-      "options.output_coding");
+  return true;
+}
+
+// MakeTargetEncoder (server/service.cc) on the stand-in target: the same wire/ calls
+// (DefaultOutputCoding, ResolveCoding on MeshHeight and the target's box), then
+// FrameEncoder::Create. A step wire/ accepted may still be too fine for the box: Create's
+// INVALID_ARGUMENT is then the server's answer to the request, an expected error; with bits
+// (no step) Create must succeed. What the server reports back (CodingToProto) must be a
+// coding the client can decode the frames with.
+bool TargetEncoderOk(const v1::TransferOptions& options, bool allow_delta) {
+  const v1::FrameCoding requested =
+      options.has_output_coding() ? options.output_coding() : wire::DefaultOutputCoding();
+  const rigless::Vertices& target = StandInTarget();
+  const rigless::QuantizationBox box = rigless::BoxAround(target);
+  absl::StatusOr<rigless::FrameCodecOptions> coding =
+      wire::ResolveCoding(requested, "options.output_coding", wire::MeshHeight(target), box);
   if (!coding.ok()) return false;
-  const rigless::QuantizationBox unit{Eigen::Vector3f(-1, -1, -1), Eigen::Vector3f(1, 1, 1)};
-  // A step may be too fine for a box (Create's check); bits always fit.
-  FUZZ_CHECK(coding->step > 0 || rigless::FrameEncoder::Create(unit, *coding).ok(),
-             "CodingFromProto accepted bits %d that FrameEncoder rejects", coding->bits);
+  if (!allow_delta) coding->delta = false;
+  absl::StatusOr<rigless::FrameEncoder> encoder = rigless::FrameEncoder::Create(box, *coding);
+  if (!encoder.ok()) {
+    FUZZ_CHECK(coding->step > 0, "ResolveCoding gave bits %d that FrameEncoder rejects: %s",
+               coding->bits, std::string(encoder.status().message()).c_str());
+    FUZZ_CHECK(encoder.status().code() == absl::StatusCode::kInvalidArgument,
+               "FrameEncoder::Create failed on step %g with a status other than "
+               "INVALID_ARGUMENT: %s",
+               coding->step, encoder.status().ToString().c_str());
+    return false;
+  }
+  v1::FrameCoding reported;
+  wire::CodingToProto(*coding, &reported);
+  reported.set_max_error_of_height(requested.max_error_of_height());
+  absl::StatusOr<rigless::FrameCodecOptions> client =
+      wire::CodingFromProto(reported, "target_coding");
+  FUZZ_CHECK(client.ok(), "the reported target coding does not parse: %s",
+             std::string(client.status().message()).c_str());
+  FUZZ_CHECK(client->bits == coding->bits && client->step == static_cast<float>(coding->step),
+             "the reported target coding (bits %d, step %g) differs from the server's (%d, %g)",
+             client->bits, client->step, coding->bits, coding->step);
+  FUZZ_CHECK(rigless::FrameDecoder::Create(box, *client).ok(),
+             "the client cannot decode with the reported target coding");
   return true;
 }
 
@@ -139,6 +187,7 @@ void StreamTransfer(FuzzReader& in) {
   std::optional<rigless::FrameDecoder> decoder =
       SourceDecoder(header.source_box(), /*box_required=*/false, header.source_coding());
   if (!decoder) return;
+  if (!TargetEncoderOk(header.options(), /*allow_delta=*/true)) return;
   uint64_t next = header.first_frame_index();
   int source_vertices = 0;
   for (int m = 1; m < kMaxMessages && !in.empty(); ++m) {
@@ -189,6 +238,7 @@ void Transfer(FuzzReader& in) {
   std::optional<rigless::FrameDecoder> decoder =
       SourceDecoder(request.source_box(), quantized, request.source_coding());
   if (!decoder) return;
+  if (!TargetEncoderOk(request.options(), /*allow_delta=*/false)) return;
   int source_vertices = 0;
   DecodeFrame(request.source_positions(), *decoder, &source_vertices);
 }
