@@ -11,9 +11,9 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(RIGLESS_WERROR "Treat compiler warnings as errors (CI turns this on)" OFF)
-option(RIGLESS_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(RIGLESS_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (implied by RIGLESS_FUZZ)" OFF)
 option(RIGLESS_TSAN "Build with ThreadSanitizer (the tsan preset)" OFF)
-option(RIGLESS_FUZZ "Build the libFuzzer targets with clang, ASan and UBSan (the fuzz preset)" OFF)
+option(RIGLESS_FUZZ "Clang ASan + UBSan + libFuzzer coverage everywhere, and the libFuzzer targets (the asan preset)" OFF)
 option(RIGLESS_BUILD_TESTS "Build unit and end-to-end tests" ON)
 option(RIGLESS_BUILD_PYTHON "Build the pybind11 module used by training/" ON)
 set(RIGLESS_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH

@@ -12,4 +12,5 @@ add_executable(rigless_gemm_peak_native gemm_peak.cc)
 target_link_libraries(rigless_gemm_peak_native PRIVATE Eigen3::Eigen)
 rigless_target_warnings(rigless_gemm_peak_native)
 # GCC 12 warns falsely inside its own AVX-512 intrinsics headers (-Wmaybe-uninitialized).
-target_compile_options(rigless_gemm_peak_native PRIVATE -march=native -Wno-maybe-uninitialized)
+target_compile_options(rigless_gemm_peak_native PRIVATE -march=native
+                       $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)

@@ -16,25 +16,28 @@ if(RIGLESS_TSAN)
 endif()
 
 if(RIGLESS_FUZZ)
-  # Every library is coverage-instrumented for libFuzzer (fuzzer-no-link); only the fuzz
-  # targets link libFuzzer's main (-fsanitize=fuzzer, see fuzz/CMakeLists.txt).
+  # The asan preset (clang): ASan + UBSan, and every library coverage-instrumented for
+  # libFuzzer (fuzzer-no-link), so one build serves the unit tests and the fuzzers; only the
+  # fuzz targets link libFuzzer's main (-fsanitize=fuzzer, see fuzz/CMakeLists.txt). The
+  # instrumentation's callbacks are no-ops in the other executables (sanitizer runtime).
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
-    message(FATAL_ERROR "RIGLESS_FUZZ needs clang (libFuzzer): use the fuzz preset")
+    message(FATAL_ERROR "RIGLESS_FUZZ needs clang (libFuzzer): use the asan preset")
   endif()
   add_compile_options(-fsanitize=address,undefined,fuzzer-no-link -fno-omit-frame-pointer
                       -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
-endif()
-
-if(RIGLESS_SANITIZE)
-  # GCC 12 raises false -Wmaybe-uninitialized in OpenMesh headers under sanitizers.
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
-                      -Wno-maybe-uninitialized)
+elseif(RIGLESS_SANITIZE)
+  # ASan + UBSan without libFuzzer (any compiler, e.g. a gcc build by hand).
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    # GCC 12 raises false -Wmaybe-uninitialized in OpenMesh headers under sanitizers.
+    add_compile_options(-Wno-maybe-uninitialized)
+  endif()
   add_link_options(-fsanitize=address,undefined)
 endif()
 
 # A unit test beside its code: rigless_add_test(name SOURCES a_test.cc LIBS rigless_core).
-# Nothing when tests are off (RIGLESS_BUILD_TESTS=OFF, e.g. the fuzz preset).
+# Nothing when tests are off (RIGLESS_BUILD_TESTS=OFF).
 function(rigless_add_test name)
   if(NOT RIGLESS_BUILD_TESTS)
     return()

@@ -34,10 +34,20 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
                        $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
   target_compile_definitions(rigless_core PRIVATE RIGLESS_SIMD_HAVE_AVX2 RIGLESS_SIMD_HAVE_AVX512)
   if(RIGLESS_BUILD_TESTS)
+    set(simd_allowed "rigless_eigen_avx2|rigless_eigen_avx512|rigless::simd::avx2::|rigless::simd::avx512::|DW.ref.__gxx_personality_v0")
+    if(RIGLESS_SANITIZE OR RIGLESS_FUZZ)
+      # Only the sanitizer build (clang 14, the asan preset) emits these into the copies:
+      # UBSan's -fsanitize=function adds weak typeinfo objects of function types (data, the
+      # same bytes in every copy), and with ASan + coverage instrumentation the inline
+      # std::bad_alloc() of Eigen's throw_std_bad_alloc stays out of line, as scalar code (a
+      # shadow check and the vtable store; no vector instructions). The Release build keeps
+      # the strict list.
+      string(APPEND simd_allowed "| V typeinfo (name )?for |W std::bad_alloc::bad_alloc\\(\\)$")
+    endif()
     add_test(NAME simd_kernels_symbols
              COMMAND ${CMAKE_COMMAND} -DNM=${CMAKE_NM}
                      "-DOBJECTS=$<TARGET_OBJECTS:rigless_simd_avx2>;$<TARGET_OBJECTS:rigless_simd_avx512>"
-                     "-DALLOWED=rigless_eigen_avx2|rigless_eigen_avx512|rigless::simd::avx2::|rigless::simd::avx512::|DW.ref.__gxx_personality_v0"
+                     "-DALLOWED=${simd_allowed}"
                      -P ${CMAKE_CURRENT_SOURCE_DIR}/check_simd_symbols.cmake)
   endif()
 endif()

@@ -9,7 +9,10 @@ rigless_target_warnings(rigless_metrics)
 
 if(RIGLESS_BUILD_TESTS)
   rigless_add_test(metrics_registry_test SOURCES registry_test.cc LIBS rigless_metrics)
-  # GCC 12 at -O3 raises a false -Wrestrict inside std::string (GCC bug 105329).
-  target_compile_options(metrics_registry_test PRIVATE -Wno-restrict)
+  # GCC 12 at -O3 raises a false -Wrestrict inside std::string (GCC bug 105329); clang has
+  # no such warning (and rejects the unknown option under -Werror).
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_options(metrics_registry_test PRIVATE -Wno-restrict)
+  endif()
   rigless_add_test(metrics_exposer_test SOURCES http_exposer_test.cc LIBS rigless_metrics)
 endif()
