@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <string_view>
 
 #include "core/codec/draco_codec.h"
@@ -72,6 +73,12 @@ void CheckProxy(const Mesh& mesh) {
   }
 }
 
+// Bit-identical, so that a NaN coordinate (which ValidateMesh rejects) equals itself.
+bool SameVertices(const rigless::Vertices& a, const rigless::Vertices& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         std::memcmp(a.data(), b.data(), sizeof(float) * a.size()) == 0;
+}
+
 void CheckRoundTrip(const Mesh& mesh) {
   absl::StatusOr<std::string> bytes = rigless::EncodeDraco(mesh);
   if (!bytes.ok()) return;  // e.g. more vertices than 3 x faces, a limit of Draco's
@@ -100,12 +107,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const Mesh before = mesh;
   absl::StatusOr<rigless::ValidationReport> report = rigless::ValidateMesh("upload", mesh, limits);
   if (!report.ok()) {
-    FUZZ_CHECK(mesh.vertices == before.vertices && mesh.faces == before.faces,
+    FUZZ_CHECK(SameVertices(mesh.vertices, before.vertices) && mesh.faces == before.faces,
                "ValidateMesh failed but changed the mesh");
     return 0;
   }
   FUZZ_CHECK(mesh.num_faces() > 0, "validated mesh has no faces");
-  FUZZ_CHECK(mesh.vertices == before.vertices, "ValidateMesh changed the vertices");
+  FUZZ_CHECK(SameVertices(mesh.vertices, before.vertices), "ValidateMesh changed the vertices");
   FUZZ_CHECK(
       mesh.num_faces() + report->degenerate_faces_dropped + report->zero_area_faces_dropped ==
           before.num_faces(),
