@@ -29,6 +29,7 @@ COPY client client
 COPY tools tools
 COPY tests tests
 COPY bench bench
+COPY fuzz fuzz
 COPY training/native training/native
 # named by cmake/RiglessInstall.cmake's install rule
 COPY models/default/model.safetensors models/default/model.safetensors
