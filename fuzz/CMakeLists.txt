@@ -36,6 +36,8 @@ if(RIGLESS_FUZZ)
       endif()
       add_test(NAME fuzz_${name}
                COMMAND rigless_${name}_fuzzer -runs=0 -timeout=60 -rss_limit_mb=2560 ${dir})
+      set_tests_properties(fuzz_${name} PROPERTIES ENVIRONMENT
+                           "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp")
     endforeach()
   endif()
 elseif(RIGLESS_BUILD_TESTS)

@@ -6,8 +6,9 @@
 //   * at least one joint, parents precede children, names unique, channels 0..6 without
 //     repeats, first_channel columns consistent with num_channels;
 //   * frames is num_frames x num_channels with finite values, frame_time > 0;
-//   * ForwardKinematics of the first and last frame and RestPoseTransforms give one
-//     transform per joint; frame -1 and num_frames are OUT_OF_RANGE.
+//   * ForwardKinematics of the first and last frame (when there are frames) and
+//     RestPoseTransforms give one transform per joint; frame -1 and num_frames are
+//     OUT_OF_RANGE (so a file with "Frames: 0" has no frame 0).
 #include <cstddef>
 #include <cstdint>
 #include <set>
@@ -45,8 +46,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   FUZZ_CHECK(m.frame_time > 0, "frame time %g", m.frame_time);
   FUZZ_CHECK(m.frames.allFinite(), "a frame value is not finite");
 
+  // "Frames: 0" is a valid skeleton-only file (its rest pose is all there is), so the
+  // first and last frame are checked only when there are frames.
   for (int frame : {0, m.num_frames() - 1}) {
-    if (frame < 0) continue;
+    if (m.num_frames() == 0) break;
     absl::StatusOr<std::vector<Eigen::Isometry3f>> world = rigless::ForwardKinematics(m, frame);
     FUZZ_CHECK(world.ok() && static_cast<int>(world->size()) == joints,
                "ForwardKinematics of frame %d failed or has the wrong size", frame);

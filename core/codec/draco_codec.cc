@@ -61,6 +61,21 @@ absl::Status ValidateMeshForEncoding(const Mesh& mesh, const DracoOptions& optio
                           i, mesh.vertices(i, 0), mesh.vertices(i, 1), mesh.vertices(i, 2)));
     }
   }
+  // Draco quantises over the bounding box in float: an extent past FLT_MAX (coordinates
+  // near ±1.7e38 of both signs) makes its quantiser produce symbols that crash its entropy
+  // coder (found by fuzz/mesh_fuzzer), so such a mesh is refused here.
+  if (options.position_quantization_bits > 0) {
+    const Eigen::RowVector3f extent =
+        mesh.vertices.colwise().maxCoeff() - mesh.vertices.colwise().minCoeff();
+    for (int axis = 0; axis < 3; ++axis) {
+      if (!std::isfinite(extent[axis])) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "cannot Draco-encode with quantisation: the mesh's extent along %c overflows "
+            "float32 (from %g to %g)",
+            "xyz"[axis], mesh.vertices.col(axis).minCoeff(), mesh.vertices.col(axis).maxCoeff()));
+      }
+    }
+  }
   for (int f = 0; f < mesh.num_faces(); ++f) {
     for (int c = 0; c < 3; ++c) {
       const int32_t v = mesh.faces(f, c);

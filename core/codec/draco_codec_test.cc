@@ -194,6 +194,24 @@ TEST(DracoCodecTest, RejectsBadMeshesAndOptions) {
   s = EncodeDraco(bad_index).status();
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(s.message().find("face 3"), std::string::npos) << s;
+
+  // Found by fuzz/mesh_fuzzer: finite coordinates whose extent overflows float32 crashed
+  // Draco's entropy coder. Quantised encoding refuses them; unquantised float32 encodes.
+  Mesh huge = mesh;
+  huge.vertices(0, 0) = -2e38f;
+  huge.vertices(1, 0) = 1.7e38f;
+  s = EncodeDraco(huge).status();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("extent along x overflows"), std::string::npos) << s;
+  absl::StatusOr<std::string> raw = EncodeDraco(huge, {.position_quantization_bits = 0});
+  ASSERT_TRUE(raw.ok()) << raw.status();
+  absl::StatusOr<Mesh> decoded = DecodeDraco(*raw);
+  ASSERT_TRUE(decoded.ok()) << decoded.status();
+  EXPECT_EQ(decoded->vertices, huge.vertices);
+  // Large but representable extents still quantise.
+  huge.vertices(0, 0) = -1e38f;
+  huge.vertices(1, 0) = 1e38f;
+  EXPECT_TRUE(EncodeDraco(huge).ok());
 }
 
 void ExpectRejected(std::string_view bytes, const std::string& what) {

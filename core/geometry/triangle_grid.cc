@@ -93,7 +93,9 @@ ClosestPoint NearestTriangleBruteForce(const Vertices& vertices, const Faces& fa
     ClosestPoint c = ClosestPointOnTriangle(p, vertices.row(faces(t, 0)).transpose(),
                                             vertices.row(faces(t, 1)).transpose(),
                                             vertices.row(faces(t, 2)).transpose());
-    if (c.squared_distance < best.squared_distance) {
+    // The first triangle is taken even at an infinite or NaN distance (coordinates near
+    // FLT_MAX), so a non-empty set never answers "none".
+    if (best.triangle < 0 || c.squared_distance < best.squared_distance) {
       best = c;
       best.triangle = t;
     }
@@ -191,8 +193,9 @@ void TriangleGrid::VisitCell(int cell, const Eigen::Vector3f& p, ClosestPoint& b
                                             Eigen::Vector3f(t[3], t[4], t[5]),
                                             Eigen::Vector3f(t[6], t[7], t[8]));
     // Ties (a triangle listed in several cells, shared edges) go to the lower
-    // index, so the answer does not depend on the visiting order.
-    if (c.squared_distance < best.squared_distance ||
+    // index, so the answer does not depend on the visiting order. The first triangle
+    // is taken even at an infinite or NaN distance, as in NearestTriangleBruteForce.
+    if (best.triangle < 0 || c.squared_distance < best.squared_distance ||
         (c.squared_distance == best.squared_distance && triangle_ids_[k] < best.triangle)) {
       best = c;
       best.triangle = triangle_ids_[k];

@@ -96,6 +96,18 @@ TEST(TriangleGridTest, SubsetReportsOriginalIndices) {
   EXPECT_EQ(hit.triangle, NearestTriangleBruteForce(v, f, odd, on_even).triangle);
 }
 
+// Found by fuzz/draco_fuzzer: with corners near 7e31 every squared distance is infinite,
+// and the search used to answer "no triangle" (-1), an index BuildProxy then used.
+TEST(TriangleGridTest, InfiniteDistancesStillAnswerATriangle) {
+  Vertices v(3, 3);
+  v << 0, 7e28f, 1e24f, 7e31f, 0, 0, 0, 0.5f, 0;
+  Faces f(1, 3);
+  f << 0, 1, 2;
+  const TriangleGrid grid(v, f, {});
+  EXPECT_EQ(grid.Nearest(Vector3f(1, 2, 0)).triangle, 0);
+  EXPECT_EQ(NearestTriangleBruteForce(v, f, {}, Vector3f(1, 2, 0)).triangle, 0);
+}
+
 TEST(TriangleGridTest, EmptyGridReturnsNoTriangle) {
   const TriangleGrid grid(Vertices(0, 3), Faces(0, 3), {});
   EXPECT_TRUE(grid.empty());

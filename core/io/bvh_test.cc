@@ -127,6 +127,20 @@ TEST(BvhTest, FrameOutOfRangeIsOutOfRange) {
   EXPECT_EQ(ForwardKinematics(*motion, -1).status().code(), absl::StatusCode::kOutOfRange);
 }
 
+// A skeleton-only file ("Frames: 0") is valid: its rest pose is all it has, and there is
+// no frame 0 to pose.
+TEST(BvhTest, ZeroFramesIsASkeletonWithoutFrames) {
+  absl::StatusOr<BvhMotion> motion =
+      ParseBvh(TinyWith("Frames: 2\nFrame Time: 0.04\n0 0 0 0 0 0 0 0 0 0 0 0\n"
+                        "1 2 3 90 0 0 90 90 0 90 0 90\n",
+                        "Frames: 0\nFrame Time: 0.04\n"),
+               "skeleton.bvh");
+  ASSERT_TRUE(motion.ok()) << motion.status();
+  EXPECT_EQ(motion->num_frames(), 0);
+  EXPECT_EQ(RestPoseTransforms(*motion).size(), 3u);
+  EXPECT_EQ(ForwardKinematics(*motion, 0).status().code(), absl::StatusCode::kOutOfRange);
+}
+
 TEST(BvhTest, LinesAfterTheDeclaredFramesAreIgnored) {
   absl::StatusOr<BvhMotion> motion = ParseBvh(std::string(kTinyBvh) + "5 5 5\n", "tiny.bvh");
   ASSERT_TRUE(motion.ok()) << motion.status();

@@ -1,6 +1,8 @@
 #include "core/io/character.h"
 
+#include <assimp/BaseImporter.h>
 #include <assimp/config.h>
+#include <assimp/importerdesc.h>
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
@@ -200,8 +202,47 @@ int Skeleton::FindJoint(std::string_view name) const {
 
 namespace {
 
+// The assimp readers of the formats character.h documents (aiImporterDesc::mName of
+// assimp 5.2). Every other reader is removed before a file is read: a character file is
+// untrusted input, and each reader is attack surface. assimp's BVH reader, for one, leaks
+// its nodes when it throws on a bad file and has a known use-after-free (assimp issue
+// 6219); BVH has no mesh, so it could only ever be rejected after parsing. glTF 1.0,
+// OBJ, PLY, STL and the other static-mesh formats carry no skin.
+constexpr const char* kCharacterReaders[] = {
+    "glTF2 Importer",
+    "Autodesk FBX Importer",
+    "Collada Importer",
+    "Direct3D XFile Importer",
+    "BlitzBasic 3D Importer",
+    "Inter-Quake Model Importer",
+    "Doom 3 / MD5 Mesh Importer",
+    "Valve SMD Importer",
+    "Ogre3D Mesh Importer",
+};
+
+constexpr char kCharacterFormatsHelp[] =
+    "character formats: .glb .gltf (glTF 2.0), .fbx, .dae, .x, .b3d, .iqm, .md5mesh, .smd, "
+    ".mesh.xml";
+
+// Deletes every reader of `importer` that kCharacterReaders does not name.
+void KeepOnlyCharacterReaders(Assimp::Importer& importer) {
+  for (size_t i = importer.GetImporterCount(); i-- > 0;) {
+    const aiImporterDesc* info = importer.GetImporterInfo(i);
+    const std::string_view name = info != nullptr ? info->mName : "";
+    if (std::find(std::begin(kCharacterReaders), std::end(kCharacterReaders), name) !=
+        std::end(kCharacterReaders)) {
+      continue;
+    }
+    Assimp::BaseImporter* reader = importer.GetImporter(i);
+    // UnregisterLoader only forgets the reader; the Importer deletes those it still holds.
+    importer.UnregisterLoader(reader);
+    delete reader;
+  }
+}
+
 // The importer as LoadCharacter and LoadCharacterFromMemory use it.
 void ConfigureImporter(Assimp::Importer& importer) {
+  KeepOnlyCharacterReaders(importer);
   // Bones without weights still carry the bind matrix of a joint that other
   // joints hang from; without it the rest-pose local transforms would come from
   // node transforms, which are not the bind pose in every file.
@@ -580,8 +621,9 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
   ConfigureImporter(importer);
   const aiScene* scene = importer.ReadFile(file, kImportFlags);
   if (scene == nullptr || scene->mRootNode == nullptr) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("assimp cannot read character file ", file, ": ", importer.GetErrorString()));
+    return absl::InvalidArgumentError(absl::StrCat("assimp cannot read character file ", file, ": ",
+                                                   importer.GetErrorString(), " (",
+                                                   kCharacterFormatsHelp, ")"));
   }
   return CharacterFromScene(scene, file, absl::AsciiStrToLower(path.extension().string()),
                             path.stem().string(), options);
@@ -604,8 +646,9 @@ absl::StatusOr<Character> LoadCharacterFromMemory(std::string_view bytes,
   const aiScene* scene =
       importer.ReadFileFromMemory(bytes.data(), bytes.size(), kImportFlags, hint.c_str());
   if (scene == nullptr || scene->mRootNode == nullptr) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("assimp cannot read character ", file, ": ", importer.GetErrorString()));
+    return absl::InvalidArgumentError(absl::StrCat("assimp cannot read character ", file, ": ",
+                                                   importer.GetErrorString(), " (",
+                                                   kCharacterFormatsHelp, ")"));
   }
   return CharacterFromScene(scene, file, ext, std::string(name), options);
 }

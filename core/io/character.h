@@ -2,8 +2,10 @@
 // primitives that everything else builds on (clip sampling, forward kinematics,
 // linear blend skinning).
 //
-// Formats: whatever assimp 5.2 reads with bones, in practice glTF 2.0 (.glb,
-// .gltf), FBX, COLLADA (.dae), DirectX (.x), B3D, IQM, MD5, SMD, OGRE XML.
+// Formats: glTF 2.0 (.glb, .gltf), FBX, COLLADA (.dae), DirectX (.x), B3D, IQM,
+// MD5 (.md5mesh), SMD, OGRE XML, read by assimp 5.2. Only those readers of assimp are
+// enabled (its other ~40 readers are removed before a file is read), so a file of any
+// other format, BVH included, is rejected without being parsed.
 // docs/assets-loading.md describes what the loader does per family of files and
 // how it was checked against the reference meshes of ../shared/eval/dev.
 //

@@ -274,6 +274,30 @@ TEST(LoadCharacterTest, KeyTimesOutOfOrderAreInvalidArgument) {
   EXPECT_EQ(loaded->clips.size(), 1u);
 }
 
+// Found by fuzz/character_fuzzer: assimp's BVH reader leaked its nodes when it threw on a bad
+// channel (and has a known use-after-free). Only the readers of the documented character
+// formats are enabled now, so BVH and static-mesh formats are refused unparsed, with the
+// supported formats in the message.
+TEST(LoadCharacterTest, FormatsOutsideTheCharacterFormatsAreRefusedUnparsed) {
+  const fs::path path =
+      ::rigless::testing::RepoDir() / "fuzz/regressions/character/bvh-bad-channel.bvh";
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  ASSERT_GT(bytes.size(), 1u) << path;
+  const std::string_view bvh = std::string_view(bytes).substr(1);  // minus the format byte
+  for (const char* hint : {"bvh", ""}) {
+    const absl::StatusOr<Character> c = LoadCharacterFromMemory(bvh, hint, "walk");
+    EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << hint;
+    EXPECT_NE(c.status().message().find("character formats: .glb"), std::string::npos)
+        << c.status();
+  }
+  // OBJ has a reader in assimp but no skin: refused as a format, not as "no skinned mesh".
+  const absl::StatusOr<Character> obj =
+      LoadCharacterFromMemory("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "obj", "triangle");
+  EXPECT_EQ(obj.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(obj.status().message().find("character formats"), std::string::npos) << obj.status();
+}
+
 TEST(LoadCharacterTest, UnreadableAndUnskinnedFilesAreInvalidArgument) {
   const fs::path dir = fs::path(::testing::TempDir()) / "character_test";
   fs::create_directories(dir);
@@ -283,9 +307,16 @@ TEST(LoadCharacterTest, UnreadableAndUnskinnedFilesAreInvalidArgument) {
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(bad.status().message().find("garbage.glb"), std::string::npos);
 
-  const fs::path cube = dir / "static.obj";
-  std::ofstream(cube) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
-  const absl::StatusOr<Character> unskinned = LoadCharacter(cube);
+  // A glTF triangle without a skin.
+  const fs::path triangle = dir / "static.gltf";
+  std::ofstream(triangle)
+      << R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+      << R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],"accessors":[{)"
+      << R"("bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],)"
+      << R"("max":[1,1,0]}],"bufferViews":[{"buffer":0,"byteLength":36}],"buffers":[{)"
+      << R"("byteLength":36,"uri":"data:application/octet-stream;base64,)"
+      << R"(AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA"}]})";
+  const absl::StatusOr<Character> unskinned = LoadCharacter(triangle);
   EXPECT_EQ(unskinned.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(unskinned.status().message().find("no skinned mesh"), std::string::npos)
       << unskinned.status();

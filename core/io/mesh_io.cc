@@ -52,7 +52,8 @@ absl::Status UnknownExtension(const std::filesystem::path& path) {
 // OpenMesh 9.0's PLY reader loops forever on a header it cannot finish (a truncated one
 // without end_header, or a line that sets the stream's failbit such as "element vertex x"):
 // found by fuzz/mesh_fuzzer. So the header is checked here first, line by line, against
-// what the reader understands: "ply", "format <kind> <version>", "comment ...",
+// what the reader understands: printable ASCII only, "ply", "format <ascii|
+// binary_little_endian|binary_big_endian> 1.0", "comment ...",
 // "obj_info ...", "element <name> <count>", "property <type> <name>",
 // "property list <type> <type> <name>", then "end_header", within the first 1 MiB.
 // Returns an empty string when the header is well-formed, else the reason.
@@ -65,6 +66,14 @@ std::string PlyHeaderProblem(const std::filesystem::path& path) {
     bytes += line.size() + 1;
     if (bytes > kMaxHeaderBytes) return "no end_header in the first 1 MiB";
     if (!line.empty() && line.back() == '\r') line.pop_back();
+    // A header is ASCII text: a NUL inside "format binary_little_endian 1.0" made the
+    // reader's version parse fail, and it spun (fuzz/regressions/mesh/ply-nul-in-format).
+    if (std::any_of(line.begin(), line.end(), [](char c) {
+          return c != '\t' &&
+                 (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) > 0x7e);
+        })) {
+      return absl::StrCat("header line ", number, ": a byte that is not printable ASCII");
+    }
     std::vector<std::string> words;
     std::istringstream split(line);
     for (std::string word; split >> word;) words.push_back(word);
@@ -79,7 +88,12 @@ std::string PlyHeaderProblem(const std::filesystem::path& path) {
     } else if (keyword == "comment" || keyword == "obj_info") {
       continue;
     } else if (keyword == "format") {
-      if (words.size() != 3) return bad("expected 'format <kind> <version>'");
+      if (words.size() != 3 ||
+          (words[1] != "ascii" && words[1] != "binary_little_endian" &&
+           words[1] != "binary_big_endian") ||
+          words[2] != "1.0") {
+        return bad("expected 'format ascii|binary_little_endian|binary_big_endian 1.0'");
+      }
     } else if (keyword == "element") {
       if (words.size() != 3 ||
           !std::all_of(words[2].begin(), words[2].end(), absl::ascii_isdigit) ||

@@ -321,6 +321,14 @@ INSTANTIATE_TEST_SUITE_P(
                   "the header ends before end_header"},
         Rejection{"count_not_a_number.ply", "ply\nformat ascii 1.0\nelement vertex x\nend_header\n",
                   "header line 3: expected 'element <name> <count>'"},
+        Rejection{"nul_in_format.ply",
+                  std::string("ply\nformat binary_little_endian \0\0"
+                              "1.0\nend_header\n",
+                              49),
+                  "header line 2: a byte that is not printable ASCII"},
+        Rejection{"version_2.ply", "ply\nformat ascii 2.0\nend_header\n",
+                  "header line 2: expected 'format ascii|binary_little_endian|binary_big_endian "
+                  "1.0'"},
         Rejection{"negative_corner_count.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n-112 0 1 2\n",
                   "line 6: face 0 of 1: expected a corner count 3..3 (the file has 3 vertices), "
                   "found '-112'"},

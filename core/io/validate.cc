@@ -41,7 +41,12 @@ absl::StatusOr<ValidationReport> ValidateMesh(std::string_view mesh_name, Mesh& 
   for (Eigen::Index v = 0; v < num_vertices; ++v) {
     for (int axis = 0; axis < 3; ++axis) {
       const float value = mesh.vertices(v, axis);
-      if (std::isfinite(value)) continue;
+      if (std::isfinite(value)) {
+        if (std::abs(value) <= limits.max_abs_coordinate) continue;
+        return absl::InvalidArgumentError(absl::StrCat(
+            name, ": vertex ", v, " has ", kAxisNames[axis], " coordinate ", value,
+            ", beyond the limit of ±", limits.max_abs_coordinate, " (max_abs_coordinate)"));
+      }
       const char* what = std::isnan(value) ? "a NaN" : (value > 0 ? "a +inf" : "a -inf");
       return absl::InvalidArgumentError(
           absl::StrCat(name, ": vertex ", v, " has ", what, " ", kAxisNames[axis], " coordinate"));

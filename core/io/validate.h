@@ -16,6 +16,11 @@ struct MeshLimits {
   int max_vertices = 2'000'000;
   // Most triangles accepted (before degenerate ones are dropped). Default 4'000'000.
   int max_faces = 4'000'000;
+  // Largest |coordinate| accepted. Default 1e8: 100 km in metres, beyond any character in
+  // any unit, and small enough that every squared distance and squared cross product of
+  // edges the geometry code forms stays finite in float32 (FLT_MAX is 3.4e38). Past it,
+  // nearest-triangle searches saw only infinite distances (found by fuzz/draco_fuzzer).
+  float max_abs_coordinate = 1e8f;
 };
 
 // A face with distinct corners counts as zero-area when its area is below this
@@ -43,7 +48,8 @@ struct ValidationReport {
 // Checks, in this order (the first failure is returned):
 //   1. not empty: at least one vertex and one face;
 //   2. vertex and face counts within `limits`;
-//   3. every coordinate finite (the message names the vertex index and axis);
+//   3. every coordinate finite and within ±limits.max_abs_coordinate (the message
+//      names the vertex index and axis);
 //   4. every face index in [0, num_vertices) (names face, corner, value and
 //      vertex count).
 // Then faces with a repeated index, and faces whose area is below the relative

@@ -67,6 +67,21 @@ TEST(ValidateMeshTest, InfiniteCoordinateNamesVertexAxisAndSign) {
   EXPECT_EQ(report.status().message(), "upload: vertex 4 has a -inf z coordinate");
 }
 
+// Found by fuzz/draco_fuzzer: a triangle at 7e31 made every squared distance infinite, and
+// BuildProxy's nearest-triangle search mapped vertices to no triangle.
+TEST(ValidateMeshTest, CoordinateBeyondTheLimitNamesVertexAxisValueAndLimit) {
+  Mesh mesh = Square();
+  mesh.vertices(1, 0) = 7.25e31f;
+  absl::StatusOr<ValidationReport> report = ValidateMesh("upload", mesh, {});
+  EXPECT_EQ(report.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(report.status().message(),
+            "upload: vertex 1 has x coordinate 7.25e+31, beyond the limit of ±1e+08 "
+            "(max_abs_coordinate)");
+  mesh.vertices(1, 0) = -1e8f;  // the limit itself is accepted
+  EXPECT_TRUE(ValidateMesh("upload", mesh, {}).ok());
+  EXPECT_FALSE(ValidateMesh("upload", mesh, {.max_abs_coordinate = 1e7f}).ok());
+}
+
 TEST(ValidateMeshTest, FaceIndexOutOfRangeNamesFaceCornerValueAndCount) {
   for (int bad : {5, -1}) {
     Mesh mesh = Square();
