@@ -541,6 +541,11 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
     }
     faces.push_back(g);
   }
+  if (faces.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": all ", raw.faces.size(),
+                     " triangles are degenerate once coincident vertices are merged"));
+  }
   character.rest.faces.resize(static_cast<Eigen::Index>(faces.size()), 3);
   for (size_t f = 0; f < faces.size(); ++f) character.rest.faces.row(f) = faces[f].transpose();
 

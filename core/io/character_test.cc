@@ -298,6 +298,21 @@ TEST(LoadCharacterTest, FormatsOutsideTheCharacterFormatsAreRefusedUnparsed) {
   EXPECT_NE(obj.status().message().find("character formats"), std::string::npos) << obj.status();
 }
 
+// Found by fuzz/character_fuzzer: a mesh whose triangles all collapse when coincident
+// vertices are merged loaded with no faces (character.h promises at least one).
+TEST(LoadCharacterTest, AllTrianglesDegenerateIsInvalidArgument) {
+  const fs::path path =
+      ::rigless::testing::RepoDir() / "fuzz/regressions/character/all-triangles-degenerate.gltf";
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  ASSERT_GT(bytes.size(), 1u) << path;
+  const absl::StatusOr<Character> c =
+      LoadCharacterFromMemory(std::string_view(bytes).substr(1), "gltf", "collapsed");
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << c.status();
+  EXPECT_NE(c.status().message().find("all 1 triangles are degenerate"), std::string::npos)
+      << c.status();
+}
+
 TEST(LoadCharacterTest, UnreadableAndUnskinnedFilesAreInvalidArgument) {
   const fs::path dir = fs::path(::testing::TempDir()) / "character_test";
   fs::create_directories(dir);

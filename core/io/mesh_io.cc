@@ -19,6 +19,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 
 namespace rigless {
 namespace {
@@ -108,6 +109,43 @@ std::string PlyHeaderProblem(const std::filesystem::path& path) {
     }
   }
   return "the header ends before end_header";
+}
+
+// OpenMesh 9.0's OBJ reader asserts (aborting the process: Debian builds it with asserts)
+// on a face corner without a vertex index, "f /3" (found by fuzz/mesh_fuzzer). So every
+// face line is checked here first: at least 3 corners, each "v", "v/t", "v//n" or "v/t/n"
+// with v a non-zero integer (negative counts back from the last vertex) and t, n integers.
+// Returns an empty string when every face line is well-formed, else the reason.
+std::string ObjProblem(const std::filesystem::path& path) {
+  const auto integer = [](std::string_view text, bool allow_empty) {
+    if (text.empty()) return allow_empty;
+    if (text[0] == '-') text.remove_prefix(1);
+    return !text.empty() && text.size() <= 10 &&
+           std::all_of(text.begin(), text.end(), absl::ascii_isdigit);
+  };
+  std::ifstream in(path, std::ios::binary);
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    std::istringstream split(line);
+    std::string keyword;
+    if (!(split >> keyword) || keyword != "f") continue;
+    int corners = 0;
+    for (std::string corner; split >> corner; ++corners) {
+      const std::vector<std::string> parts = absl::StrSplit(corner, '/');
+      const bool ok = parts.size() <= 3 && integer(parts[0], false) && parts[0] != "0" &&
+                      parts[0] != "-0" &&
+                      (parts.size() < 2 || integer(parts[1], parts.size() == 3)) &&
+                      (parts.size() < 3 || integer(parts[2], false));
+      if (!ok) {
+        return absl::StrCat("line ", number, ": face corner '", corner.substr(0, 40),
+                            "' is not v, v/t, v//n or v/t/n with integer indices");
+      }
+    }
+    if (corners < 3) {
+      return absl::StrCat("line ", number, ": a face needs at least 3 corners, found ", corners);
+    }
+  }
+  return std::string();
 }
 
 // OpenMesh 9.0's OFF reader trusts the file's counts: it reads the corner count of a face
@@ -475,6 +513,12 @@ absl::StatusOr<Mesh> ReadMesh(const std::filesystem::path& path) {
     if (const std::string problem = PlyHeaderProblem(path); !problem.empty()) {
       return absl::InvalidArgumentError(
           absl::StrCat(path.string(), ": invalid ply mesh: ", problem));
+    }
+  }
+  if (*ext == "obj") {
+    if (const std::string problem = ObjProblem(path); !problem.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path.string(), ": invalid obj mesh: ", problem));
     }
   }
   if (*ext == "off") {

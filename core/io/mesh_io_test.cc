@@ -326,6 +326,10 @@ INSTANTIATE_TEST_SUITE_P(
                               "1.0\nend_header\n",
                               49),
                   "header line 2: a byte that is not printable ASCII"},
+        Rejection{"corner_without_vertex.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf /3 1 2\n",
+                  "line 4: face corner '/3' is not v, v/t, v//n or v/t/n with integer indices"},
+        Rejection{"two_corners.obj", "v 0 0 0\nv 1 0 0\nf 1 2\n",
+                  "line 3: a face needs at least 3 corners, found 2"},
         Rejection{"version_2.ply", "ply\nformat ascii 2.0\nend_header\n",
                   "header line 2: expected 'format ascii|binary_little_endian|binary_big_endian "
                   "1.0'"},

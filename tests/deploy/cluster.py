@@ -18,6 +18,7 @@ a deployment (see `HAProxy`). Prometheus gets a generated prometheus.yml in a te
 from __future__ import annotations
 
 import atexit
+import contextlib
 import json
 import os
 import re
@@ -33,7 +34,7 @@ import urllib.request
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
 REPO = Path(__file__).resolve().parents[2]
 MODEL = REPO / "models" / "tiny" / "model.safetensors"
@@ -217,6 +218,23 @@ def interrupt_on_sigterm() -> None:
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, handler)
+
+
+@contextlib.contextmanager
+def alarm_after(seconds: int) -> Iterator[None]:
+    """Raises TimeoutError in the main thread once `seconds` have passed inside the block
+    (SIGALRM): the tests' hard bound per test, on top of every wait's own deadline."""
+
+    def expired(signum, frame):
+        raise TimeoutError(f"test ran past {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 @atexit.register

@@ -18,7 +18,6 @@ leaves a 4th replica in), so each also passes alone (`-k`) and in any order.
 from __future__ import annotations
 
 import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -58,17 +57,8 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[cl.Cluster]:
 @pytest.fixture(autouse=True)
 def hard_timeout() -> Iterator[None]:
     """Fails a test that runs past TEST_TIMEOUT_SECONDS (every wait has its own deadline too)."""
-
-    def expired(signum, frame):
-        raise TimeoutError(f"test ran past {TEST_TIMEOUT_SECONDS} s")
-
-    previous = signal.signal(signal.SIGALRM, expired)
-    signal.alarm(TEST_TIMEOUT_SECONDS)
-    try:
+    with cl.alarm_after(TEST_TIMEOUT_SECONDS):
         yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 def scrape(replicas: list[cl.Replica]) -> dict[str, dict]:

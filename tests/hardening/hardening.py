@@ -18,7 +18,6 @@ from __future__ import annotations
 import importlib.util
 import os
 import re
-import signal
 import sys
 from pathlib import Path
 from typing import Iterator
@@ -31,6 +30,7 @@ CI = os.environ.get("CI") == "true"
 
 sys.path.insert(0, str(TESTS / "deploy"))
 sys.path.insert(0, str(TESTS / "python"))
+import cluster as cl  # noqa: E402  (tests/deploy/cluster.py)
 
 
 def _load(name: str, path: Path):
@@ -58,8 +58,6 @@ def missing(message: str) -> None:
 
 
 def require_cluster_tools(need_haproxy: bool) -> None:
-    import cluster as cl
-
     problems = [p for p in cl.missing_prerequisites(need_prometheus=False)
                 if need_haproxy or "haproxy" not in p]
     if problems:
@@ -69,17 +67,8 @@ def require_cluster_tools(need_haproxy: bool) -> None:
 @pytest.fixture(autouse=True)
 def hard_timeout() -> Iterator[None]:
     """Fails a test that runs past TEST_TIMEOUT_SECONDS (every wait has its own deadline too)."""
-
-    def expired(signum, frame):
-        raise TimeoutError(f"test ran past {TEST_TIMEOUT_SECONDS} s")
-
-    previous = signal.signal(signal.SIGALRM, expired)
-    signal.alarm(TEST_TIMEOUT_SECONDS)
-    try:
+    with cl.alarm_after(TEST_TIMEOUT_SECONDS):
         yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 def vm_rss_bytes(pid: int) -> int:

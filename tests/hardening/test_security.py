@@ -22,7 +22,6 @@ import subprocess
 import urllib.error
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any
 
 import grpc
 import pytest
