@@ -1,6 +1,7 @@
-// The network's arithmetic (dense layers and EdgeConv, docs/weights-format.md §Inference)
-// behind a table of function pointers chosen once per process for the widest SIMD the
-// CPU has, so one portable binary runs AVX-512 code on a CPU that has it.
+// The per-frame arithmetic (the network's dense layers and EdgeConv, docs/weights-format.md
+// §Inference, and the target's linear blend skinning) behind a table of function pointers chosen
+// once per process for the widest SIMD the CPU has, so one portable binary runs AVX-512 code on a
+// CPU that has it.
 //
 // Why a table and raw pointers: the kernels are Eigen code compiled several times with
 // different -m flags (simd_kernels_impl.cc). Eigen's templates would otherwise be
@@ -60,6 +61,19 @@ struct EdgeConvArgs {
   MatrixView out;  // N × C_out, must not alias x
 };
 
+// Linear blend skinning with k influences per vertex (core/skinning/articulation.h's
+// LbsTopK): out_i = (Σ_j w_ij A_{p_ij}) [rest_i; 1] for 4×4 affines A stored column-major,
+// 16 floats each (last row zero).
+struct BlendAffinesArgs {
+  int vertices;          // N
+  int influences;        // k ≥ 1
+  const float* rest;     // N × 3, contiguous
+  const int32_t* parts;  // N × k, indices into affines
+  const float* weights;  // N × k
+  const float* affines;  // parts × 16
+  float* out;            // N × 3, must not alias rest
+};
+
 // One compiled copy of the kernels.
 struct KernelTable {
   const char* isa;  // "avx512", "avx2", "baseline"
@@ -69,6 +83,8 @@ struct KernelTable {
   // pooling.
   void (*transposed_product)(const ConstMatrixView& a, const ConstMatrixView& b,
                              const MatrixView& c);
+  // The per-frame LBS of the full-resolution target.
+  void (*blend_affines)(const BlendAffinesArgs&);
 };
 
 // Every copy this CPU can run, widest first (the baseline copy always last).

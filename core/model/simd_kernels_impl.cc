@@ -108,10 +108,49 @@ void TransposedProduct(const ConstMatrixView& a, const ConstMatrixView& b, const
   View(c).noalias() = View(a).transpose() * View(b);
 }
 
+// The 16 floats of a 4×4 affine as one Eigen fixed-size vector: one AVX-512 register (two
+// AVX2, four SSE2 ones) per blend step. Four vertices are blended side by side because one
+// vertex's k steps form a chain of dependent multiply-adds: one at a time, 100k vertices ×
+// 8 influences took 1.44 ms in every copy (latency-bound); plain loops over the 16 floats
+// were worse, 2.5 ms (GCC 12 dropped the unused last row and then vectorised nothing).
+void BlendAffines(const BlendAffinesArgs& a) {
+  using Affine = Eigen::Matrix<float, 16, 1>;
+  using AffineMap = Eigen::Map<const Affine>;  // unaligned: the caller's buffer
+  constexpr int kLanes = 4;
+  const int k = a.influences;
+  const auto part = [&](int vertex, int j) {
+    return AffineMap(a.affines + 16 * static_cast<ptrdiff_t>(a.parts[vertex * k + j]));
+  };
+  const auto weight = [&](int vertex, int j) { return a.weights[vertex * k + j]; };
+  const auto apply = [&](const Affine& m, int vertex) {
+    const float* v = a.rest + 3 * static_cast<ptrdiff_t>(vertex);
+    const Eigen::Vector4f out =
+        m.segment<4>(0) * v[0] + m.segment<4>(4) * v[1] + m.segment<4>(8) * v[2] + m.segment<4>(12);
+    float* o = a.out + 3 * static_cast<ptrdiff_t>(vertex);
+    o[0] = out[0];
+    o[1] = out[1];
+    o[2] = out[2];
+  };
+  int i = 0;
+  for (; i + kLanes <= a.vertices; i += kLanes) {
+    Affine m[kLanes];
+    for (int l = 0; l < kLanes; ++l) m[l] = weight(i + l, 0) * part(i + l, 0);
+    for (int j = 1; j < k; ++j) {
+      for (int l = 0; l < kLanes; ++l) m[l].noalias() += weight(i + l, j) * part(i + l, j);
+    }
+    for (int l = 0; l < kLanes; ++l) apply(m[l], i + l);
+  }
+  for (; i < a.vertices; ++i) {
+    Affine m = weight(i, 0) * part(i, 0);
+    for (int j = 1; j < k; ++j) m.noalias() += weight(i, j) * part(i, j);
+    apply(m, i);
+  }
+}
+
 }  // namespace
 
 extern const KernelTable kTable;
 const KernelTable kTable{RIGLESS_SIMD_STR(RIGLESS_SIMD_NS), &DenseForward, &EdgeConvForward,
-                         &TransposedProduct};
+                         &TransposedProduct, &BlendAffines};
 
 }  // namespace rigless::simd::RIGLESS_SIMD_NS

@@ -211,9 +211,12 @@ absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
   }
 
   start = Clock::now();
-  ASSIGN_OR_RETURN(Vertices posed_target,
-                   LbsTopK(target.normalized_vertices, target.weights, target.centres, transforms));
-  Vertices out = Denormalize(posed_target, target.normalization);
+  // Back to asset units inside the blend (one pass over the target, no second array).
+  const Eigen::Affine3f to_asset_units = Eigen::Translation3f(target.normalization.centre) *
+                                         Eigen::Scaling(target.normalization.scale);
+  Vertices out;
+  RETURN_IF_ERROR(LbsTopK(target.normalized_vertices, target.weights, target.centres, transforms,
+                          &out, to_asset_units));
   t.lbs = SecondsSince(start);
   return out;
 }

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
+#include "core/model/simd_kernels.h"
 #include "core/skinning/rotation.h"
 
 namespace rigless {
@@ -172,7 +173,8 @@ absl::StatusOr<SparseWeights> TopK(const DenseWeights& weights, int k) {
 }
 
 absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const PartCentres& centres,
-                     const PartTransforms& transforms, Vertices* posed) {
+                     const PartTransforms& transforms, Vertices* posed,
+                     const Eigen::Affine3f& then) {
   const int n = static_cast<int>(rest.rows());
   const int num_parts = sparse.num_parts;
   const int k = sparse.influences();
@@ -188,30 +190,29 @@ absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const Pa
     return absl::InvalidArgumentError(
         absl::StrCat("sparse weights reference parts outside [0, ", num_parts, ")"));
   }
-  // A_k as 4×4 column-major affines (last row zero): blending 16 floats and one
-  // Matrix4f×Vector4f product use whole SIMD registers with no shuffles.
+  // A_k as 4×4 column-major affines (last row zero): blending 16 floats uses whole SIMD
+  // registers with no shuffles. The blend runs in the widest SIMD copy the CPU has
+  // (core/model/simd_kernels.h): 100k vertices × 8 influences were 1.4 ms in portable
+  // SSE2 code, a sixth of a 5k-proxy frame.
   std::vector<Eigen::Matrix4f, Eigen::aligned_allocator<Eigen::Matrix4f>> affine(num_parts);
   for (int p = 0; p < num_parts; ++p) {
     const Eigen::Matrix3f& r = transforms.rotations[p];
     const Eigen::Vector3f c = centres.row(p).transpose();
-    affine[p].setZero();
-    affine[p].topLeftCorner<3, 3>() = r;
-    affine[p].block<3, 1>(0, 3) = c + transforms.translations[p] - r * c;
+    Eigen::Matrix4f part = Eigen::Matrix4f::Identity();
+    part.topLeftCorner<3, 3>() = r;
+    part.block<3, 1>(0, 3) = c + transforms.translations[p] - r * c;
+    affine[p] = then.matrix() * part;
+    affine[p].row(3).setZero();
   }
   posed->resize(n, 3);
-  const int32_t* parts = sparse.parts.data();
-  const float* weights = sparse.weights.data();
-  for (int i = 0; i < n; ++i) {
-    const int32_t* pi = parts + static_cast<ptrdiff_t>(i) * k;
-    const float* wi = weights + static_cast<ptrdiff_t>(i) * k;
-    Eigen::Matrix4f blend = wi[0] * affine[pi[0]];
-    for (int j = 1; j < k; ++j) blend.noalias() += wi[j] * affine[pi[j]];
-    const Eigen::Vector4f v(rest(i, 0), rest(i, 1), rest(i, 2), 1.0f);
-    const Eigen::Vector4f out = blend * v;
-    (*posed)(i, 0) = out[0];
-    (*posed)(i, 1) = out[1];
-    (*posed)(i, 2) = out[2];
-  }
+  if (n == 0) return absl::OkStatus();
+  simd::ActiveKernels().blend_affines({.vertices = n,
+                                       .influences = k,
+                                       .rest = rest.data(),
+                                       .parts = sparse.parts.data(),
+                                       .weights = sparse.weights.data(),
+                                       .affines = affine[0].data(),
+                                       .out = posed->data()});
   return absl::OkStatus();
 }
 

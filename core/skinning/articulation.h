@@ -12,6 +12,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstdint>
 #include <vector>
 
@@ -101,10 +102,13 @@ absl::StatusOr<SparseWeights> TopK(const DenseWeights& weights, int k);
 // blends its k maps and applies the blend once: v_i = (Σ_j w_ij A_{p_ij}) [v̄_i; 1].
 // Equal to LbsReference on the dense weights that `sparse` represents, to
 // float rounding. Writes N×3 into *posed (resized; must not alias rest).
+// `then` is applied to every result (folded into the maps, so it costs nothing per
+// vertex): the retargeter's denormalisation back to asset units.
 // Errors: InvalidArgument on shape mismatches (rest vs sparse rows, K vs
 // centres and transforms) or a part index outside [0, K).
 absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const PartCentres& centres,
-                     const PartTransforms& transforms, Vertices* posed);
+                     const PartTransforms& transforms, Vertices* posed,
+                     const Eigen::Affine3f& then = Eigen::Affine3f::Identity());
 // As above, returning a new array.
 absl::StatusOr<Vertices> LbsTopK(const Vertices& rest, const SparseWeights& sparse,
                                  const PartCentres& centres, const PartTransforms& transforms);

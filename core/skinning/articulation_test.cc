@@ -9,6 +9,7 @@
 #include <numeric>
 #include <random>
 
+#include "core/model/simd_kernels.h"
 #include "core/skinning/rotation.h"
 #include "core/skinning/test_util.h"
 
@@ -186,6 +187,54 @@ TEST(LbsTopKTest, ExactWhenKeepingAllParts) {
   ASSERT_TRUE(fast.ok()) << fast.status();
   const Vertices reference = *LbsReference(v, w, c, t);
   EXPECT_LT(MaxRowDistance(*fast, reference), 2e-6f);
+}
+
+// `then` (the retargeter's denormalisation) is the same as applying it afterwards.
+TEST(LbsTopKTest, ThenIsAppliedToEveryResult) {
+  std::mt19937 rng(6);
+  const int k = 5;
+  const Vertices v = RandomPoints(300, rng);
+  const DenseWeights w = RealisticWeights(v, k, 0.1f, rng);
+  const PartCentres c = *ComputePartCentres(v, w);
+  const PartTransforms t = RandomTransforms(k, 0.8f, 0.1f, rng);
+  const SparseWeights s = *TopK(w, k);
+  const Eigen::Affine3f then = Eigen::Translation3f(3, -2, 7) * Eigen::Scaling(1.8f);
+  Vertices direct;
+  ASSERT_TRUE(LbsTopK(v, s, c, t, &direct, then).ok());
+  const Vertices plain = *LbsTopK(v, s, c, t);
+  const Vertices expected = (plain * 1.8f).rowwise() + Eigen::RowVector3f(3, -2, 7);
+  EXPECT_LT(MaxRowDistance(direct, expected), 1e-5f);
+}
+
+// LbsTopK runs the widest SIMD copy of the blend; every copy the CPU can run must agree
+// with the dense reference (the copies differ only in float rounding).
+TEST(LbsTopKTest, EverySupportedKernelCopyMatchesTheReference) {
+  std::mt19937 rng(5);
+  const int k = 6;
+  const Vertices v = RandomPoints(700, rng);
+  const DenseWeights w = RealisticWeights(v, k, 0.1f, rng);
+  const PartCentres c = *ComputePartCentres(v, w);
+  const PartTransforms t = RandomTransforms(k, 0.8f, 0.1f, rng);
+  const SparseWeights s = *TopK(w, k);
+  const Vertices reference = *LbsReference(v, w, c, t);
+  std::vector<float> affines(16 * k, 0.0f);
+  for (int p = 0; p < k; ++p) {
+    Eigen::Map<Eigen::Matrix4f> a(&affines[16 * p]);
+    const Eigen::Vector3f centre = c.row(p).transpose();
+    a.topLeftCorner<3, 3>() = t.rotations[p];
+    a.block<3, 1>(0, 3) = centre + t.translations[p] - t.rotations[p] * centre;
+  }
+  for (const simd::KernelTable* table : simd::SupportedKernels()) {
+    Vertices out(v.rows(), 3);
+    table->blend_affines({.vertices = static_cast<int>(v.rows()),
+                          .influences = k,
+                          .rest = v.data(),
+                          .parts = s.parts.data(),
+                          .weights = s.weights.data(),
+                          .affines = affines.data(),
+                          .out = out.data()});
+    EXPECT_LT(MaxRowDistance(out, reference), 2e-6f) << table->isa;
+  }
 }
 
 // With k = 8 of K = 40 the discarded tail mass τ_i bounds the error:
