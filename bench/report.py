@@ -355,19 +355,25 @@ def render(res, repo: Path) -> str:
                     f"the encoder (EdgeConv trunk GEMMs over the proxy, AVX-512 kernels at "
                     f"{main5k[0]['encoder_gflops']:.0f} GFLOP/s, section 4) is {enc:.1f} ms and the top-8 LBS of the "
                     f"100k-vertex target {main5k[0]['ms']['lbs']['median']:.1f} ms. What would close it: fewer "
-                    "encoder FLOPs (a 1.5k-face per-frame proxy is ~3 ms per frame, section 1) or an LBS "
-                    "that reads less memory (its top-8 weights and indices are ~6 MB per frame at 100k "
-                    "vertices; it runs on the baseline kernels).") + " |")
+                    "encoder FLOPs (a 1.5k-face per-frame proxy is ~3 ms per frame, section 1), e.g. "
+                    "fewer channels in the last trunk block, or fewer LBS influences than 8 (the blend is "
+                    "bound by its k dependent 16-float multiply-adds per vertex, already in the AVX-512 "
+                    "kernels, four vertices at a time).") + " |")
     if ratios:
         worst = min(ratios.values())
-        L.append(f"| ≥ 5× faster than PyTorch per frame | {min(ratios.values()):.1f}× – {max(ratios.values()):.1f}× "
+        by_model = {}
+        for (model, _, _), r in ratios.items():
+            by_model.setdefault(model, []).append(r)
+        measured = "; ".join(f"{m} {min(v):.2f}× – {max(v):.1f}×" for m, v in by_model.items())
+        L.append(f"| ≥ 5× faster than PyTorch per frame | {measured} "
                  f"| {'met' if worst >= 5 else 'missed'} | "
-                 + ("" if worst >= 5 else "the lowest ratios are rows with a 1.5k-face proxy and a 100k-vertex "
+                 + ("" if worst >= 5 else "missed where the ratio is below 5×; the lowest ratios are rows "
+                    "with a 1.5k-face proxy and a 100k-vertex "
                     "target, where PyTorch's encoder ran ~3× faster than in its other processes doing the "
                     "identical encoder work (the caveat of section 3) and both sides spend most of the frame "
                     "in the same kind of AVX-512 GEMM (OpenBLAS vs Eigen, section 4); C++ wins the other "
                     "stages by 5–130×. What would close it: fusing the EdgeConv gather/max into the GEMM "
-                    "blocks (10 % of the frame is that gather/max, see Hot spot) and a leaner LBS.") + " |")
+                    "blocks (10 % of the frame is that gather/max, see Hot spot).") + " |")
     if gemm and main5k:
         eig = {r.get("build"): r for r in _rows(res, "gemm_eigen")}
         native = eig.get("rigless_gemm_peak_native")
