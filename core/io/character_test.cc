@@ -251,25 +251,27 @@ TEST(LoadCharacterTest, FromMemoryMatchesTheFileLoader) {
   EXPECT_NE(garbage.status().message().find("garbage"), std::string::npos) << garbage.status();
 }
 
+// A file of fuzz/regressions/character/ without its first byte (the fuzz target's format
+// selector): the character file itself.
+std::string CharacterRegression(const std::string& name) {
+  const fs::path path = ::rigless::testing::RepoDir() / "fuzz/regressions/character" / name;
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_GT(bytes.size(), 1u) << path;
+  return bytes.size() > 1 ? bytes.substr(1) : std::string();
+}
+
 // Found by fuzz/character_fuzzer: keys out of time order used to load, breaking
 // Interpolate's binary search and the clip's range (JointTrack promises ascending times).
 TEST(LoadCharacterTest, KeyTimesOutOfOrderAreInvalidArgument) {
-  const fs::path path =
-      ::rigless::testing::RepoDir() / "fuzz/regressions/character/descending-key-times.gltf";
-  std::ifstream in(path, std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  ASSERT_GT(bytes.size(), 1u) << path;
-  // The first byte is the fuzz target's format selector (1: gltf).
-  const absl::StatusOr<Character> c =
-      LoadCharacterFromMemory(std::string_view(bytes).substr(1), "gltf", "descending");
+  const absl::StatusOr<Character> c = LoadCharacterFromMemory(
+      CharacterRegression("descending-key-times.gltf"), "gltf", "descending");
   EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << c.status();
   EXPECT_NE(c.status().message().find("ascending"), std::string::npos) << c.status();
 
   // The same file with its key times in order loads, with the clip.
-  std::ifstream ok_in(path.parent_path() / "basic-skinned-triangle.gltf", std::ios::binary);
-  const std::string ok((std::istreambuf_iterator<char>(ok_in)), std::istreambuf_iterator<char>());
   const absl::StatusOr<Character> loaded =
-      LoadCharacterFromMemory(std::string_view(ok).substr(1), "gltf", "basic");
+      LoadCharacterFromMemory(CharacterRegression("basic-skinned-triangle.gltf"), "gltf", "basic");
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   EXPECT_EQ(loaded->clips.size(), 1u);
 }
@@ -279,12 +281,7 @@ TEST(LoadCharacterTest, KeyTimesOutOfOrderAreInvalidArgument) {
 // formats are enabled now, so BVH and static-mesh formats are refused unparsed, with the
 // supported formats in the message.
 TEST(LoadCharacterTest, FormatsOutsideTheCharacterFormatsAreRefusedUnparsed) {
-  const fs::path path =
-      ::rigless::testing::RepoDir() / "fuzz/regressions/character/bvh-bad-channel.bvh";
-  std::ifstream in(path, std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  ASSERT_GT(bytes.size(), 1u) << path;
-  const std::string_view bvh = std::string_view(bytes).substr(1);  // minus the format byte
+  const std::string bvh = CharacterRegression("bvh-bad-channel.bvh");
   for (const char* hint : {"bvh", ""}) {
     const absl::StatusOr<Character> c = LoadCharacterFromMemory(bvh, hint, "walk");
     EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << hint;
@@ -301,13 +298,8 @@ TEST(LoadCharacterTest, FormatsOutsideTheCharacterFormatsAreRefusedUnparsed) {
 // Found by fuzz/character_fuzzer: a mesh whose triangles all collapse when coincident
 // vertices are merged loaded with no faces (character.h promises at least one).
 TEST(LoadCharacterTest, AllTrianglesDegenerateIsInvalidArgument) {
-  const fs::path path =
-      ::rigless::testing::RepoDir() / "fuzz/regressions/character/all-triangles-degenerate.gltf";
-  std::ifstream in(path, std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  ASSERT_GT(bytes.size(), 1u) << path;
-  const absl::StatusOr<Character> c =
-      LoadCharacterFromMemory(std::string_view(bytes).substr(1), "gltf", "collapsed");
+  const absl::StatusOr<Character> c = LoadCharacterFromMemory(
+      CharacterRegression("all-triangles-degenerate.gltf"), "gltf", "collapsed");
   EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << c.status();
   EXPECT_NE(c.status().message().find("all 1 triangles are degenerate"), std::string::npos)
       << c.status();

@@ -175,14 +175,28 @@ TEST(TopKTest, RejectsInvalidInput) {
   EXPECT_NE(s.status().message().find("vertex 2"), std::string::npos) << s.status();
 }
 
+// A random skinned point set with k parts, every part kept (top k of k).
+struct LbsCase {
+  Vertices v;
+  DenseWeights w;
+  PartCentres c;
+  PartTransforms t;
+  SparseWeights s;
+};
+LbsCase RandomLbsCase(unsigned seed, int k, int n) {
+  std::mt19937 rng(seed);
+  LbsCase x;
+  x.v = RandomPoints(n, rng);
+  x.w = RealisticWeights(x.v, k, 0.1f, rng);
+  x.c = *ComputePartCentres(x.v, x.w);
+  x.t = RandomTransforms(k, 0.8f, 0.1f, rng);
+  x.s = *TopK(x.w, k);
+  return x;
+}
+
 TEST(LbsTopKTest, ExactWhenKeepingAllParts) {
-  std::mt19937 rng(3);
   const int k = 7;
-  const Vertices v = RandomPoints(500, rng);
-  const DenseWeights w = RealisticWeights(v, k, 0.1f, rng);
-  const PartCentres c = *ComputePartCentres(v, w);
-  const PartTransforms t = RandomTransforms(k, 0.8f, 0.1f, rng);
-  const SparseWeights s = *TopK(w, k);
+  const auto [v, w, c, t, s] = RandomLbsCase(3, k, 500);
   const absl::StatusOr<Vertices> fast = LbsTopK(v, s, c, t);
   ASSERT_TRUE(fast.ok()) << fast.status();
   const Vertices reference = *LbsReference(v, w, c, t);
@@ -191,13 +205,8 @@ TEST(LbsTopKTest, ExactWhenKeepingAllParts) {
 
 // `then` (the retargeter's denormalisation) is the same as applying it afterwards.
 TEST(LbsTopKTest, ThenIsAppliedToEveryResult) {
-  std::mt19937 rng(6);
   const int k = 5;
-  const Vertices v = RandomPoints(300, rng);
-  const DenseWeights w = RealisticWeights(v, k, 0.1f, rng);
-  const PartCentres c = *ComputePartCentres(v, w);
-  const PartTransforms t = RandomTransforms(k, 0.8f, 0.1f, rng);
-  const SparseWeights s = *TopK(w, k);
+  const auto [v, w, c, t, s] = RandomLbsCase(6, k, 300);
   const Eigen::Affine3f then = Eigen::Translation3f(3, -2, 7) * Eigen::Scaling(1.8f);
   Vertices direct;
   ASSERT_TRUE(LbsTopK(v, s, c, t, &direct, then).ok());
@@ -209,13 +218,8 @@ TEST(LbsTopKTest, ThenIsAppliedToEveryResult) {
 // LbsTopK runs the widest SIMD copy of the blend; every copy the CPU can run must agree
 // with the dense reference (the copies differ only in float rounding).
 TEST(LbsTopKTest, EverySupportedKernelCopyMatchesTheReference) {
-  std::mt19937 rng(5);
   const int k = 6;
-  const Vertices v = RandomPoints(700, rng);
-  const DenseWeights w = RealisticWeights(v, k, 0.1f, rng);
-  const PartCentres c = *ComputePartCentres(v, w);
-  const PartTransforms t = RandomTransforms(k, 0.8f, 0.1f, rng);
-  const SparseWeights s = *TopK(w, k);
+  const auto [v, w, c, t, s] = RandomLbsCase(5, k, 700);
   const Vertices reference = *LbsReference(v, w, c, t);
   std::vector<float> affines(16 * k, 0.0f);
   for (int p = 0; p < k; ++p) {
