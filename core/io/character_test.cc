@@ -281,7 +281,7 @@ TEST(LoadCharacterTest, KeyTimesOutOfOrderAreInvalidArgument) {
 // formats are enabled now, so BVH and static-mesh formats are refused unparsed, with the
 // supported formats in the message.
 TEST(LoadCharacterTest, FormatsOutsideTheCharacterFormatsAreRefusedUnparsed) {
-  const std::string bvh = CharacterRegression("bvh-bad-channel.bvh");
+  const std::string bvh = CharacterRegression("bvh-bad-channel");
   for (const char* hint : {"bvh", ""}) {
     const absl::StatusOr<Character> c = LoadCharacterFromMemory(bvh, hint, "walk");
     EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << hint;
@@ -298,8 +298,8 @@ TEST(LoadCharacterTest, FormatsOutsideTheCharacterFormatsAreRefusedUnparsed) {
 // Found by fuzz/character_fuzzer: a mesh whose triangles all collapse when coincident
 // vertices are merged loaded with no faces (character.h promises at least one).
 TEST(LoadCharacterTest, AllTrianglesDegenerateIsInvalidArgument) {
-  const absl::StatusOr<Character> c = LoadCharacterFromMemory(
-      CharacterRegression("all-triangles-degenerate.gltf"), "gltf", "collapsed");
+  const absl::StatusOr<Character> c =
+      LoadCharacterFromMemory(CharacterRegression("all-triangles-degenerate"), "gltf", "collapsed");
   EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument) << c.status();
   EXPECT_NE(c.status().message().find("all 1 triangles are degenerate"), std::string::npos)
       << c.status();

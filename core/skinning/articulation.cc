@@ -193,7 +193,7 @@ absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const Pa
   // A_k as 4×4 column-major affines (last row zero): blending 16 floats uses whole SIMD
   // registers with no shuffles. The blend runs in the widest SIMD copy the CPU has
   // (core/model/simd_kernels.h): 100k vertices × 8 influences were 1.4 ms in portable
-  // SSE2 code, a sixth of a 5k-proxy frame.
+  // SSE2 code, a seventh of a 5k-proxy frame.
   std::vector<Eigen::Matrix4f, Eigen::aligned_allocator<Eigen::Matrix4f>> affine(num_parts);
   for (int p = 0; p < num_parts; ++p) {
     const Eigen::Matrix3f& r = transforms.rotations[p];
