@@ -1,0 +1,194 @@
+"""Bakes evaluation cases for chosen characters in the manifest format of docs/evaluation.md:
+`python3 -m rigless_train.bake_cases --include PATTERN ... --out out/heldout`.
+
+Why: ../shared/eval/dev is built from the training characters, so it measures fit. Model
+choices are made on characters held out of training (docs/parts.md §Honest validation); this
+writes cases for them with exact ground truth, the way dev's are made:
+  same-skeleton/<family>  two characters of one skeleton group in the same clip frame (a clip
+                          of the group played by joint name) or the same random pose;
+  proportions/<family>    a character (or a copy) and a copy with changed bone lengths
+                          (the proportions ranges), in the same pose.
+Poses keep the anchor joint at rest (root motion removed); a clip frame is used only if the
+source moves by more than 6 % of its height on average (5 % for random poses). Parts files are
+the canonical slots of the role tables (rigless_train.slots), one integer per vertex.
+Everything is a function of --seed. The output is derived from the assets and keeps their
+licences: write it outside the repository's tracked files (out/ is ignored).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from rigless_train import slots
+from rigless_train.data import AssetDataset
+from rigless_train.poses import PROPORTION_RANGES, anchor_locals, clip_locals, random_locals, skin
+from rigless_train.slot_sheet import character_slot_table, write_obj
+
+FAMILY_GROUP = {"humanoid": "humanoid", "animal": "quadruped", "other": "quadruped"}
+
+
+def _stem(key: str) -> str:
+    folder, file = key.split("/", 1)
+    return f"{folder.split('-')[0]}__{Path(file).stem}"
+
+
+class Baker:
+    def __init__(self, dataset: AssetDataset, out: Path, seed: int) -> None:
+        self.ds, self.out, self.rng = dataset, out, np.random.default_rng(seed)
+        for sub in ("meshes", "posed", "parts"):
+            (out / sub).mkdir(parents=True, exist_ok=True)
+        self.cases: list[dict] = []
+        self.written: set[str] = set()
+
+    def _family(self, i: int) -> str:
+        return FAMILY_GROUP[self.ds.entries[i].prepared.kind]
+
+    def _rest(self, i: int, rig, tag: str) -> tuple[str, str]:
+        p = self.ds.entries[i].prepared
+        name = _stem(p.key) + (f"__{tag}" if tag else "")
+        mesh, parts = f"meshes/{name}.obj", f"parts/{name}.txt"
+        if name not in self.written:
+            write_obj(self.out / mesh, rig.full_rest, p.faces)
+            table, _ = character_slot_table(p)
+            labels = slots.slot_targets(rig.full_weights, table).argmax(1)
+            np.savetxt(self.out / parts, labels, fmt="%d")
+            self.written.add(name)
+        return mesh, parts
+
+    def _locals(self, rig, entry, pose):
+        if pose[0] == "clip":
+            donor = self.ds.entries[pose[1]].prepared
+            return clip_locals(rig, donor.rig, donor.clips[pose[2]].local[pose[3]])
+        return random_locals(rig, pose[1], entry.rotated)
+
+    def _displacement(self, rig, posed: np.ndarray) -> float:
+        h = float(rig.full_rest[:, 1].max() - rig.full_rest[:, 1].min())
+        return float(np.linalg.norm(posed - rig.full_rest, axis=1).mean() / h)
+
+    def _draw_pose(self, s: int, rig, donors: list[int], clip: bool):
+        """A pose spec that moves the source enough, or None after 30 tries."""
+        entry = self.ds.entries[s]
+        for _ in range(30):
+            with_clips = [d for d in donors if self.ds.entries[d].prepared.clips]
+            if clip and with_clips:
+                d = with_clips[int(self.rng.integers(len(with_clips)))]
+                clips = self.ds.entries[d].prepared.clips
+                c = int(self.rng.integers(len(clips)))
+                f = int(self.rng.integers(len(clips[c].times)))
+                pose, floor = ("clip", d, c, f), 0.06
+            else:
+                names = sorted(rig.joint_names)
+                rotvecs = dict(zip(names, self.rng.normal(0, 0.3, (len(names), 3))))
+                pose, floor = ("random", rotvecs), 0.05
+            posed = skin(rig, anchor_locals(rig, self._locals(rig, entry, pose)), full=True)
+            if self._displacement(rig, posed) > floor:
+                return pose
+        return None
+
+    def _pose_name(self, pose) -> str:
+        if pose[0] == "clip":
+            clip = self.ds.entries[pose[1]].prepared.clips[pose[2]]
+            return f"{clip.name}_t{clip.times[pose[3]] - clip.times[0]:.3f}"
+        return f"random{int(self.rng.integers(1 << 30))}"
+
+    def add_case(self, group: str, case_id: str, s: int, s_rig, s_tag: str, t: int, t_rig,
+                 t_tag: str, pose, meta: dict) -> None:
+        posed_name = self._pose_name(pose)
+        if any(c["id"] == f"{case_id}/{posed_name}" for c in self.cases):
+            return  # the same clip frame drawn twice
+        files = {}
+        for side, i, rig, tag in (("source", s, s_rig, s_tag), ("target", t, t_rig, t_tag)):
+            rest, parts = self._rest(i, rig, tag)
+            entry = self.ds.entries[i]
+            posed = skin(rig, anchor_locals(rig, self._locals(rig, entry, pose)), full=True)
+            name = Path(rest).stem + f"__{posed_name}"
+            write_obj(self.out / "posed" / f"{name}.obj", posed, entry.prepared.faces)
+            files.update({f"{side}_rest": rest, f"{side}_posed": f"posed/{name}.obj",
+                          f"{side}_parts": parts})
+            meta[f"{side}_disp"] = round(self._displacement(rig, posed), 4)
+        self.cases.append({"id": f"{case_id}/{posed_name}", "group": group, **files,
+                           "meta": {"pose": pose[0], **meta}})
+
+    def same_skeleton(self, per_pair: int) -> None:
+        for members in self.ds.groups.values():
+            if len(members) < 2:
+                continue
+            for s in members:
+                for t in members:
+                    if s == t:
+                        continue
+                    for k in range(per_pair):
+                        rig_s = self.ds.entries[s].prepared.rig
+                        pose = self._draw_pose(s, rig_s, members, clip=k % 2 == 0)
+                        if pose is None:
+                            continue
+                        ps, pt = self.ds.entries[s].prepared, self.ds.entries[t].prepared
+                        group = f"same-skeleton/{self._family(t)}"
+                        self.add_case(group, f"heldout/{Path(ps.key).stem}-{Path(pt.key).stem}", s,
+                                      ps.rig, "", t, pt.rig, "", pose,
+                                      {"source": ps.key, "target": pt.key})
+
+    def proportions(self, per_character: int) -> None:
+        for i, entry in enumerate(self.ds.entries):
+            if not any(g for g in entry.prepared.joint_groups):
+                continue
+            kind = "humanoid" if entry.prepared.kind == "humanoid" else "animal"
+            copies = []
+            for tag in ("v1", "v2"):
+                factors = self.ds._factors(self.rng, entry, PROPORTION_RANGES[kind], 0.08)
+                copies.append((tag, self.ds._variant(entry, factors, tag)[1], factors))
+            p = entry.prepared
+            sources = [("", p.rig, None), copies[0]]
+            for k in range(per_character):
+                s_tag, s_rig, s_f = sources[k % 2]
+                t_tag, t_rig, t_f = copies[1] if s_tag == "v1" else copies[0]
+                pose = self._draw_pose(i, s_rig, [i], clip=k % 2 == 0)
+                if pose is None:
+                    continue
+                group = f"proportions/{self._family(i)}"
+                self.add_case(group, f"heldout-prop/{Path(p.key).stem}/{s_tag or 'orig'}-{t_tag}", i,
+                              s_rig, s_tag, i, t_rig, t_tag, pose,
+                              {"source_factors": s_f, "target_factors": t_f,
+                               "source": p.key, "target": p.key})
+
+    def write(self) -> Path:
+        path = self.out / "manifest.jsonl"
+        with open(path, "w", encoding="utf-8") as f:
+            for c in self.cases:
+                f.write(json.dumps(c) + "\n")
+        return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--include", nargs="+", required=True, help="asset key glob patterns")
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--seed", type=int, default=2026)
+    parser.add_argument("--per-pair", type=int, default=2)
+    parser.add_argument("--per-character", type=int, default=4)
+    parser.add_argument("--max-pairs-per-group", type=int, default=6)
+    args = parser.parse_args(argv)
+    ds = AssetDataset(include=args.include, spread_samples=0, unpaired=False, verbose=False)
+    # Large groups (0 A.D. cattle: 8 characters) would dominate: keep a few members each.
+    for g, members in ds.groups.items():
+        keep = int(np.ceil(np.sqrt(args.max_pairs_per_group))) + 1
+        ds.groups[g] = members[:keep]
+    baker = Baker(ds, Path(args.out), args.seed)
+    baker.same_skeleton(args.per_pair)
+    baker.proportions(args.per_character)
+    path = baker.write()
+    groups: dict[str, int] = {}
+    for c in baker.cases:
+        groups[c["group"]] = groups.get(c["group"], 0) + 1
+    print(f"bake_cases: {len(baker.cases)} cases -> {path}: "
+          + ", ".join(f"{g} {n}" for g, n in sorted(groups.items())))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
