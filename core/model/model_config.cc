@@ -25,6 +25,9 @@ constexpr std::array<const char*, 13> kFields = {"bn_eps",
                                                  "predictor_widths",
                                                  "proxy_face_budget",
                                                  "trunk_widths"};
+// Added later (the part template, docs/parts.md): files written before them lack them.
+constexpr std::array<const char*, 3> kOptionalFields = {"part_names", "part_parents",
+                                                        "weight_smoothing_steps"};
 
 absl::Status FieldError(std::string_view field, std::string_view what) {
   return absl::InvalidArgumentError(
@@ -65,6 +68,55 @@ absl::StatusOr<double> NonNegativeNumber(const json& object, std::string_view fi
   return v.get<double>();
 }
 
+absl::Status ParsePartTemplate(const json& object, ModelConfig& c) {
+  if (object.contains("weight_smoothing_steps")) {
+    const json& v = object.at("weight_smoothing_steps");
+    if (!v.is_number_integer() || v.get<int64_t>() < 0 || v.get<int64_t>() > 1000) {
+      return FieldError("weight_smoothing_steps",
+                        absl::StrCat("must be an integer in [0, 1000], got ", v.dump()));
+    }
+    c.weight_smoothing_steps = v.get<int>();
+  }
+  if (object.contains("part_names")) {
+    const json& v = object.at("part_names");
+    if (!v.is_array()) return FieldError("part_names", "must be an array of strings");
+    for (const json& name : v) {
+      if (!name.is_string()) return FieldError("part_names", "must be an array of strings");
+      c.part_names.push_back(name.get<std::string>());
+    }
+    if (!c.part_names.empty() && static_cast<int>(c.part_names.size()) != c.num_parts) {
+      return FieldError("part_names", absl::StrCat("has ", c.part_names.size(),
+                                                   " names for num_parts ", c.num_parts));
+    }
+  }
+  if (object.contains("part_parents")) {
+    const json& v = object.at("part_parents");
+    if (!v.is_array()) return FieldError("part_parents", "must be an array of integers");
+    for (const json& p : v) {
+      if (!p.is_number_integer() || p.get<int64_t>() < -1 || p.get<int64_t>() >= c.num_parts) {
+        return FieldError("part_parents",
+                          absl::StrCat("must hold integers in [-1, num_parts), got ", p.dump()));
+      }
+      c.part_parents.push_back(p.get<int>());
+    }
+    if (!c.part_parents.empty()) {
+      if (static_cast<int>(c.part_parents.size()) != c.num_parts) {
+        return FieldError("part_parents", absl::StrCat("has ", c.part_parents.size(),
+                                                       " entries for num_parts ", c.num_parts));
+      }
+      for (int k = 0; k < c.num_parts; ++k) {
+        int steps = 0;
+        for (int a = c.part_parents[k]; a >= 0; a = c.part_parents[a]) {
+          if (++steps > c.num_parts) {
+            return FieldError("part_parents", absl::StrCat("has a cycle through part ", k));
+          }
+        }
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 int ModelConfig::trunk_out() const {
@@ -77,7 +129,8 @@ absl::StatusOr<ModelConfig> ParseModelConfig(std::string_view text) {
     return absl::InvalidArgumentError(absl::StrCat("model_config is not a JSON object: '",
                                                    std::string(text.substr(0, 200)), "'"));
   }
-  const std::set<std::string> known(kFields.begin(), kFields.end());
+  std::set<std::string> known(kFields.begin(), kFields.end());
+  known.insert(kOptionalFields.begin(), kOptionalFields.end());
   std::vector<std::string> unknown, missing;
   for (const auto& [key, value] : object.items()) {
     if (!known.contains(key)) unknown.push_back(key);
@@ -88,7 +141,7 @@ absl::StatusOr<ModelConfig> ParseModelConfig(std::string_view text) {
   if (!unknown.empty() || !missing.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(
         "model_config: unknown field(s) [", absl::StrJoin(unknown, ", "), "], missing field(s) [",
-        absl::StrJoin(missing, ", "), "]; known fields: ", absl::StrJoin(kFields, ", ")));
+        absl::StrJoin(missing, ", "), "]; known fields: ", absl::StrJoin(known, ", ")));
   }
   ModelConfig c;
   auto assign_int = [&](std::string_view field, int* out) -> absl::Status {
@@ -134,6 +187,7 @@ absl::StatusOr<ModelConfig> ParseModelConfig(std::string_view text) {
     if (!v.ok()) return v.status();
     *out = *v;
   }
+  if (!(s = ParsePartTemplate(object, c)).ok()) return s;
   return c;
 }
 
@@ -153,6 +207,9 @@ std::string ModelConfigToJson(const ModelConfig& c) {
       {"proxy_face_budget", c.proxy_face_budget},
       {"trunk_widths", c.trunk_widths},
   };
+  if (!c.part_parents.empty()) object["part_parents"] = c.part_parents;
+  if (!c.part_names.empty()) object["part_names"] = c.part_names;
+  if (c.weight_smoothing_steps != 0) object["weight_smoothing_steps"] = c.weight_smoothing_steps;
   return object.dump();
 }
 

@@ -31,6 +31,14 @@ struct ModelConfig {
   double bn_momentum = 0.1;                               // training only
   double part_weight_eps = 1e-8;                          // ε in H_ik = W_ik / (Σ_j W_jk + ε)
   int proxy_face_budget = 5000;                           // meshes above this run on a proxy
+  // The part template (docs/parts.md), empty for a model without one: parent part of each
+  // part (-1 = root) and its name. A part the source lacks moves with its nearest ancestor
+  // the source has (AttachAbsentParts in core/skinning/articulation.h). Optional in a file.
+  std::vector<int> part_parents;
+  std::vector<std::string> part_names;
+  // W is diffused this many times over the rest mesh's graph after the softmax (each step:
+  // the mean of a vertex's row and its neighbours'). 0 = off. Optional in a file.
+  int weight_smoothing_steps = 0;
 
   int trunk_out() const;  // T = Σ trunk_widths
   int encoder_out() const { return encoder_local_width + encoder_global_width; }  // L + G
@@ -41,9 +49,12 @@ struct ModelConfig {
 
 // Parses the `model_config` JSON object of a weights file.
 // Errors: InvalidArgument if the text is not a JSON object, a field is unknown
-// or missing (the message lists them and the known fields), has the wrong JSON
+// or missing (the message lists them and the known fields; part_parents,
+// part_names and weight_smoothing_steps may be absent), has the wrong JSON
 // type, a width or count is not positive, in_features is not 6 (the features
-// of core/preprocess/features.h), or an ε is negative.
+// of core/preprocess/features.h), an ε is negative, part_parents or part_names
+// are non-empty but not num_parts long, or part_parents is not a forest (a
+// parent outside [-1, num_parts) or a cycle).
 absl::StatusOr<ModelConfig> ParseModelConfig(std::string_view json);
 
 // The JSON object ParseModelConfig reads back (keys sorted, as Python's

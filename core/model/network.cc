@@ -187,6 +187,19 @@ absl::StatusOr<DenseWeights> PoseTransferNetwork::PredictSkinning(
     row = (row - row.maxCoeff()).exp();
     row /= row.sum();
   }
+  // Diffusion over the graph (ModelConfig::weight_smoothing_steps; diffuse_weights in
+  // training/rigless_train/articulation.py): each row becomes the mean of the rows of its
+  // incoming edges, self-loop included, so part borders blend.
+  DenseWeights next(n, num_parts());
+  for (int step = 0; step < config_.weight_smoothing_steps; ++step) {
+    for (int i = 0; i < n; ++i) {
+      const std::span<const int32_t> nbrs = graph.Neighbours(i);
+      next.row(i).setZero();
+      for (int32_t j : nbrs) next.row(i) += w.row(j);
+      next.row(i) /= static_cast<float>(nbrs.size());
+    }
+    w.swap(next);
+  }
   return w;
 }
 

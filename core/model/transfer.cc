@@ -47,7 +47,10 @@ absl::StatusOr<PoseTransferTrace> TransferPoseTrace(const PoseTransferNetwork& n
   t.source_transforms = EncodePartTransforms(source_fit);
   ASSIGN_OR_RETURN(t.decoder, net.Decode(t.source_posed_codes - t.source_rest_codes,
                                          t.target_rest_codes, t.source_transforms));
-  ASSIGN_OR_RETURN(PartTransforms target_fit, DecodePartTransforms(t.decoder.transforms));
+  ASSIGN_OR_RETURN(PartTransforms decoded, DecodePartTransforms(t.decoder.transforms));
+  ASSIGN_OR_RETURN(PartTransforms target_fit,
+                   AttachAbsentParts(decoded, PresentParts(t.source_weights),
+                                     net.config().part_parents, t.target_centres));
   ASSIGN_OR_RETURN(t.vertices, LbsReference(target_rest.vertices, t.target_weights,
                                             t.target_centres, target_fit));
   return t;

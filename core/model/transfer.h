@@ -43,7 +43,9 @@ struct PoseTransferTrace {
 // Reposes `target_rest` like `source_posed` (a frame of `source_rest`: same
 // vertex count, order and graph; its features carry its own normals).
 // Part centres are ComputePartCentres (articulation.h), Tˢ is PartRigidFitter
-// (argmax weighting), LBS is LbsReference with all K weights.
+// (argmax weighting), T̂ is the decoder's with the parts the source lacks attached
+// to their template ancestors (AttachAbsentParts), LBS is LbsReference with all K
+// weights.
 // Errors: InvalidArgument when source_posed and source_rest differ in vertex
 // count, and the errors of the network and skinning functions.
 absl::StatusOr<PoseTransferTrace> TransferPoseTrace(const PoseTransferNetwork& network,

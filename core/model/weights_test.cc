@@ -198,5 +198,36 @@ TEST(ModelConfigTest, RoundTripsThroughJson) {
   EXPECT_THAT(ParseModelConfig(bad.dump()).status().message(), HasSubstr("num_parts"));
 }
 
+TEST(ModelConfigTest, PartTemplateIsOptionalAndChecked) {
+  ModelConfig c;
+  c.num_parts = 3;
+  c.part_parents = {-1, 0, 1};
+  c.part_names = {"pelvis", "spine", "head"};
+  c.weight_smoothing_steps = 4;
+  absl::StatusOr<ModelConfig> back = ParseModelConfig(ModelConfigToJson(c));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(*back, c);
+  // A file written before the template existed has none: no fallback, no smoothing.
+  json old = json::parse(ModelConfigToJson(c));
+  old.erase("part_parents");
+  old.erase("part_names");
+  old.erase("weight_smoothing_steps");
+  back = ParseModelConfig(old.dump());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(back->part_parents.empty());
+  EXPECT_EQ(back->weight_smoothing_steps, 0);
+  json bad = json::parse(ModelConfigToJson(c));
+  bad["part_parents"] = {-1, 2, 1};  // 1 -> 2 -> 1
+  EXPECT_THAT(ParseModelConfig(bad.dump()).status().message(), HasSubstr("cycle"));
+  bad["part_parents"] = {-1, 0};
+  EXPECT_THAT(ParseModelConfig(bad.dump()).status().message(), HasSubstr("2 entries"));
+  bad = json::parse(ModelConfigToJson(c));
+  bad["part_names"] = {"a"};
+  EXPECT_THAT(ParseModelConfig(bad.dump()).status().message(), HasSubstr("part_names"));
+  bad = json::parse(ModelConfigToJson(c));
+  bad["weight_smoothing_steps"] = -1;
+  EXPECT_THAT(ParseModelConfig(bad.dump()).status().message(), HasSubstr("weight_smoothing_steps"));
+}
+
 }  // namespace
 }  // namespace rigless

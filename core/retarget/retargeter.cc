@@ -43,7 +43,7 @@ size_t PreparedMesh::ByteSize() const {
       (proxy_rest.graph.row_offsets.size() + proxy_rest.graph.neighbours.size()) * sizeof(int32_t);
   bytes += MatrixBytes(proxy_weights) + MatrixBytes(proxy_pooling) + MatrixBytes(centres);
   bytes += MatrixBytes(rest_codes) + MatrixBytes(weights.parts) + MatrixBytes(weights.weights);
-  bytes += MatrixBytes(normalized_vertices);
+  bytes += MatrixBytes(normalized_vertices) + present_parts.size() / 8;
   // The fitter keeps per-vertex part labels and per-part sums of the proxy.
   bytes += static_cast<size_t>(proxy_rest.vertices.rows()) * (sizeof(int32_t) + 4 * sizeof(float));
   return bytes;
@@ -107,6 +107,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   absl::StatusOr<PartCentres> centres = ComputePartCentres(rest.vertices, prepared->proxy_weights);
   if (!centres.ok()) return Named(name, centres.status());
   prepared->centres = *std::move(centres);
+  prepared->present_parts = PresentParts(prepared->proxy_weights);
 
   absl::StatusOr<PartCodes> codes =
       network_->Encode(rest.features, rest.graph, prepared->proxy_pooling, &workspace);
@@ -200,6 +201,9 @@ absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
   } else {
     transforms = std::move(source_fit);
   }
+  // Parts the source lacks (a human's tail) follow their nearest ancestor it has.
+  ASSIGN_OR_RETURN(transforms, AttachAbsentParts(transforms, source.present_parts,
+                                                 network_->config().part_parents, target.centres));
 
   if (options.refine.iterations > 0) {
     start = Clock::now();

@@ -56,6 +56,7 @@ struct PreparedMesh {
   DenseWeights proxy_weights;               // W on the proxy (N_proxy×K)
   DenseWeights proxy_pooling;               // H on the proxy (column-normalised W)
   PartCentres centres;                      // C (K×3), normalised frame, from the proxy
+  std::vector<bool> present_parts;          // K: parts this mesh has, as a source (PresentParts)
   PartCodes rest_codes;                     // Z̄ (K×P)
   SparseWeights weights;                    // top-k W on every ORIGINAL vertex, for LBS
   Vertices normalized_vertices;             // mesh.vertices in the normalised frame (LBS input)

@@ -223,4 +223,53 @@ absl::StatusOr<Vertices> LbsTopK(const Vertices& rest, const SparseWeights& spar
   return posed;
 }
 
+std::vector<bool> PresentParts(const DenseWeights& weights, int min_vertices) {
+  std::vector<int> counts(weights.cols(), 0);
+  for (Eigen::Index i = 0; i < weights.rows(); ++i) {
+    Eigen::Index best = 0;
+    weights.row(i).maxCoeff(&best);  // first maximum: the lower part index on ties
+    ++counts[best];
+  }
+  std::vector<bool> present(counts.size());
+  for (size_t k = 0; k < counts.size(); ++k) present[k] = counts[k] >= min_vertices;
+  return present;
+}
+
+absl::StatusOr<PartTransforms> AttachAbsentParts(const PartTransforms& transforms,
+                                                 const std::vector<bool>& present,
+                                                 const std::vector<int>& parents,
+                                                 const PartCentres& target_centres) {
+  if (parents.empty()) return transforms;
+  const int k_parts = transforms.num_parts();
+  if (static_cast<int>(present.size()) != k_parts || static_cast<int>(parents.size()) != k_parts ||
+      target_centres.rows() != k_parts) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "AttachAbsentParts: ", k_parts, " transforms, ", present.size(), " presence flags, ",
+        parents.size(), " parents and ", target_centres.rows(), " centres must agree"));
+  }
+  PartTransforms out = transforms;
+  for (int k = 0; k < k_parts; ++k) {
+    if (present[k]) continue;
+    int a = parents[k];
+    for (int steps = 0; a >= 0 && !present[a]; ++steps) {
+      if (a >= k_parts || steps > k_parts) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("AttachAbsentParts: part template is not a forest at part ", k));
+      }
+      a = parents[a];
+    }
+    if (a < -1 || a >= k_parts) {
+      return absl::InvalidArgumentError(absl::StrCat("AttachAbsentParts: parent ", a, " of part ",
+                                                     k, " outside [-1, ", k_parts, ")"));
+    }
+    if (a < 0) continue;
+    const Eigen::Vector3f c_k = target_centres.row(k).transpose();
+    const Eigen::Vector3f c_a = target_centres.row(a).transpose();
+    out.rotations[k] = transforms.rotations[a];
+    out.translations[k] =
+        transforms.rotations[a] * (c_k - c_a) + c_a + transforms.translations[a] - c_k;
+  }
+  return out;
+}
+
 }  // namespace rigless

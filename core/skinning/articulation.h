@@ -74,6 +74,24 @@ absl::StatusOr<PartTransforms> DecodePartTransforms(const PartTransformVectors& 
 absl::StatusOr<Vertices> LbsReference(const Vertices& rest, const DenseWeights& weights,
                                       const PartCentres& centres, const PartTransforms& transforms);
 
+// Which parts a mesh has: part k is present when at least `min_vertices` rows of W
+// have their largest weight in column k (ties: lower part index), the parts whose
+// motion a rigid fit of that mesh can see (rigid_fit.h, RigidFitOptions::min_vertices).
+std::vector<bool> PresentParts(const DenseWeights& weights, int min_vertices = 3);
+
+// The parts a source lacks move with its parts (docs/parts.md): every part k with
+// !present[k] takes the motion of its nearest ancestor a in the part template
+// (`parents`, -1 = root) with present[a], as if rigidly attached to it about the
+// target's centres: R_k = R_a, t_k = R_a (C_k − C_a) + C_a + t_a − C_k. Parts
+// without a present ancestor keep their transform. An empty `parents` (a model
+// without a template) returns the transforms unchanged.
+// Errors: InvalidArgument if present, parents (when non-empty), centres and
+// transforms disagree on K, or a parent is outside [-1, K).
+absl::StatusOr<PartTransforms> AttachAbsentParts(const PartTransforms& transforms,
+                                                 const std::vector<bool>& present,
+                                                 const std::vector<int>& parents,
+                                                 const PartCentres& target_centres);
+
 // Most influences per vertex that TopK keeps.
 inline constexpr int kMaxInfluences = 8;
 

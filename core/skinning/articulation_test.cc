@@ -365,5 +365,42 @@ TEST(LbsTimingTest, TopKOn100kAndReferenceOn10k) {
   EXPECT_LT(MaxRowDistance(posed.topRows(n_ref), reference), 1e-2f);
 }
 
+TEST(PresentPartsTest, CountsArgmaxRows) {
+  DenseWeights w(5, 3);
+  w << 0.8f, 0.1f, 0.1f, 0.7f, 0.2f, 0.1f, 0.6f, 0.3f, 0.1f, 0.2f, 0.7f, 0.1f, 0.4f, 0.4f, 0.2f;
+  // Part 0 is the argmax of 4 rows (the tie goes to the lower index), part 1 of one.
+  EXPECT_EQ(PresentParts(w, 3), (std::vector<bool>{true, false, false}));
+  EXPECT_EQ(PresentParts(w, 1), (std::vector<bool>{true, true, false}));
+}
+
+// A source without a tail drives a target's tail: it follows the pelvis rigidly.
+TEST(AttachAbsentPartsTest, AbsentPartsMoveRigidlyWithTheirNearestPresentAncestor) {
+  PartTransforms t = PartTransforms::Identity(4);  // 0 pelvis, 1 tail_1, 2 tail_2, 3 head
+  t.rotations[0] = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()).toRotationMatrix();
+  t.translations[0] = {0.1f, 0.0f, 0.2f};
+  t.translations[2] = {9.0f, 9.0f, 9.0f};  // garbage from a part the source cannot see
+  PartCentres centres(4, 3);
+  centres << 0, 0.5f, 0, 0, 0.5f, -0.3f, 0, 0.4f, -0.6f, 0, 0.9f, 0.2f;
+  const std::vector<int> parents = {-1, 0, 1, 0};
+  absl::StatusOr<PartTransforms> out =
+      AttachAbsentParts(t, {true, false, false, true}, parents, centres);
+  ASSERT_TRUE(out.ok()) << out.status();
+  // Each tail point lands where the pelvis's transform takes it.
+  for (int k : {1, 2}) {
+    const Eigen::Vector3f p = centres.row(k).transpose() + Eigen::Vector3f(0.05f, 0.02f, -0.1f);
+    const Eigen::Vector3f c_k = centres.row(k).transpose(), c_0 = centres.row(0).transpose();
+    const Eigen::Vector3f by_part = out->rotations[k] * (p - c_k) + c_k + out->translations[k];
+    const Eigen::Vector3f by_pelvis = t.rotations[0] * (p - c_0) + c_0 + t.translations[0];
+    EXPECT_LT((by_part - by_pelvis).norm(), 1e-6f) << "part " << k;
+  }
+  EXPECT_EQ(out->translations[3], t.translations[3]);  // present parts keep theirs
+  // No template, no change; a template of the wrong size is an error.
+  absl::StatusOr<PartTransforms> same =
+      AttachAbsentParts(t, {true, false, false, true}, {}, centres);
+  ASSERT_TRUE(same.ok());
+  EXPECT_EQ(same->translations[2], t.translations[2]);
+  EXPECT_FALSE(AttachAbsentParts(t, {true, false, false, true}, {-1, 0}, centres).ok());
+}
+
 }  // namespace
 }  // namespace rigless

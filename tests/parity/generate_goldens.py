@@ -2,8 +2,10 @@
 
     /usr/bin/python3 tests/parity/generate_goldens.py --repo R --out-dir D [--shared-default S]
 
-Models: the committed tiny model (models/tiny) and a randomly initialised paper-width model
-written here (randomised BatchNorm statistics, so BN folding is exercised). Cases: a synthetic
+Models: the committed tiny model (models/tiny), a randomly initialised paper-width model
+written here (randomised BatchNorm statistics, so BN folding is exercised) and a tiny one with
+the part template and weight smoothing (docs/parts.md: parts the source lacks follow their
+ancestors; W diffused over the graph). Cases: a synthetic
 mesh triple (always) and a few real triples from <shared>/eval/dev (shared = $RIGLESS_SHARED,
 else --shared-default). A missing shared folder fails under CI=true and is skipped otherwise.
 Writes D/cases.json: [{"name", "model", "weights", "golden"}, ...].
@@ -32,12 +34,20 @@ def main() -> int:
     repo = Path(args.repo)
     sys.path.insert(0, str(repo / "training"))
     from rigless_train import export, golden  # noqa: E402  (needs the path above)
+    import dataclasses  # noqa: E402
+
+    from rigless_train import slots  # noqa: E402
     from rigless_train.config import PRESETS  # noqa: E402
 
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     models = {"tiny": repo / "models" / "tiny" / "model.safetensors", "paper": out / "paper.safetensors"}
     golden.export_model(PRESETS["paper"], PAPER_SEED, models["paper"], "paper")
+    models["template"] = out / "template.safetensors"
+    template = dataclasses.replace(
+        PRESETS["tiny"], part_parents=tuple(int(p) for p in slots.SLOT_PARENT),
+        part_names=tuple(s.name for s in slots.SLOTS), weight_smoothing_steps=2)
+    golden.export_model(template, PAPER_SEED, models["template"], "tiny+template")
 
     triples = {"synthetic": golden.synthetic_meshes(out / "synthetic")}
     shared = Path(os.environ.get("RIGLESS_SHARED") or args.shared_default)

@@ -217,11 +217,14 @@ TEST_P(ParityTest, StagesFedGoldenInputsReproduceGoldenOutputs) {
   EXPECT_LE(MaxAbs(d->raw, F("decoder_out")), kTolerance);
   EXPECT_LE(MaxAbs(d->transforms.leftCols(3), F("T_hat").leftCols(3)), kTolerance);
   EXPECT_LE(QuaternionDiff(d->transforms, F("T_hat")), kTolerance);
-  // LBS with the golden W, C and T̂.
+  // LBS with the golden W, C and T̂ (parts the source lacks attached to their ancestors).
   absl::StatusOr<PartTransforms> that = DecodePartTransforms(F("T_hat"));
   ASSERT_TRUE(that.ok());
+  absl::StatusOr<PartTransforms> applied =
+      AttachAbsentParts(*that, PresentParts(golden_ws), net_->config().part_parents, F("target.C"));
+  ASSERT_TRUE(applied.ok());
   absl::StatusOr<Vertices> out =
-      LbsReference(F("input.target_rest.vertices"), F("target.W"), F("target.C"), *that);
+      LbsReference(F("input.target_rest.vertices"), F("target.W"), F("target.C"), *applied);
   ASSERT_TRUE(out.ok());
   EXPECT_LE(MaxAbs(*out, F("output.vertices")), kTolerance);
 }

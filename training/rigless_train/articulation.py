@@ -145,6 +145,48 @@ def kabsch_rotations(
         return rot.to(dtype).reshape(num_meshes, num_parts, 3, 3)
 
 
+def diffuse_weights(weights: Tensor, edge_index: Tensor, in_degree: Tensor, steps: int) -> Tensor:
+    """W after `steps` rounds of w_i <- mean of w_j over the incoming edges of i (one-ring
+    neighbours and the self-loop): convex combinations, so rows stay on the simplex."""
+    senders, receivers = edge_index[0], edge_index[1]
+    for _ in range(steps):
+        summed = torch.zeros_like(weights).index_add_(0, receivers, weights[senders])
+        weights = summed / in_degree[:, None].to(weights.dtype)
+    return weights
+
+
+def present_parts(labels: Tensor, num_parts: int, offsets: list[int]) -> Tensor:
+    """B×K bool: parts with at least KABSCH_MIN_VERTICES argmax vertices in each mesh (the
+    parts whose motion the analytic fit can see)."""
+    out = []
+    for lo, hi in zip(offsets[:-1], offsets[1:]):
+        out.append(torch.bincount(labels[lo:hi], minlength=num_parts) >= KABSCH_MIN_VERTICES)
+    return torch.stack(out)
+
+
+def attach_absent_parts(transforms: Tensor, present: Tensor, parents: list[int],
+                        target_centres: Tensor) -> Tensor:
+    """[t, q] per part (B×K×7, about the target's centres C) where every part absent from the
+    source (present B×K false) moves rigidly with its nearest present ancestor a in the part
+    template: R_k = R_a, t_k = R_a (C_k − C_a) + C_a + t_a − C_k. Parts without a present
+    ancestor keep their transform."""
+    out = transforms.clone()
+    rot = quaternion_to_matrix(transforms[..., 3:])
+    for b in range(transforms.shape[0]):
+        for k in range(transforms.shape[1]):
+            if bool(present[b, k]):
+                continue
+            a = parents[k]
+            while a >= 0 and not bool(present[b, a]):
+                a = parents[a]
+            if a < 0:
+                continue
+            c_k, c_a = target_centres[b, k], target_centres[b, a]
+            out[b, k, :3] = rot[b, a] @ (c_k - c_a) + c_a + transforms[b, a, :3] - c_k
+            out[b, k, 3:] = transforms[b, a, 3:]
+    return out
+
+
 def analytic_transforms(
     rest: Tensor,
     posed: Tensor,

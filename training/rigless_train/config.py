@@ -45,6 +45,17 @@ class ModelConfig:
     # Meshes with more faces run on a decimated proxy of about this many faces (serving and
     # training must agree; stored in the weights file).
     proxy_face_budget: int = 5000
+    # The part template (docs/parts.md), or empty for a model without one. part_parents[k] is
+    # the parent slot of part k (-1 for the root): a part the source has no vertices of takes
+    # the motion of its nearest ancestor that it has (a human source moves a bison's tail with
+    # its pelvis). part_names[k] names part k in outputs (skinned glTF joints, pictures).
+    part_parents: tuple[int, ...] = ()
+    part_names: tuple[str, ...] = ()
+    # Inference: W is diffused this many times over the rest mesh's graph (each step: the mean
+    # of a vertex's row and its neighbours', self-loop included), so that part borders blend
+    # instead of tearing. 0 = off. Part of the model: training after the predictor stage and
+    # serving must see the same W.
+    weight_smoothing_steps: int = 0
 
     @property
     def trunk_out(self) -> int:

@@ -127,6 +127,9 @@ class CachedSample:
     # 3×K×encoder_out pooled vertex codes Hᵀ Y of posed source, rest source, rest target
     # (the input of the encoder's part layer; used with train_part_codes).
     pooled: Optional[Tensor] = None
+    # K bool: the parts the source has (PoseTransferModel.source_presence); parts it lacks
+    # follow their template ancestors before LBS, as served.
+    source_present: Optional[Tensor] = None
 
 
 def load_frozen_model(path: str, device: torch.device) -> PoseTransferModel:
@@ -174,9 +177,11 @@ def cache_sample(model: PoseTransferModel, dataset: PoseDataset, index: int, see
     pooled = torch.cat([posed_pooled, src_pooled, tgt_pooled])  # 3×K×C
     codes = part_codes(model, pooled)
     inputs = torch.cat([codes[0] - codes[1], codes[2], t_s[0]], dim=-1)
+    present = art.present_parts(src_labels, model.cfg.num_parts, src_graph.offsets)[0]
     return CachedSample(inputs.cpu(), t_s[0].cpu(), t_t[0].cpu(), tgt_graph.positions.cpu(),
                         tgt_w.cpu(), tgt_centres[0].cpu(), b.target_posed.cpu(),
-                        undirected_edges(tgt_graph.edge_index).cpu(), pooled.cpu())
+                        undirected_edges(tgt_graph.edge_index).cpu(), pooled.cpu(),
+                        present.cpu())
 
 
 def decoder_losses(model: PoseTransferModel, batch: list[CachedSample], cfg: FinetuneConfig,
@@ -208,7 +213,12 @@ def decoder_losses(model: PoseTransferModel, batch: list[CachedSample], cfg: Fin
         offsets.append(offsets[-1] + int(c.rest.shape[0]))
     edges = torch.cat([c.edges + lo for c, lo in zip(batch, offsets[:-1])], dim=1).to(device)
 
+    present = (torch.stack([c.source_present for c in batch]).to(device)
+               if all(c.source_present is not None for c in batch) else None)
+
     def lbs(transforms: Tensor) -> Tensor:
+        if present is not None:
+            transforms = model.attach_absent(present, centres, transforms)
         rot, trans = art.transforms_to_rt(transforms)
         return art.linear_blend_skinning(rest, weights, centres, rot, trans, offsets)
 

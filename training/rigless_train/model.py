@@ -147,13 +147,17 @@ class SkinningPredictor(nn.Module):
         self.mlp0 = MLP((cfg.trunk_out, p0), cfg)
         self.mlp1 = MLP((p0, p1, p2), cfg)
         self.out = nn.Linear(p2, cfg.num_parts)
+        self.smoothing_steps = cfg.weight_smoothing_steps
 
     def logits(self, graph: GraphBatch) -> Tensor:
         return self.out(self.mlp1(self.mlp0(self.trunk(graph))))
 
     def forward(self, graph: GraphBatch) -> Tensor:
-        """ΣN×K skinning weights, rows on the simplex."""
-        return torch.softmax(self.logits(graph), dim=1)
+        """ΣN×K skinning weights, rows on the simplex (diffused over the graph when the model
+        says so: ModelConfig.weight_smoothing_steps)."""
+        w = torch.softmax(self.logits(graph), dim=1)
+        return art.diffuse_weights(w, graph.edge_index, graph.in_degree,
+                                   self.smoothing_steps)
 
 
 def max_per_mesh(values: Tensor, offsets: list[int]) -> Tensor:
@@ -237,8 +241,11 @@ class TransferResult:
     vertices: Tensor  # ΣN_t×3 reposed target (normalised frame of the target rest)
     source_transforms: Tensor  # B×K×7 T^s (no gradient)
     decoder_out: Tensor  # B×K×7 raw decoder output
-    transforms: Tensor  # B×K×7 T̂^t, unit quaternion
+    transforms: Tensor  # B×K×7 T̂^t, unit quaternion (the decoder's)
     source_codes: Tensor  # B×K×code Z^s
+    # B×K×7 what poses the target: T̂^t with the parts the source lacks attached to their
+    # nearest present ancestor (ModelConfig.part_parents; T̂^t itself without a template).
+    applied: Tensor
 
 
 class PoseTransferModel(nn.Module):
@@ -281,8 +288,22 @@ class PoseTransferModel(nn.Module):
         )  # fmt: skip
         z_s = self.encoder(source_posed, source.h)
         raw, t_hat = self.decode(z_s, source.codes, target.codes, t_s)
-        vertices = self.apply_transforms(target, t_hat)
-        return TransferResult(vertices, t_s, raw, t_hat, z_s)
+        applied = self.attach_absent(self.source_presence(source), target.centres, t_hat)
+        vertices = self.apply_transforms(target, applied)
+        return TransferResult(vertices, t_s, raw, t_hat, z_s, applied)
+
+    def source_presence(self, source: RestEncoding) -> Tensor:
+        """B×K: the parts each source rest mesh has (articulation.present_parts)."""
+        return art.present_parts(source.labels, self.cfg.num_parts, source.graph.offsets)
+
+    def attach_absent(self, present: Tensor, target_centres: Tensor, transforms: Tensor) -> Tensor:
+        """transforms (B×K×7) with the parts the source lacks (present B×K false) following
+        their template ancestors (articulation.attach_absent_parts); unchanged for a model
+        without a template. Applies to the analytic transforms T^s as to T̂."""
+        if not self.cfg.part_parents:
+            return transforms
+        return art.attach_absent_parts(transforms, present, list(self.cfg.part_parents),
+                                       target_centres)
 
     @staticmethod
     def apply_transforms(target: RestEncoding, transforms: Tensor) -> Tensor:

@@ -112,7 +112,8 @@ def heldout_validation(
             src = model.encode_rest(b.source.graph)
             tgt = model.encode_rest(b.target.graph)
             result = model.transfer(src, b.source_posed, tgt)
-            base = model.apply_transforms(tgt, result.source_transforms)
+            base = model.apply_transforms(tgt, model.attach_absent(
+                model.source_presence(src), tgt.centres, result.source_transforms))
             errors.append((result.vertices - b.target_posed).norm(dim=1).mean().item())
             analytic.append((base - b.target_posed).norm(dim=1).mean().item())
         return {"mve": 100 * float(np.mean(errors)), "mve_analytic": 100 * float(np.mean(analytic))}

@@ -92,8 +92,9 @@ def manifest_validation(
             ).to(device)
             full = tgt["full"].to(device)
             offsets = [0, int(full.shape[0])]
-            for transforms, out in ((result.transforms, errors),
-                                    (result.source_transforms, analytic)):
+            analytic_applied = model.attach_absent(model.source_presence(s_enc), t_enc.centres,
+                                                   result.source_transforms)
+            for transforms, out in ((result.applied, errors), (analytic_applied, analytic)):
                 rot, trans = art.transforms_to_rt(transforms)
                 pred = art.linear_blend_skinning(full, weights, t_enc.centres, rot, trans, offsets)
                 mve = 100.0 * float((pred - gt).norm(dim=1).mean())

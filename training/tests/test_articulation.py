@@ -85,3 +85,35 @@ def test_farthest_point_sampling_spreads_out():
     pts = torch.tensor([[0.0, 0, 0], [0.01, 0, 0], [1, 0, 0], [0, 1, 0]])
     idx = art.farthest_point_sampling(pts, 3)
     assert sorted(idx.tolist()) == [0, 2, 3]
+
+
+def test_diffuse_weights_averages_over_incoming_edges_and_stays_on_the_simplex():
+    # A path 0-1-2 with self-loops, edges sorted by receiver (GraphBatch order).
+    edges = torch.tensor([[0, 1, 0, 1, 2, 1, 2], [0, 0, 1, 1, 1, 2, 2]])
+    in_degree = torch.bincount(edges[1])
+    w = torch.tensor([[1.0, 0.0], [0.0, 1.0], [0.0, 1.0]])
+    once = art.diffuse_weights(w, edges, in_degree, 1)
+    torch.testing.assert_close(once[0], torch.tensor([0.5, 0.5]))
+    torch.testing.assert_close(once[1], torch.tensor([1 / 3, 2 / 3]))
+    torch.testing.assert_close(art.diffuse_weights(w, edges, in_degree, 5).sum(1), torch.ones(3))
+    assert torch.equal(art.diffuse_weights(w, edges, in_degree, 0), w)
+
+
+def test_absent_parts_follow_their_nearest_present_ancestor():
+    # Parts: 0 pelvis, 1 tail_1 (child of 0), 2 tail_2 (child of 1); the source has only 0.
+    transforms = torch.zeros(1, 3, 7)
+    transforms[..., 3] = 1.0
+    angle = torch.tensor(0.4)
+    transforms[0, 0] = torch.tensor([0.1, 0.0, 0.2, torch.cos(angle / 2), 0, torch.sin(angle / 2), 0])
+    transforms[0, 2, :3] = 5.0  # what a fit of a part the source lacks would be: meaningless
+    centres = torch.tensor([[[0.0, 0.5, 0.0], [0.0, 0.5, -0.3], [0.0, 0.4, -0.6]]])
+    present = torch.tensor([[True, False, False]])
+    out = art.attach_absent_parts(transforms, present, [-1, 0, 1], centres)
+    rot, trans = art.transforms_to_rt(out)
+    rot0, trans0 = art.transforms_to_rt(transforms[:, :1])
+    p = torch.tensor([0.05, 0.45, -0.5])
+    for k in (1, 2):
+        by_part = rot[0, k] @ (p - centres[0, k]) + centres[0, k] + trans[0, k]
+        by_pelvis = rot0[0, 0] @ (p - centres[0, 0]) + centres[0, 0] + trans0[0, 0]
+        torch.testing.assert_close(by_part, by_pelvis)
+    assert art.present_parts(torch.tensor([0, 0, 0, 1, 2, 2, 2]), 3, [0, 7]).tolist() == [[True, False, True]]
