@@ -109,8 +109,10 @@ class AssetDataset:
             key = path.relative_to(self.assets_dir).as_posix()
             if include is not None and not any(fnmatch.fnmatch(key, pat) for pat in include):
                 continue  # not asked for: not a skip to report
-            if key in exclude:
-                self.skipped.append({"file": key, "reason": exclude[key]})
+            reason = exclude.get(key) or next(
+                (r for pat, r in exclude.items() if fnmatch.fnmatch(key, pat)), None)
+            if reason is not None:  # an exact key, or a glob pattern ("zeroad-units/bull_*.glb")
+                self.skipped.append({"file": key, "reason": reason})
                 continue
             try:
                 prepared, hit = load_prepared(path, key, cache, proxy_face_budget, clip_fps,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import hashlib
 import json
 import os
@@ -109,6 +111,19 @@ def load_weights(model: PoseTransferModel, path: str | os.PathLike[str]) -> dict
         for name, tensor in tensors.items():
             state[name].copy_(tensor.to(state[name].device))
     return meta
+
+
+def with_config(model: PoseTransferModel, **fields: Any) -> PoseTransferModel:
+    """`model` with inference-only ModelConfig fields changed (the part template, weight
+    smoothing): tensors are shared, so a training stage can export the same weights with the
+    choices made after it. Raises ValueError for a field that changes tensor shapes."""
+    allowed = {"part_parents", "part_names", "weight_smoothing_steps"}
+    if set(fields) - allowed:
+        raise ValueError(f"with_config: only {sorted(allowed)} may change, not {sorted(set(fields) - allowed)}")
+    cfg = dataclasses.replace(model.cfg, **fields)
+    model.cfg = cfg
+    model.predictor.smoothing_steps = cfg.weight_smoothing_steps
+    return model
 
 
 def load_model(path: str | os.PathLike[str], device: str | torch.device = "cpu") -> PoseTransferModel:

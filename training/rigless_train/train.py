@@ -41,7 +41,8 @@ ValidationFn = Callable[[PoseTransferModel, int], dict[str, float]]
 class TrainConfig:
     """A training run (JSON config file; unknown keys are rejected)."""
 
-    # Preset name ("paper", "small") or {"preset": name, field: value, ...}.
+    # Preset name ("paper", "small"), {"preset": name, field: value, ...}, or "warm_start": the
+    # ModelConfig stored in the warm_start file.
     model: Any = "small"
     # LossConfig overrides.
     loss: dict[str, Any] = field(default_factory=dict)
@@ -69,6 +70,13 @@ class TrainConfig:
     warm_start: Optional[str] = None
     # Resume from out_dir/checkpoint.pt when it exists.
     resume: bool = True
+    # Submodules ("predictor", "encoder", "decoder") kept as they are: no gradient, eval-mode
+    # BatchNorm. The stage after the slot-supervised predictor (docs/parts.md) trains the
+    # encoder and decoder on a frozen predictor.
+    freeze: list[str] = field(default_factory=list)
+    # Submodules re-initialised after warm_start (a fresh start only): an encoder and decoder
+    # that never saw the characters held out of the warm-start file's training.
+    reinit: list[str] = field(default_factory=list)
     # Gradients are rescaled to at most this global L2 norm (0 disables). The first default
     # run diverged at lr 3e-4 without it: a few fragmented-part batches gave huge edge-loss
     # gradients that threw the skinning predictor off.
@@ -206,7 +214,12 @@ class Trainer:
         self.device = resolve_device(cfg.device)
         self.out_dir = Path(cfg.out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.model_cfg: ModelConfig = model_config_from_spec(cfg.model)
+        if cfg.model == "warm_start":
+            if not cfg.warm_start:
+                raise ValueError('model "warm_start" needs a warm_start weights file')
+            self.model_cfg: ModelConfig = export.read_weights(cfg.warm_start)[0]
+        else:
+            self.model_cfg = model_config_from_spec(cfg.model)
         self.loss_cfg: LossConfig = dataclass_from_dict(LossConfig, cfg.loss, "loss config")
         self.dataset = dataset if dataset is not None else make_dataset(cfg.data)
         self.validate = validate or make_validation(cfg.validation, self.dataset, self.device)
@@ -214,9 +227,14 @@ class Trainer:
         np.random.seed(cfg.seed)
         random.seed(cfg.seed)
         self.model = PoseTransferModel(self.model_cfg).to(self.device)
-        self.optimizer = torch.optim.AdamW(
-            self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay
-        )
+        for name in cfg.freeze + cfg.reinit:
+            if name not in ("predictor", "encoder", "decoder"):
+                raise ValueError(f"freeze/reinit: unknown submodule {name!r}")
+        frozen = {id(p) for name in cfg.freeze for p in getattr(self.model, name).parameters()}
+        for p in self.model.parameters():
+            p.requires_grad_(id(p) not in frozen)
+        self.trainable = [p for p in self.model.parameters() if id(p) not in frozen]
+        self.optimizer = torch.optim.AdamW(self.trainable, lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.sampler = EpochSampler(len(self.dataset), cfg.seed)
         self.iteration = 0
         self._stop = False
@@ -224,20 +242,28 @@ class Trainer:
             self.load_checkpoint(self.checkpoint_path)
         elif cfg.warm_start:
             export.load_weights(self.model, cfg.warm_start)
+            fresh = PoseTransferModel(self.model_cfg).to(self.device)
+            for name in cfg.reinit:
+                getattr(self.model, name).load_state_dict(getattr(fresh, name).state_dict())
 
     @property
     def checkpoint_path(self) -> Path:
         return self.out_dir / "checkpoint.pt"
 
-    def step(self) -> dict[str, float]:
+    def train_mode(self) -> None:
         self.model.train()
+        for name in self.cfg.freeze:
+            getattr(self.model, name).eval()
+
+    def step(self) -> dict[str, float]:
+        self.train_mode()
         samples = [self.dataset.sample(*self.sampler.next()) for _ in range(self.cfg.batch_size)]
         batch = collate(samples, self.device)
         losses = compute_losses(self.model, batch, self.loss_cfg)
         self.optimizer.zero_grad(set_to_none=True)
         losses["total"].backward()
         if self.cfg.grad_clip_norm > 0:
-            torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip_norm)
+            torch.nn.utils.clip_grad_norm_(self.trainable, self.cfg.grad_clip_norm)
         self.optimizer.step()
         self.iteration += 1
         return {k: float(v.detach()) for k, v in losses.items()}
@@ -281,7 +307,7 @@ class Trainer:
         try:
             metrics = self.validate(self.model, self.iteration)
         finally:
-            self.model.train()
+            self.train_mode()
             _set_rng_state(rng)
         _append_csv(self.out_dir / "validation.csv", {"iteration": self.iteration, **metrics})
         print(f"validation it {self.iteration}: "

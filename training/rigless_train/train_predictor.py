@@ -34,7 +34,7 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
-from rigless_train import export, native
+from rigless_train import export, native, slots
 from rigless_train.config import dataclass_from_dict
 from rigless_train.graph import collate_graphs, undirected_edges
 from rigless_train.model import PoseTransferModel
@@ -65,6 +65,9 @@ class PredictorConfig:
     smooth: float = 0.05
     # Re-initialise the predictor instead of starting from init's predictor.
     reinit_predictor: bool = False
+    # Exported with the part template (slot parents and names, docs/parts.md) and this many
+    # diffusion steps of W at inference (chosen on held-out characters; re-export to change).
+    weight_smoothing_steps: int = 0
     seed: int = 0
     num_threads: int = 1
     device: str = "auto"
@@ -210,6 +213,9 @@ class PredictorTrainer:
 
     def export(self, path: Optional[Path] = None) -> Path:
         path = path or self.out_dir / "model.safetensors"
+        export.with_config(self.model, part_parents=tuple(int(p) for p in slots.SLOT_PARENT),
+                           part_names=tuple(s.name for s in slots.SLOTS),
+                           weight_smoothing_steps=self.cfg.weight_smoothing_steps)
         summary = {"data": self.dataset.summary(), "stage": "predictor (slots)",
                    "iterations": self.iteration, "batch_size": self.cfg.batch_size,
                    "lr": self.cfg.lr, "init": self.cfg.init}
@@ -266,12 +272,15 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--out-dir")
     parser.add_argument("--iterations", type=int)
     parser.add_argument("--export-only", metavar="WEIGHTS")
+    parser.add_argument("--smoothing", type=int, help="overrides weight_smoothing_steps")
     args = parser.parse_args(argv)
     cfg = load_config(args.config)
     if args.out_dir:
         cfg.out_dir = args.out_dir
     if args.iterations is not None:
         cfg.iterations = args.iterations
+    if args.smoothing is not None:
+        cfg.weight_smoothing_steps = args.smoothing
     trainer = PredictorTrainer(cfg)
     if args.export_only:
         print(f"exported iteration {trainer.iteration} to {trainer.export(Path(args.export_only))}")
