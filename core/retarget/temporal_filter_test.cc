@@ -39,7 +39,7 @@ TEST(PartTransformFilterTest, OffAndFirstFramePassThrough) {
 }
 
 TEST(PartTransformFilterTest, ConvergesToAHeldPoseAndLowersJitter) {
-  auto filter = *PartTransformFilter::Create({.smoothing = 0.7f});
+  auto filter = *PartTransformFilter::Create({.smoothing = 0.7f, .speed_scale = 0});
   ASSERT_TRUE(filter.Apply(Pose(0, 0)).ok());
   PartTransforms out;
   for (int i = 0; i < 60; ++i) out = *filter.Apply(Pose(0.5f, 0.3f));
@@ -78,6 +78,56 @@ TEST(PartTransformFilterTest, RejectsAChangeOfPartCount) {
   auto filter = *PartTransformFilter::Create({.smoothing = 0.5f});
   ASSERT_TRUE(filter.Apply(Pose(0, 0, 3)).ok());
   EXPECT_FALSE(filter.Apply(Pose(0, 0, 4)).ok());
+}
+
+TEST(PartTransformFilterTest, FixedWeightWithoutSpeedScale) {
+  auto filter = *PartTransformFilter::Create({.smoothing = 0.6f, .speed_scale = 0});
+  EXPECT_FLOAT_EQ(filter.KeepWeight(0), 0.6f);
+  EXPECT_FLOAT_EQ(filter.KeepWeight(10), 0.6f);
+  ASSERT_TRUE(filter.Apply(Pose(0, 0)).ok());
+  EXPECT_NEAR((*filter.Apply(Pose(0, 1.0f))).translations[0].x(), 0.4f, 1e-5f);
+}
+
+TEST(PartTransformFilterTest, RejectsABadSpeedScale) {
+  EXPECT_FALSE(PartTransformFilter::Create({.smoothing = 0.5f, .speed_scale = -1}).ok());
+  EXPECT_FALSE(PartTransformFilter::Create({.smoothing = 0.5f, .speed_scale = NAN}).ok());
+}
+
+// What the adaptive weight is for: at equal smoothing of a part at rest, a part in fast
+// motion lags far less than under a fixed weight, while noise at rest is smoothed alike.
+TEST(PartTransformFilterTest, AdaptiveWeightFollowsFastMotionWithLessLag) {
+  auto adaptive = *PartTransformFilter::Create({.smoothing = 0.8f, .speed_scale = 0.004f});
+  auto fixed = *PartTransformFilter::Create({.smoothing = 0.8f, .speed_scale = 0});
+  EXPECT_FLOAT_EQ(adaptive.KeepWeight(0), 0.8f);
+  EXPECT_LT(adaptive.KeepWeight(0.004f), 0.8f);
+  EXPECT_LT(adaptive.KeepWeight(0.04f), 0.3f);
+  // A ramp of 0.03 height units per frame (a limb swinging): lag after 30 frames.
+  float adaptive_lag = 0, fixed_lag = 0;
+  for (int i = 0; i <= 30; ++i) {
+    const PartTransforms raw = Pose(0, 0.03f * i);
+    adaptive_lag = 0.03f * i - (*adaptive.Apply(raw)).translations[0].x();
+    fixed_lag = 0.03f * i - (*fixed.Apply(raw)).translations[0].x();
+  }
+  EXPECT_GT(fixed_lag, 0.1f);  // a fixed 0.8 lags ~4 frames
+  EXPECT_LT(adaptive_lag, 0.3f * fixed_lag);
+
+  // Noise well below the speed scale, about a held pose: smoothed almost as hard.
+  adaptive.Reset();
+  std::mt19937 rng(3);
+  std::normal_distribution<float> noise(0, 0.0005f);
+  double raw_jitter = 0, smooth_jitter = 0;
+  PartTransforms previous_raw, previous_smooth;
+  for (int i = 0; i < 200; ++i) {
+    const PartTransforms raw = Pose(0.5f, 0.3f + noise(rng));
+    const PartTransforms smooth = *adaptive.Apply(raw);
+    if (i > 0) {
+      raw_jitter += std::abs(raw.translations[0].x() - previous_raw.translations[0].x());
+      smooth_jitter += std::abs(smooth.translations[0].x() - previous_smooth.translations[0].x());
+    }
+    previous_raw = raw;
+    previous_smooth = smooth;
+  }
+  EXPECT_LT(smooth_jitter, 0.4 * raw_jitter);
 }
 
 }  // namespace
