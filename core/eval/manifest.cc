@@ -2,14 +2,17 @@
 
 #include <charconv>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "core/base/status_macros.h"
 
 namespace rigless {
 namespace {
@@ -30,21 +33,97 @@ std::filesystem::path Resolve(const std::filesystem::path& base, const std::stri
   return p.is_absolute() ? p : (base / p).lexically_normal();
 }
 
-}  // namespace
+// One manifest line's JSON object with the field readers both manifest kinds use;
+// every error names `<source>:<line>` and the field.
+class ManifestLine {
+ public:
+  ManifestLine(const Json& object, std::string where, const std::filesystem::path& base_dir)
+      : object_(object), where_(std::move(where)), base_dir_(base_dir) {}
 
-absl::StatusOr<std::vector<EvalCase>> ParseManifest(std::string_view text,
-                                                    const std::filesystem::path& base_dir,
-                                                    std::string_view source_name_std) {
+  absl::StatusOr<std::string> Required(const char* field) const {
+    const auto it = object_.find(field);
+    if (it == object_.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where_, ": missing required field \"", field, "\""));
+    }
+    if (!it->is_string() || it->get_ref<const std::string&>().empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where_, ": field \"", field, "\" must be a non-empty string"));
+    }
+    return it->get<std::string>();
+  }
+
+  absl::StatusOr<std::filesystem::path> RequiredPath(const char* field) const {
+    absl::StatusOr<std::string> value = Required(field);
+    if (!value.ok()) return value.status();
+    return Resolve(base_dir_, *value);
+  }
+
+  absl::StatusOr<std::optional<std::filesystem::path>> OptionalPath(const char* field) const {
+    const auto it = object_.find(field);
+    if (it == object_.end() || it->is_null()) return std::nullopt;
+    if (!it->is_string() || it->get_ref<const std::string&>().empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where_, ": field \"", field, "\" must be a non-empty string or absent"));
+    }
+    return Resolve(base_dir_, it->get<std::string>());
+  }
+
+  // An integer >= `min`.
+  absl::StatusOr<int> RequiredInt(const char* field, int min) const {
+    const auto it = object_.find(field);
+    if (it == object_.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where_, ": missing required field \"", field, "\""));
+    }
+    if (!it->is_number_integer() || it->get<int64_t>() < min ||
+        it->get<int64_t>() > std::numeric_limits<int>::max()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where_, ": field \"", field, "\" must be an integer >= ", min));
+    }
+    return static_cast<int>(it->get<int64_t>());
+  }
+
+  // A number > 0, or 0 when absent.
+  absl::StatusOr<double> OptionalPositive(const char* field) const {
+    const auto it = object_.find(field);
+    if (it == object_.end() || it->is_null()) return 0.0;
+    if (!it->is_number() || !(it->get<double>() > 0)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where_, ": field \"", field, "\" must be a number > 0 or absent"));
+    }
+    return it->get<double>();
+  }
+
+  std::string Meta() const {
+    const auto meta = object_.find("meta");
+    return meta == object_.end() ? "" : meta->dump();
+  }
+
+  const std::string& where() const { return where_; }
+
+ private:
+  const Json& object_;
+  std::string where_;
+  const std::filesystem::path& base_dir_;
+};
+
+// Parses every non-blank line with `parse(line, line_number)` into a Case, and rejects
+// repeated ids (naming the first line).
+template <typename Case, typename Parse>
+absl::StatusOr<std::vector<Case>> ParseLines(std::string_view text,
+                                             const std::filesystem::path& base_dir,
+                                             std::string_view source_name_std, Parse parse) {
   // Debian's abseil has its own string_view type; convert once at the boundary.
   const absl::string_view source_name(source_name_std.data(), source_name_std.size());
-  std::vector<EvalCase> cases;
+  std::vector<Case> cases;
   std::map<std::string, int, std::less<>> first_line_of_id;
   int line_number = 0;
   for (absl::string_view line : absl::StrSplit(absl::string_view(text.data(), text.size()), '\n')) {
     ++line_number;
     line = absl::StripAsciiWhitespace(line);
     if (line.empty()) continue;
-    const std::string where = absl::StrCat(source_name, ":", line_number);
+    std::string where = absl::StrCat(source_name, ":", line_number);
     const Json object = Json::parse(line.begin(), line.end(), nullptr, /*allow_exceptions=*/false);
     if (object.is_discarded()) {
       return absl::InvalidArgumentError(absl::StrCat(where, ": not valid JSON"));
@@ -52,62 +131,91 @@ absl::StatusOr<std::vector<EvalCase>> ParseManifest(std::string_view text,
     if (!object.is_object()) {
       return absl::InvalidArgumentError(absl::StrCat(where, ": expected a JSON object"));
     }
-    const auto required = [&](const char* field) -> absl::StatusOr<std::string> {
-      const auto it = object.find(field);
-      if (it == object.end()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(where, ": missing required field \"", field, "\""));
-      }
-      if (!it->is_string() || it->get_ref<const std::string&>().empty()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(where, ": field \"", field, "\" must be a non-empty string"));
-      }
-      return it->get<std::string>();
-    };
-    const auto optional_path =
-        [&](const char* field) -> absl::StatusOr<std::optional<std::filesystem::path>> {
-      const auto it = object.find(field);
-      if (it == object.end() || it->is_null()) return std::nullopt;
-      if (!it->is_string() || it->get_ref<const std::string&>().empty()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(where, ": field \"", field, "\" must be a non-empty string or absent"));
-      }
-      return Resolve(base_dir, it->get<std::string>());
-    };
-
-    EvalCase c;
-    c.line = line_number;
-    absl::StatusOr<std::string> value;
-    for (const auto& [field, out] :
-         {std::pair<const char*, std::string*>{"id", &c.id}, {"group", &c.group}}) {
-      value = required(field);
-      if (!value.ok()) return value.status();
-      *out = *std::move(value);
-    }
-    for (const auto& [field, out] :
-         {std::pair<const char*, std::filesystem::path*>{"source_rest", &c.source_rest},
-          {"source_posed", &c.source_posed},
-          {"target_rest", &c.target_rest},
-          {"target_posed", &c.target_posed}}) {
-      value = required(field);
-      if (!value.ok()) return value.status();
-      *out = Resolve(base_dir, *value);
-    }
-    for (const auto& [field, out] : {std::pair<const char*, std::optional<std::filesystem::path>*>{
-                                         "source_parts", &c.source_parts},
-                                     {"target_parts", &c.target_parts}}) {
-      absl::StatusOr<std::optional<std::filesystem::path>> parts = optional_path(field);
-      if (!parts.ok()) return parts.status();
-      *out = *std::move(parts);
-    }
-    if (const auto meta = object.find("meta"); meta != object.end()) c.meta_json = meta->dump();
-
-    const auto [it, inserted] = first_line_of_id.try_emplace(c.id, line_number);
+    absl::StatusOr<Case> c = parse(ManifestLine(object, where, base_dir), line_number);
+    if (!c.ok()) return c.status();
+    const auto [it, inserted] = first_line_of_id.try_emplace(c->id, line_number);
     if (!inserted) {
       return absl::InvalidArgumentError(
-          absl::StrCat(where, ": duplicate id \"", c.id, "\" (first on line ", it->second, ")"));
+          absl::StrCat(where, ": duplicate id \"", c->id, "\" (first on line ", it->second, ")"));
     }
-    cases.push_back(std::move(c));
+    cases.push_back(*std::move(c));
+  }
+  return cases;
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<EvalCase>> ParseManifest(std::string_view text,
+                                                    const std::filesystem::path& base_dir,
+                                                    std::string_view source_name) {
+  return ParseLines<EvalCase>(
+      text, base_dir, source_name,
+      [](const ManifestLine& line, int line_number) -> absl::StatusOr<EvalCase> {
+        EvalCase c;
+        c.line = line_number;
+        ASSIGN_OR_RETURN(c.id, line.Required("id"));
+        ASSIGN_OR_RETURN(c.group, line.Required("group"));
+        ASSIGN_OR_RETURN(c.source_rest, line.RequiredPath("source_rest"));
+        ASSIGN_OR_RETURN(c.source_posed, line.RequiredPath("source_posed"));
+        ASSIGN_OR_RETURN(c.target_rest, line.RequiredPath("target_rest"));
+        ASSIGN_OR_RETURN(c.target_posed, line.RequiredPath("target_posed"));
+        ASSIGN_OR_RETURN(c.source_parts, line.OptionalPath("source_parts"));
+        ASSIGN_OR_RETURN(c.target_parts, line.OptionalPath("target_parts"));
+        c.meta_json = line.Meta();
+        return c;
+      });
+}
+
+absl::StatusOr<std::vector<SequenceCase>> ParseSequenceManifest(
+    std::string_view text, const std::filesystem::path& base_dir, std::string_view source_name) {
+  return ParseLines<SequenceCase>(
+      text, base_dir, source_name,
+      [](const ManifestLine& line, int line_number) -> absl::StatusOr<SequenceCase> {
+        SequenceCase c;
+        c.line = line_number;
+        ASSIGN_OR_RETURN(c.id, line.Required("id"));
+        ASSIGN_OR_RETURN(c.group, line.Required("group"));
+        ASSIGN_OR_RETURN(c.source_rest, line.RequiredPath("source_rest"));
+        ASSIGN_OR_RETURN(c.target_rest, line.RequiredPath("target_rest"));
+        ASSIGN_OR_RETURN(c.source_frames, line.RequiredPath("source_frames"));
+        ASSIGN_OR_RETURN(c.target_frames, line.RequiredPath("target_frames"));
+        ASSIGN_OR_RETURN(c.frames, line.RequiredInt("frames", kMinSequenceFrames));
+        ASSIGN_OR_RETURN(c.fps, line.OptionalPositive("fps"));
+        ASSIGN_OR_RETURN(c.source_parts, line.OptionalPath("source_parts"));
+        ASSIGN_OR_RETURN(c.target_parts, line.OptionalPath("target_parts"));
+        c.meta_json = line.Meta();
+        return c;
+      });
+}
+
+std::filesystem::path SequenceFramePath(const std::filesystem::path& folder, int frame) {
+  return folder / absl::StrFormat("frame_%04d.obj", frame);
+}
+
+EvalCase SequenceFrameCase(const SequenceCase& sequence, int frame) {
+  EvalCase c;
+  c.id = absl::StrFormat("%s/frame_%04d", sequence.id, frame);
+  c.group = sequence.group;
+  c.source_rest = sequence.source_rest;
+  c.source_posed = SequenceFramePath(sequence.source_frames, frame);
+  c.target_rest = sequence.target_rest;
+  c.target_posed = SequenceFramePath(sequence.target_frames, frame);
+  c.source_parts = sequence.source_parts;
+  c.target_parts = sequence.target_parts;
+  c.meta_json = sequence.meta_json;
+  c.line = sequence.line;
+  return c;
+}
+
+absl::StatusOr<std::vector<SequenceCase>> ReadSequenceManifest(
+    const std::filesystem::path& manifest) {
+  absl::StatusOr<std::string> text = ReadText(manifest, "manifest");
+  if (!text.ok()) return text.status();
+  absl::StatusOr<std::vector<SequenceCase>> cases =
+      ParseSequenceManifest(*text, manifest.parent_path(), manifest.string());
+  if (cases.ok() && cases->empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("manifest ", manifest.string(), " has no cases"));
   }
   return cases;
 }

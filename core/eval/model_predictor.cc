@@ -1,78 +1,99 @@
 #include "core/eval/model_predictor.h"
 
-#include <map>
+#include <optional>
 #include <string>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
 #include "core/model/network.h"
-#include "core/retarget/retargeter.h"
+#include "core/retarget/temporal_filter.h"
 
 namespace rigless {
 namespace {
 
 class ModelPredictor : public Predictor {
  public:
-  ModelPredictor(std::unique_ptr<Retargeter> retargeter, std::string weights,
-                 TransferOptions options)
-      : retargeter_(std::move(retargeter)), weights_(std::move(weights)), options_(options) {}
+  ModelPredictor(PreparedMeshCache cache, std::string weights, TransferOptions options,
+                 std::optional<PartTransformFilter> filter, float smoothing)
+      : cache_(std::move(cache)),
+        weights_(std::move(weights)),
+        options_(options),
+        filter_(std::move(filter)),
+        smoothing_(smoothing) {}
 
   std::string name() const override {
     const int refine = options_.refine.iterations;
     return absl::StrCat(options_.use_decoder ? "model" : "analytic",
-                        refine > 0 ? absl::StrCat("+refine", refine) : "", ":", weights_);
+                        refine > 0 ? absl::StrCat("+refine", refine) : "",
+                        filter_ ? absl::StrCat("+filter", smoothing_) : "", ":", weights_);
+  }
+
+  void BeginStream() override {
+    if (filter_) filter_->Reset();
   }
 
   absl::StatusOr<Prediction> Predict(const PredictionRequest& request) override {
     ASSIGN_OR_RETURN(std::shared_ptr<const PreparedMesh> source,
-                     Prepared(request.eval_case.source_rest, request.source_rest, "source rest"));
+                     cache_.Get(request.eval_case.source_rest, request.source_rest, "source rest"));
     ASSIGN_OR_RETURN(std::shared_ptr<const PreparedMesh> target,
-                     Prepared(request.eval_case.target_rest, request.target_rest, "target rest"));
+                     cache_.Get(request.eval_case.target_rest, request.target_rest, "target rest"));
+    TransferOptions options = options_;
+    options.filter = filter_ ? &*filter_ : nullptr;
     Prediction prediction;
     ASSIGN_OR_RETURN(prediction.target_posed,
-                     retargeter_->Transfer(*source, request.source_posed, *target, options_));
+                     cache_.retargeter().Transfer(*source, request.source_posed, *target, options));
     prediction.source_rest_parts = source->PartIds();
     prediction.target_rest_parts = target->PartIds();
     return prediction;
   }
 
  private:
-  absl::StatusOr<std::shared_ptr<const PreparedMesh>> Prepared(const std::filesystem::path& path,
-                                                               const Mesh& mesh,
-                                                               std::string_view role) {
-    auto it = cache_.find(path.string());
-    if (it != cache_.end()) return it->second;
-    ASSIGN_OR_RETURN(std::shared_ptr<const PreparedMesh> prepared,
-                     retargeter_->PrepareMesh(mesh, std::string(role) + " " + path.string()));
-    cache_.emplace(path.string(), prepared);
-    return prepared;
-  }
-
-  std::unique_ptr<Retargeter> retargeter_;
+  PreparedMeshCache cache_;
   std::string weights_;
   TransferOptions options_;
-  std::map<std::string, std::shared_ptr<const PreparedMesh>> cache_;
+  std::optional<PartTransformFilter> filter_;
+  float smoothing_;
 };
 
 }  // namespace
 
-absl::StatusOr<std::unique_ptr<Predictor>> MakeModelPredictor(const std::filesystem::path& weights,
-                                                              bool use_decoder,
-                                                              int refine_iterations) {
-  if (refine_iterations < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("refine iterations must be >= 0, got ", refine_iterations));
-  }
-  TransferOptions options;
-  options.use_decoder = use_decoder;
-  options.refine.iterations = refine_iterations;
+absl::StatusOr<PreparedMeshCache> PreparedMeshCache::Load(const std::filesystem::path& weights) {
   ASSIGN_OR_RETURN(PoseTransferNetwork network, PoseTransferNetwork::Load(weights));
   ASSIGN_OR_RETURN(
       std::unique_ptr<Retargeter> retargeter,
       Retargeter::Create(std::make_shared<const PoseTransferNetwork>(std::move(network))));
-  return std::unique_ptr<Predictor>(
-      std::make_unique<ModelPredictor>(std::move(retargeter), weights.string(), options));
+  return PreparedMeshCache(std::move(retargeter));
+}
+
+absl::StatusOr<std::shared_ptr<const PreparedMesh>> PreparedMeshCache::Get(
+    const std::filesystem::path& path, const Mesh& mesh, std::string_view role) {
+  auto it = cache_.find(path.string());
+  if (it != cache_.end()) return it->second;
+  ASSIGN_OR_RETURN(
+      std::shared_ptr<const PreparedMesh> prepared,
+      retargeter_->PrepareMesh(mesh, absl::StrCat(std::string(role), " ", path.string())));
+  cache_.emplace(path.string(), prepared);
+  return prepared;
+}
+
+absl::StatusOr<std::unique_ptr<Predictor>> MakeModelPredictor(
+    const std::filesystem::path& weights, const ModelPredictorOptions& options) {
+  if (options.refine_iterations < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("refine iterations must be >= 0, got ", options.refine_iterations));
+  }
+  std::optional<PartTransformFilter> filter;
+  if (options.temporal_smoothing != 0) {
+    ASSIGN_OR_RETURN(filter,
+                     PartTransformFilter::Create({.smoothing = options.temporal_smoothing}));
+  }
+  TransferOptions transfer;
+  transfer.use_decoder = options.use_decoder;
+  transfer.refine.iterations = options.refine_iterations;
+  ASSIGN_OR_RETURN(PreparedMeshCache cache, PreparedMeshCache::Load(weights));
+  return std::unique_ptr<Predictor>(std::make_unique<ModelPredictor>(
+      std::move(cache), weights.string(), transfer, std::move(filter), options.temporal_smoothing));
 }
 
 }  // namespace rigless

@@ -8,6 +8,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
 #include "core/eval/model_predictor.h"
+#include "core/eval/part_predictors.h"
 #include "core/io/mesh_io.h"
 
 namespace rigless {
@@ -64,35 +65,87 @@ class PredictionsFolderPredictor final : public Predictor {
 };
 
 using Factory =
-    std::function<absl::StatusOr<std::unique_ptr<Predictor>>(std::string_view argument)>;
+    std::function<absl::StatusOr<std::unique_ptr<Predictor>>(const PredictorOptions& options)>;
 
 struct Entry {
   PredictorKind kind;
   Factory make;
 };
 
+ModelPredictorOptions ModelOptions(const PredictorOptions& o, bool use_decoder) {
+  return {.use_decoder = use_decoder,
+          .refine_iterations = o.refine_iterations,
+          .temporal_smoothing = o.temporal_smoothing};
+}
+
+PartPredictorOptions PartOptions(const PredictorOptions& o) {
+  return {.smooth_steps = o.smooth_steps, .temporal_smoothing = o.temporal_smoothing};
+}
+
+constexpr unsigned kPartOptions = kOptionSmooth | kOptionTemporalFilter;
+
 const std::vector<Entry>& Table() {
   static const auto* const table = new std::vector<Entry>{
-      {{"identity", "", "the target rest mesh unchanged (how much motion there is)"},
-       [](std::string_view) -> absl::StatusOr<std::unique_ptr<Predictor>> {
+      {{"identity", "the target rest mesh unchanged (how much motion there is)"},
+       [](const PredictorOptions&) -> absl::StatusOr<std::unique_ptr<Predictor>> {
          return MakeIdentityPredictor();
        }},
-      {{"predictions", "DIR",
-        "OBJ files in DIR named by case id with '/' replaced by '__', plus .obj"},
-       [](std::string_view dir) -> absl::StatusOr<std::unique_ptr<Predictor>> {
-         return MakePredictionsFolderPredictor(std::filesystem::path(dir));
+      {{"predictions", "OBJ files in DIR named by case id with '/' replaced by '__', plus .obj",
+        kOptionFolder, kOptionFolder},
+       [](const PredictorOptions& o) -> absl::StatusOr<std::unique_ptr<Predictor>> {
+         return MakePredictionsFolderPredictor(o.folder);
        }},
-      {{"model", "WEIGHTS", "the network in WEIGHTS (a .safetensors file), full method"},
-       [](std::string_view weights) {
-         return MakeModelPredictor(std::filesystem::path(weights), /*use_decoder=*/true);
+      {{"model", "the network in WEIGHTS (a .safetensors file), full method", kOptionWeights,
+        kOptionWeights | kOptionRefine | kOptionTemporalFilter},
+       [](const PredictorOptions& o) {
+         return MakeModelPredictor(o.weights, ModelOptions(o, /*use_decoder=*/true));
        }},
-      {{"analytic", "WEIGHTS",
-        "the parts predicted by WEIGHTS with the source's own part transforms (no decoder)"},
-       [](std::string_view weights) {
-         return MakeModelPredictor(std::filesystem::path(weights), /*use_decoder=*/false);
+      {{"analytic",
+        "the parts predicted by WEIGHTS with the source's own part transforms (no decoder)",
+        kOptionWeights, kOptionWeights | kOptionRefine | kOptionTemporalFilter},
+       [](const PredictorOptions& o) {
+         return MakeModelPredictor(o.weights, ModelOptions(o, /*use_decoder=*/false));
        }},
+      {{"oracle",
+        "bound: per-part rigid transfer with the manifest's ground-truth parts (reads *_parts;"
+        " a LIBRARY supplies parts of identical rest meshes a case has none for)",
+        0, kOptionLibrary | kPartOptions, /*reads_ground_truth=*/true},
+       [](const PredictorOptions& o) { return MakeOraclePredictor(PartOptions(o), o.library); }},
+      {{"nn-parts",
+        "no learning: parts voted by the nearest vertices of the LIBRARY's labelled characters"
+        " (own character left out), then the oracle's transfer",
+        kOptionLibrary, kOptionLibrary | kPartOptions},
+       [](const PredictorOptions& o) {
+         return MakeNearestPartsPredictor(o.library, PartOptions(o));
+       }},
+      {{"self-fit",
+        "bound: the target's parts predicted by WEIGHTS, each moved by the rigid fit of the"
+        " target's own ground-truth motion (reads target_posed)",
+        kOptionWeights, kOptionWeights | kPartOptions, /*reads_ground_truth=*/true},
+       [](const PredictorOptions& o) { return MakeSelfFitPredictor(o.weights, PartOptions(o)); }},
   };
   return *table;
+}
+
+// The options set in `o`, as PredictorOption bits.
+unsigned SetOptions(const PredictorOptions& o) {
+  return (o.weights.empty() ? 0u : kOptionWeights) | (o.folder.empty() ? 0u : kOptionFolder) |
+         (o.library.empty() ? 0u : kOptionLibrary) |
+         (o.refine_iterations == 0 ? 0u : kOptionRefine) |
+         (o.smooth_steps == 0 ? 0u : kOptionSmooth) |
+         (o.temporal_smoothing == 0 ? 0u : kOptionTemporalFilter);
+}
+
+std::string OptionNames(unsigned bits) {
+  static constexpr std::pair<unsigned, const char*> kNames[] = {
+      {kOptionWeights, "weights"},     {kOptionFolder, "folder"},
+      {kOptionLibrary, "library"},     {kOptionRefine, "refine_iterations"},
+      {kOptionSmooth, "smooth_steps"}, {kOptionTemporalFilter, "temporal_smoothing"}};
+  std::vector<std::string> names;
+  for (const auto& [bit, name] : kNames) {
+    if (bits & bit) names.push_back(name);
+  }
+  return absl::StrJoin(names, ", ");
 }
 
 }  // namespace
@@ -114,21 +167,21 @@ std::vector<PredictorKind> PredictorKinds() {
 }
 
 absl::StatusOr<std::unique_ptr<Predictor>> CreatePredictor(std::string_view name,
-                                                           std::string_view argument) {
+                                                           const PredictorOptions& options) {
   std::vector<std::string> names;
   for (const Entry& e : Table()) {
     names.push_back(e.kind.name);
     if (e.kind.name != name) continue;
-    if (e.kind.argument.empty() && !argument.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat("predictor \"", AbslView(name),
-                                                     "\" takes no argument, got \"",
-                                                     AbslView(argument), "\""));
-    }
-    if (!e.kind.argument.empty() && argument.empty()) {
+    const unsigned set = SetOptions(options);
+    if (const unsigned missing = e.kind.needs & ~set; missing != 0) {
       return absl::InvalidArgumentError(
-          absl::StrCat("predictor \"", AbslView(name), "\" needs an argument: ", e.kind.argument));
+          absl::StrCat("predictor \"", AbslView(name), "\" needs ", OptionNames(missing)));
     }
-    return e.make(argument);
+    if (const unsigned extra = set & ~e.kind.accepts; extra != 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("predictor \"", AbslView(name), "\" does not take ", OptionNames(extra)));
+    }
+    return e.make(options);
   }
   return absl::InvalidArgumentError(absl::StrCat("unknown predictor \"", AbslView(name),
                                                  "\"; known: ", absl::StrJoin(names, ", ")));

@@ -24,7 +24,8 @@ namespace rigless {
 // What a predictor may see of one case. References are valid for the call only.
 struct PredictionRequest {
   const EvalCase& eval_case;     // id and paths; a method must not read target_posed
-                                 // or the *_parts files
+                                 // or the *_parts files (only the bounds do: the oracle
+                                 // reads *_parts, self-fit target_posed)
   const Mesh& source_rest;       // asset units, as in the files
   const Vertices& source_posed;  // N_s×3, same vertex order as source_rest
   const Mesh& target_rest;       // N_t vertices
@@ -54,6 +55,11 @@ class Predictor {
     return absl::OkStatus();
   }
 
+  // Called before every independent run of frames: RunEvaluation calls it before every
+  // case, RunSequenceEvaluation (sequence.h) before the first frame of every clip. A
+  // predictor that carries state from frame to frame (the temporal filter) forgets it.
+  virtual void BeginStream() {}
+
   // Predicts one case. Errors are reported by the runner prefixed with the case id.
   virtual absl::StatusOr<Prediction> Predict(const PredictionRequest& request) = 0;
 };
@@ -70,18 +76,48 @@ std::unique_ptr<Predictor> MakePredictionsFolderPredictor(std::filesystem::path 
 // "kaykit/Knight-Mage/Block_t1.067" -> "kaykit__Knight-Mage__Block_t1.067.obj".
 std::string PredictionFileName(std::string_view case_id);
 
+// Everything a predictor kind may be configured with; each kind takes only some
+// (PredictorKind::accepts) and needs some (PredictorKind::needs).
+struct PredictorOptions {
+  std::filesystem::path weights = {};  // model, analytic, self-fit: a .safetensors file
+  std::filesystem::path folder = {};   // predictions: the folder of OBJ files
+  // nn-parts (required): a manifest whose rest meshes with parts files are the library;
+  // oracle (optional): where it finds the parts of a rest mesh its case gives none for
+  // (a library rest mesh with identical vertices).
+  std::filesystem::path library = {};
+  int refine_iterations = 0;  // model, analytic: edge refinement steps, >= 0; 0 = off
+  int smooth_steps = 0;       // oracle, nn-parts, self-fit: diffusion rounds, >= 0; 0 = off
+  // Predictors with part transforms: TemporalFilterOptions::smoothing of a per-stream
+  // filter (core/retarget/temporal_filter.h), 0..0.95; 0 (default) = off. Restarted by
+  // Predictor::BeginStream, so single-frame cases are never smoothed.
+  float temporal_smoothing = 0;
+};
+
+// Bits naming the fields of PredictorOptions.
+enum PredictorOption : unsigned {
+  kOptionWeights = 1u << 0,
+  kOptionFolder = 1u << 1,
+  kOptionLibrary = 1u << 2,
+  kOptionRefine = 1u << 3,
+  kOptionSmooth = 1u << 4,
+  kOptionTemporalFilter = 1u << 5,
+};
+
 // A predictor kind known to CreatePredictor.
 struct PredictorKind {
-  std::string name;      // e.g. "identity"
-  std::string argument;  // what the argument means, "" if it takes none
-  std::string help;      // one line for --help
+  std::string name;                 // e.g. "identity"
+  std::string help;                 // one line for --help
+  unsigned needs = 0;               // PredictorOption bits that must be set
+  unsigned accepts = 0;             // PredictorOption bits that may be set (needs ⊆ accepts)
+  bool reads_ground_truth = false;  // a bound, not a method: reads parts or target_posed
 };
 std::vector<PredictorKind> PredictorKinds();
 
-// Creates the predictor called `name` with its `argument` ("" for kinds that take
-// none). InvalidArgument for an unknown name (the message lists the
-// known ones), a missing argument or an unexpected one.
+// Creates the predictor called `name`. InvalidArgument for an unknown name (the
+// message lists the known ones), a required option missing or an option the kind does
+// not take (both named as PredictorOptions fields), and the kind's own errors (e.g.
+// unreadable weights or library).
 absl::StatusOr<std::unique_ptr<Predictor>> CreatePredictor(std::string_view name,
-                                                           std::string_view argument);
+                                                           const PredictorOptions& options);
 
 }  // namespace rigless

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <utility>
 
 #include "absl/status/status.h"
@@ -11,6 +12,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/base/status_macros.h"
+#include "core/eval/part_transfer.h"
+#include "core/eval/report_json.h"
 #include "core/io/mesh_io.h"
 
 namespace rigless {
@@ -75,6 +78,22 @@ struct GroupAccumulator {
   GroupCharacters characters;
 };
 
+// Records the parts used by a character the first time it appears in a group.
+absl::Status AddPartsUsed(const std::string& group, const std::filesystem::path& rest,
+                          const std::optional<std::filesystem::path>& gt_path,
+                          const std::optional<std::vector<int32_t>>& predicted, int num_vertices,
+                          FileCache& cache, std::set<std::pair<std::string, std::string>>& seen,
+                          std::vector<CharacterPartsUsed>& out) {
+  if (!predicted || !seen.emplace(group, rest.string()).second) return absl::OkStatus();
+  CharacterPartsUsed used{group, rest.string(), CountPartsUsed(*predicted), std::nullopt};
+  if (gt_path) {
+    ASSIGN_OR_RETURN(const std::vector<int32_t>* gt, cache.Parts(*gt_path, num_vertices));
+    used.ground_truth_parts = CountPartsUsed(*gt);
+  }
+  out.push_back(std::move(used));
+  return absl::OkStatus();
+}
+
 void AddToSummary(GroupSummary& s, const PoseMetrics& m) {
   ++s.cases;
   s.mve_percent += m.mve_percent;
@@ -98,10 +117,32 @@ nlohmann::json SummaryJson(const GroupSummary& s) {
                              {"gt_to_pred", s.parts->gt_to_pred},
                              {"characters", s.parts->num_characters}};
   }
+  j["parts_used"] = eval_internal::PartsUsedJson(s.parts_used);
   return j;
 }
 
 }  // namespace
+
+std::optional<PartsUsedSummary> SummarizePartsUsed(absl::Span<const CharacterPartsUsed> characters,
+                                                   std::string_view group) {
+  PartsUsedSummary s;
+  double sum = 0.0;
+  for (const CharacterPartsUsed& c : characters) {
+    if (group != "all" && c.group != group) continue;
+    s.min = s.characters == 0 ? c.parts_used : std::min(s.min, c.parts_used);
+    s.max = s.characters == 0 ? c.parts_used : std::max(s.max, c.parts_used);
+    sum += c.parts_used;
+    ++s.characters;
+  }
+  if (s.characters == 0) return std::nullopt;
+  s.mean = sum / s.characters;
+  return s;
+}
+
+std::string FormatPartsUsed(const std::optional<PartsUsedSummary>& summary) {
+  if (!summary) return "-";
+  return absl::StrFormat("%.1f (%d-%d)", summary->mean, summary->min, summary->max);
+}
 
 absl::StatusOr<std::vector<EvalCase>> SelectCases(absl::Span<const EvalCase> cases,
                                                   const EvalOptions& options) {
@@ -133,6 +174,7 @@ absl::StatusOr<EvalReport> RunEvaluation(absl::Span<const EvalCase> cases, Predi
   FileCache cache;
   std::vector<GroupAccumulator> groups;
   std::map<std::string, size_t> group_index;
+  std::set<std::pair<std::string, std::string>> parts_used_seen;  // (group, rest mesh)
 
   for (const EvalCase& c : selected) {
     absl::StatusOr<const Mesh*> source_rest = cache.GetMesh(c.source_rest);
@@ -154,6 +196,7 @@ absl::StatusOr<EvalReport> RunEvaluation(absl::Span<const EvalCase> cases, Predi
     RETURN_IF_ERROR(check_rows(*target_posed, c.target_posed, **target_rest, c.target_rest));
 
     const PredictionRequest request{c, **source_rest, source_posed->vertices, **target_rest};
+    predictor.BeginStream();
     const auto start = std::chrono::steady_clock::now();
     absl::StatusOr<Prediction> prediction = predictor.Predict(request);
     const double seconds =
@@ -175,6 +218,16 @@ absl::StatusOr<EvalReport> RunEvaluation(absl::Span<const EvalCase> cases, Predi
     if (status.ok()) {
       status = AddCharacter(c.target_rest, c.target_parts, prediction->target_rest_parts,
                             (*target_rest)->num_vertices(), "target", cache, group.characters);
+    }
+    if (status.ok()) {
+      status =
+          AddPartsUsed(c.group, c.source_rest, c.source_parts, prediction->source_rest_parts,
+                       (*source_rest)->num_vertices(), cache, parts_used_seen, report.characters);
+    }
+    if (status.ok()) {
+      status =
+          AddPartsUsed(c.group, c.target_rest, c.target_parts, prediction->target_rest_parts,
+                       (*target_rest)->num_vertices(), cache, parts_used_seen, report.characters);
     }
     if (!status.ok()) return InCase(c, status);
 
@@ -204,8 +257,10 @@ absl::StatusOr<EvalReport> RunEvaluation(absl::Span<const EvalCase> cases, Predi
       part_cases += g.summary.cases;
       part_characters += parts->num_characters;
     }
+    g.summary.parts_used = SummarizePartsUsed(report.characters, g.summary.group);
     report.groups.push_back(std::move(g.summary));
   }
+  report.overall.parts_used = SummarizePartsUsed(report.characters, "all");
   if (part_cases > 0) {
     PartConsistency overall;
     overall.pred_to_gt = p2g_sum / part_cases;
@@ -221,16 +276,17 @@ std::string FormatReportTable(const EvalReport& report) {
   for (const GroupSummary& g : report.groups) width = std::max(width, g.group.size());
   std::string out = absl::StrFormat(
       "| %-*s | cases | MVE ×100 | PMD ×1000 | edge err | "
-      "part cons. P→G | G→P   |\n",
+      "part cons. P→G | G→P   | parts used    |\n",
       width, "group");
-  out +=
-      absl::StrFormat("|%s|------:|---------:|----------:|---------:|---------------:|------:|\n",
-                      std::string(width + 2, '-'));
+  out += absl::StrFormat(
+      "|%s|------:|---------:|----------:|---------:|---------------:|------:|--------------:|\n",
+      std::string(width + 2, '-'));
   const auto row = [&](const GroupSummary& g) {
     const std::string p2g = g.parts ? absl::StrFormat("%.3f", g.parts->pred_to_gt) : "-";
     const std::string g2p = g.parts ? absl::StrFormat("%.3f", g.parts->gt_to_pred) : "-";
-    out += absl::StrFormat("| %-*s | %5d | %8.3f | %9.3f | %8.4f | %14s | %5s |\n", width, g.group,
-                           g.cases, g.mve_percent, g.pmd_milli, g.edge_error, p2g, g2p);
+    out += absl::StrFormat("| %-*s | %5d | %8.3f | %9.3f | %8.4f | %14s | %5s | %13s |\n", width,
+                           g.group, g.cases, g.mve_percent, g.pmd_milli, g.edge_error, p2g, g2p,
+                           FormatPartsUsed(g.parts_used));
   };
   for (const GroupSummary& g : report.groups) row(g);
   row(report.overall);
@@ -255,6 +311,7 @@ std::string ReportToJson(const EvalReport& report) {
                           {"zero_length_edges_skipped", c.metrics.edge.zero_length_edges_skipped},
                           {"predict_seconds", c.predict_seconds}});
   }
+  j["characters"] = eval_internal::CharactersPartsUsedJson(report.characters);
   return j.dump(2) + "\n";
 }
 

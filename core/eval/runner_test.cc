@@ -100,7 +100,7 @@ TEST_F(SyntheticSet, PredictionsFolderRoundTripScoresZero) {
     ASSERT_TRUE(WriteMesh(out / PredictionFileName(c.id), *truth).ok());
   }
   EXPECT_TRUE(fs::exists(out / "x__a-b.obj"));
-  auto predictor = CreatePredictor("predictions", out.string());
+  auto predictor = CreatePredictor("predictions", {.folder = out});
   ASSERT_TRUE(predictor.ok()) << predictor.status();
   auto report = RunEvaluation(cases_, **predictor);
   ASSERT_TRUE(report.ok()) << report.status();
@@ -180,6 +180,58 @@ TEST_F(SyntheticSet, PartConsistencyIsComputedPerGroupFromPredictedParts) {
   EXPECT_THAT(json, HasSubstr("\"id\": \"y/a-a\""));
 }
 
+// Counts BeginStream calls and reports parts 0..(id of the case's target height) for both
+// meshes: 2 distinct ids for A (h = 2), 4 for B (h = 4), to check parts used.
+class CountingPredictor : public Predictor {
+ public:
+  std::string name() const override { return "counting"; }
+  void BeginStream() override { ++streams; }
+  absl::StatusOr<Prediction> Predict(const PredictionRequest& request) override {
+    Prediction p;
+    p.target_posed = request.target_rest.vertices;
+    const auto parts = [](const Mesh& mesh) {
+      const int distinct = static_cast<int>(mesh.vertices.col(1).maxCoeff());
+      std::vector<int32_t> ids(mesh.num_vertices());
+      for (int i = 0; i < mesh.num_vertices(); ++i) ids[i] = i % distinct;
+      return ids;
+    };
+    p.source_rest_parts = parts(request.source_rest);
+    p.target_rest_parts = parts(request.target_rest);
+    return p;
+  }
+  int streams = 0;
+};
+
+TEST_F(SyntheticSet, EveryCaseIsItsOwnStreamAndPartsUsedAreCountedPerCharacter) {
+  CountingPredictor predictor;
+  auto report = RunEvaluation(cases_, predictor);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_EQ(predictor.streams, 3);
+  // g1/x has A and B (once each although both cases use both); g2/y has A.
+  ASSERT_EQ(report->characters.size(), 3u);
+  EXPECT_EQ(report->characters[0].group, "g1/x");
+  EXPECT_THAT(report->characters[0].rest_mesh, HasSubstr("A.obj"));
+  EXPECT_EQ(report->characters[0].parts_used, 2);
+  EXPECT_EQ(report->characters[0].ground_truth_parts, 2);  // A.txt: 0 0 1 1
+  EXPECT_EQ(report->characters[1].parts_used, 4);
+  ASSERT_TRUE(report->groups[0].parts_used.has_value());
+  EXPECT_EQ(report->groups[0].parts_used->characters, 2);
+  EXPECT_DOUBLE_EQ(report->groups[0].parts_used->mean, 3.0);
+  EXPECT_EQ(report->groups[0].parts_used->min, 2);
+  EXPECT_EQ(report->groups[0].parts_used->max, 4);
+  EXPECT_EQ(report->overall.parts_used->characters, 3);
+  EXPECT_THAT(FormatReportTable(*report), HasSubstr("3.0 (2-4)"));
+  const std::string json = ReportToJson(*report);
+  EXPECT_THAT(json, HasSubstr("\"parts_used\": 4"));
+  EXPECT_THAT(json, HasSubstr("\"ground_truth_parts\": 2"));
+
+  // Predictors without parts have none.
+  auto identity = RunEvaluation(cases_, *MakeIdentityPredictor());
+  ASSERT_TRUE(identity.ok());
+  EXPECT_TRUE(identity->characters.empty());
+  EXPECT_FALSE(identity->overall.parts_used.has_value());
+}
+
 TEST_F(SyntheticSet, GroupPrefixAndLimitSelectCases) {
   EvalOptions options;
   options.group_prefix = "g1/";
@@ -204,12 +256,27 @@ TEST_F(SyntheticSet, MissingMeshFileNamesCaseAndPath) {
 }
 
 TEST(PredictorFactoryTest, UnknownNamesAndBadArgumentsAreRejected) {
-  auto unknown = CreatePredictor("magic", "");
+  auto unknown = CreatePredictor("magic", {});
   ASSERT_FALSE(unknown.ok());
   EXPECT_THAT(unknown.status().message(), HasSubstr("known: identity, predictions"));
-  EXPECT_FALSE(CreatePredictor("identity", "x").ok());
-  EXPECT_FALSE(CreatePredictor("predictions", "").ok());
+  EXPECT_THAT(unknown.status().message(), HasSubstr("oracle, nn-parts, self-fit"));
+  EXPECT_THAT(CreatePredictor("identity", {.folder = "x"}).status().message(),
+              HasSubstr("\"identity\" does not take folder"));
+  EXPECT_THAT(CreatePredictor("predictions", {}).status().message(),
+              HasSubstr("\"predictions\" needs folder"));
+  EXPECT_THAT(CreatePredictor("nn-parts", {.smooth_steps = 3}).status().message(),
+              HasSubstr("needs library"));
+  EXPECT_THAT(CreatePredictor("oracle", {.weights = "w", .smooth_steps = 2}).status().message(),
+              HasSubstr("does not take weights"));
+  EXPECT_THAT(CreatePredictor("model", {.weights = "w", .smooth_steps = 2}).status().message(),
+              HasSubstr("does not take smooth_steps"));
+  EXPECT_THAT(CreatePredictor("identity", {.temporal_smoothing = 0.5f}).status().message(),
+              HasSubstr("does not take temporal_smoothing"));
   EXPECT_EQ(PredictionFileName("a/b/c"), "a__b__c.obj");
+  // Every kind's options are documented consistently: what it needs it accepts.
+  for (const PredictorKind& kind : PredictorKinds()) {
+    EXPECT_EQ(kind.needs & ~kind.accepts, 0u) << kind.name;
+  }
 }
 
 TEST(DevSetTest, IdentityBaselineMovesEveryGroupAndMatchesADirectComputation) {
