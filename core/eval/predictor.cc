@@ -109,7 +109,7 @@ const std::vector<Entry>& Table() {
       {{"oracle",
         "bound: per-part rigid transfer with the manifest's ground-truth parts (reads *_parts;"
         " a LIBRARY supplies parts of identical rest meshes a case has none for)",
-        0, kOptionLibrary | kPartOptions, /*reads_ground_truth=*/true},
+        0, kOptionLibrary | kPartOptions},
        [](const PredictorOptions& o) { return MakeOraclePredictor(PartOptions(o), o.library); }},
       {{"nn-parts",
         "no learning: parts voted by the nearest vertices of the LIBRARY's labelled characters"
@@ -121,19 +121,10 @@ const std::vector<Entry>& Table() {
       {{"self-fit",
         "bound: the target's parts predicted by WEIGHTS, each moved by the rigid fit of the"
         " target's own ground-truth motion (reads target_posed)",
-        kOptionWeights, kOptionWeights | kPartOptions, /*reads_ground_truth=*/true},
+        kOptionWeights, kOptionWeights | kPartOptions},
        [](const PredictorOptions& o) { return MakeSelfFitPredictor(o.weights, PartOptions(o)); }},
   };
   return *table;
-}
-
-// The options set in `o`, as PredictorOption bits.
-unsigned SetOptions(const PredictorOptions& o) {
-  return (o.weights.empty() ? 0u : kOptionWeights) | (o.folder.empty() ? 0u : kOptionFolder) |
-         (o.library.empty() ? 0u : kOptionLibrary) |
-         (o.refine_iterations == 0 ? 0u : kOptionRefine) |
-         (o.smooth_steps == 0 ? 0u : kOptionSmooth) |
-         (o.temporal_smoothing == 0 ? 0u : kOptionTemporalFilter);
 }
 
 std::string OptionNames(unsigned bits) {
@@ -160,6 +151,14 @@ std::string PredictionFileName(std::string_view case_id) {
   return absl::StrCat(absl::StrReplaceAll(AbslView(case_id), {{"/", "__"}}), ".obj");
 }
 
+unsigned OptionsSet(const PredictorOptions& o) {
+  return (o.weights.empty() ? 0u : kOptionWeights) | (o.folder.empty() ? 0u : kOptionFolder) |
+         (o.library.empty() ? 0u : kOptionLibrary) |
+         (o.refine_iterations == 0 ? 0u : kOptionRefine) |
+         (o.smooth_steps == 0 ? 0u : kOptionSmooth) |
+         (o.temporal_smoothing == 0 ? 0u : kOptionTemporalFilter);
+}
+
 std::vector<PredictorKind> PredictorKinds() {
   std::vector<PredictorKind> kinds;
   for (const Entry& e : Table()) kinds.push_back(e.kind);
@@ -172,7 +171,7 @@ absl::StatusOr<std::unique_ptr<Predictor>> CreatePredictor(std::string_view name
   for (const Entry& e : Table()) {
     names.push_back(e.kind.name);
     if (e.kind.name != name) continue;
-    const unsigned set = SetOptions(options);
+    const unsigned set = OptionsSet(options);
     if (const unsigned missing = e.kind.needs & ~set; missing != 0) {
       return absl::InvalidArgumentError(
           absl::StrCat("predictor \"", AbslView(name), "\" needs ", OptionNames(missing)));

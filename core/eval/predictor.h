@@ -105,13 +105,15 @@ enum PredictorOption : unsigned {
 
 // A predictor kind known to CreatePredictor.
 struct PredictorKind {
-  std::string name;                 // e.g. "identity"
-  std::string help;                 // one line for --help
-  unsigned needs = 0;               // PredictorOption bits that must be set
-  unsigned accepts = 0;             // PredictorOption bits that may be set (needs ⊆ accepts)
-  bool reads_ground_truth = false;  // a bound, not a method: reads parts or target_posed
+  std::string name;      // e.g. "identity"
+  std::string help;      // one line for --help
+  unsigned needs = 0;    // PredictorOption bits that must be set
+  unsigned accepts = 0;  // PredictorOption bits that may be set (needs ⊆ accepts)
 };
 std::vector<PredictorKind> PredictorKinds();
+
+// The PredictorOption bits of the fields of `options` that differ from their defaults.
+unsigned OptionsSet(const PredictorOptions& options);
 
 // Creates the predictor called `name`. InvalidArgument for an unknown name (the
 // message lists the known ones), a required option missing or an option the kind does

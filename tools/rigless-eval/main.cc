@@ -215,12 +215,7 @@ absl::StatusOr<std::unique_ptr<rigless::Predictor>> MakePredictor(const Args& ar
   options.temporal_smoothing = args.temporal_filter;
   for (const rigless::PredictorKind& k : rigless::PredictorKinds()) {
     if (k.name != kind) continue;
-    const unsigned set = (args.model ? rigless::kOptionWeights : 0u) |
-                         (args.predictions ? rigless::kOptionFolder : 0u) |
-                         (args.library.empty() ? 0u : rigless::kOptionLibrary) |
-                         (args.refine > 0 ? rigless::kOptionRefine : 0u) |
-                         (args.smooth > 0 ? rigless::kOptionSmooth : 0u) |
-                         (args.temporal_filter > 0 ? rigless::kOptionTemporalFilter : 0u);
+    const unsigned set = rigless::OptionsSet(options);
     if (const unsigned missing = k.needs & ~set; missing != 0) {
       return absl::InvalidArgumentError(
           absl::StrCat("--baseline ", kind, " needs ", FlagNames(missing)));
