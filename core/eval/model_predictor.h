@@ -1,8 +1,8 @@
 // Predictors that run the network through the Retargeter (core/retarget):
 // "model" (the full method) and "analytic" (the model's predicted parts with the
 // analytic source transforms Tˢ applied to the target: no decoder), the
-// baselines of docs/EVALUATION.md. Both report predicted parts (argmax of W)
-// for part consistency.
+// baselines of docs/evaluation.md. Both report predicted parts (argmax of W)
+// for part consistency. Also PreparedMeshCache, which self-fit shares.
 #pragma once
 
 #include <filesystem>
