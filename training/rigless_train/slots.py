@@ -417,6 +417,11 @@ def joint_slots(sk: SkeletonInput, skeleton: str = "") -> tuple[np.ndarray, list
         kinds[a] == "head" for a in _ancestors(parents, j))]
     head = max(heads, key=lambda j: mass[j] + sum(mass[d] for d in _descendants(children, j)),
                default=None)
+    if head is None:
+        # No head bone (CesiumMan): the head is skinned to the end of the neck chain.
+        necks = [j for j in range(jn) if kinds[j] == "neck" and weighted[j]
+                 and not any(kinds[c] == "neck" for c in children[j])]
+        head = max(necks, key=lambda j: len(_ancestors(parents, j)), default=None)
     if head is not None:
         slot[head] = "head"
         torso_top = chest if chest is not None else pelvis
