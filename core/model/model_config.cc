@@ -26,8 +26,8 @@ constexpr std::array<const char*, 13> kFields = {"bn_eps",
                                                  "proxy_face_budget",
                                                  "trunk_widths"};
 // Added later (the part template, docs/parts.md): files written before them lack them.
-constexpr std::array<const char*, 3> kOptionalFields = {"part_names", "part_parents",
-                                                        "weight_smoothing_steps"};
+constexpr std::array<const char*, 4> kOptionalFields = {
+    "part_names", "part_parents", "predictor_global_width", "weight_smoothing_steps"};
 
 absl::Status FieldError(std::string_view field, std::string_view what) {
   return absl::InvalidArgumentError(
@@ -69,6 +69,14 @@ absl::StatusOr<double> NonNegativeNumber(const json& object, std::string_view fi
 }
 
 absl::Status ParsePartTemplate(const json& object, ModelConfig& c) {
+  if (object.contains("predictor_global_width")) {
+    const json& v = object.at("predictor_global_width");
+    if (!v.is_number_integer() || v.get<int64_t>() < 0 || v.get<int64_t>() > (1 << 20)) {
+      return FieldError("predictor_global_width",
+                        absl::StrCat("must be an integer in [0, 2^20], got ", v.dump()));
+    }
+    c.predictor_global_width = v.get<int>();
+  }
   if (object.contains("weight_smoothing_steps")) {
     const json& v = object.at("weight_smoothing_steps");
     if (!v.is_number_integer() || v.get<int64_t>() < 0 || v.get<int64_t>() > 1000) {
@@ -210,6 +218,7 @@ std::string ModelConfigToJson(const ModelConfig& c) {
   if (!c.part_parents.empty()) object["part_parents"] = c.part_parents;
   if (!c.part_names.empty()) object["part_names"] = c.part_names;
   if (c.weight_smoothing_steps != 0) object["weight_smoothing_steps"] = c.weight_smoothing_steps;
+  if (c.predictor_global_width != 0) object["predictor_global_width"] = c.predictor_global_width;
   return object.dump();
 }
 

@@ -22,15 +22,18 @@ struct ModelConfig {
   int in_features = 6;                                    // [position(3), unit normal(3)]
   std::vector<int> trunk_widths = {64, 128, 256};         // GCU output widths; T = their sum
   std::array<int, 3> predictor_widths = {256, 256, 128};  // skinning head [p0, p1, p2]
-  int encoder_local_width = 256;                          // L
-  int encoder_global_width = 256;                         // G
-  int part_code_width = 128;                              // P, width of a part code Z
-  std::vector<int> decoder_widths = {256, 128, 128};      // hidden widths; input 2P+7, output 7
-  bool decoder_residual = true;                           // decoder predicts a residual over T^s
-  double bn_eps = 1e-5;                                   // BatchNorm ε (all layers)
-  double bn_momentum = 0.1;                               // training only
-  double part_weight_eps = 1e-8;                          // ε in H_ik = W_ik / (Σ_j W_jk + ε)
-  int proxy_face_budget = 5000;                           // meshes above this run on a proxy
+  // Width of the predictor's global code (max over vertices of the trunk output, an MLP,
+  // broadcast and concatenated before the head); 0 = none. Optional in a file.
+  int predictor_global_width = 0;
+  int encoder_local_width = 256;                      // L
+  int encoder_global_width = 256;                     // G
+  int part_code_width = 128;                          // P, width of a part code Z
+  std::vector<int> decoder_widths = {256, 128, 128};  // hidden widths; input 2P+7, output 7
+  bool decoder_residual = true;                       // decoder predicts a residual over T^s
+  double bn_eps = 1e-5;                               // BatchNorm ε (all layers)
+  double bn_momentum = 0.1;                           // training only
+  double part_weight_eps = 1e-8;                      // ε in H_ik = W_ik / (Σ_j W_jk + ε)
+  int proxy_face_budget = 5000;                       // meshes above this run on a proxy
   // The part template (docs/parts.md), empty for a model without one: parent part of each
   // part (-1 = root) and its name. A part the source lacks moves with its nearest ancestor
   // the source has (AttachAbsentParts in core/skinning/articulation.h). Optional in a file.
@@ -50,7 +53,7 @@ struct ModelConfig {
 // Parses the `model_config` JSON object of a weights file.
 // Errors: InvalidArgument if the text is not a JSON object, a field is unknown
 // or missing (the message lists them and the known fields; part_parents,
-// part_names and weight_smoothing_steps may be absent), has the wrong JSON
+// part_names, weight_smoothing_steps and predictor_global_width may be absent), has the wrong JSON
 // type, a width or count is not positive, in_features is not 6 (the features
 // of core/preprocess/features.h), an ε is negative, part_parents or part_names
 // are non-empty but not num_parts long, or part_parents is not a forest (a

@@ -80,6 +80,9 @@ absl::StatusOr<PoseTransferNetwork> PoseTransferNetwork::Create(const ModelWeigh
       trunk->push_back({std::move(edge), std::move(mlp)});
     }
   }
+  if (c.predictor_global_width > 0) {
+    ASSIGN_OR_RETURN(net.predictor_global_, LoadDense(w, "predictor.global_mlp", 0, true));
+  }
   ASSIGN_OR_RETURN(net.predictor_mlp0_, LoadDense(w, "predictor.mlp0", 0, true));
   for (int l = 0; l < 2; ++l) {
     ASSIGN_OR_RETURN(DenseLayer layer, LoadDense(w, "predictor.mlp1", l, true));
@@ -174,7 +177,18 @@ absl::StatusOr<DenseWeights> PoseTransferNetwork::PredictSkinning(
   const int n = static_cast<int>(features.rows());
   const auto trunk = RunTrunk(predictor_trunk_, features, graph, ws);
   auto a = ws->Matrix(WorkspaceSlot::kHeadA, n, predictor_mlp0_.out_channels());
-  predictor_mlp0_.Forward(trunk, a);
+  const int g = config_.predictor_global_width;
+  if (g > 0) {
+    // The head sees [F, broadcast global code of max over vertices of F] (ModelConfig).
+    RowMatrixXf global(1, g);
+    predictor_global_.Forward(RowMatrixXf(trunk.colwise().maxCoeff()), global);
+    RowMatrixXf with_global(n, trunk.cols() + g);
+    with_global.leftCols(trunk.cols()) = trunk;
+    with_global.rightCols(g) = global.replicate(n, 1);
+    predictor_mlp0_.Forward(with_global, a);
+  } else {
+    predictor_mlp0_.Forward(trunk, a);
+  }
   auto b = ws->Matrix(WorkspaceSlot::kHeadB, n, predictor_mlp1_[0].out_channels());
   predictor_mlp1_[0].Forward(a, b);
   // A new view of slot A (assigning to `a` would copy, not rebind).

@@ -97,6 +97,7 @@ class PoseTransferNetwork {
 
   ModelConfig config_;
   Trunk predictor_trunk_;
+  DenseLayer predictor_global_;  // only when config().predictor_global_width > 0
   DenseLayer predictor_mlp0_;
   std::vector<DenseLayer> predictor_mlp1_;  // 2 layers
   DenseLayer predictor_out_;

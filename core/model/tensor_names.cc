@@ -44,7 +44,10 @@ std::vector<TensorSpec> ExpectedTensors(const ModelConfig& c) {
   std::vector<TensorSpec> specs;
   const auto& [p0, p1, p2] = c.predictor_widths;
   AddTrunk(std::string(kPredictorTrunk), c, &specs);
-  AddMlp("predictor.mlp0", {c.trunk_out(), p0}, &specs);
+  if (c.predictor_global_width > 0) {
+    AddMlp("predictor.global_mlp", {c.trunk_out(), c.predictor_global_width}, &specs);
+  }
+  AddMlp("predictor.mlp0", {c.trunk_out() + c.predictor_global_width, p0}, &specs);
   AddMlp("predictor.mlp1", {p0, p1, p2}, &specs);
   AddLinear("predictor.out", p2, c.num_parts, &specs);
   AddTrunk(std::string(kEncoderTrunk), c, &specs);

@@ -204,6 +204,7 @@ TEST(ModelConfigTest, PartTemplateIsOptionalAndChecked) {
   c.part_parents = {-1, 0, 1};
   c.part_names = {"pelvis", "spine", "head"};
   c.weight_smoothing_steps = 4;
+  c.predictor_global_width = 16;
   absl::StatusOr<ModelConfig> back = ParseModelConfig(ModelConfigToJson(c));
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(*back, c);

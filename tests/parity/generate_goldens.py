@@ -46,7 +46,8 @@ def main() -> int:
     models["template"] = out / "template.safetensors"
     template = dataclasses.replace(
         PRESETS["tiny"], part_parents=tuple(int(p) for p in slots.SLOT_PARENT),
-        part_names=tuple(s.name for s in slots.SLOTS), weight_smoothing_steps=2)
+        part_names=tuple(s.name for s in slots.SLOTS), weight_smoothing_steps=2,
+        predictor_global_width=8)
     golden.export_model(template, PAPER_SEED, models["template"], "tiny+template")
 
     triples = {"synthetic": golden.synthetic_meshes(out / "synthetic")}

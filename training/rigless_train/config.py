@@ -22,8 +22,13 @@ class ModelConfig:
     in_features: int = 6
     # Output widths of the three GCU layers of a trunk; the trunk output is their concat.
     trunk_widths: tuple[int, ...] = (64, 128, 256)
-    # Skinning predictor head: MLP[trunk, p0] -> MLP[p0, p1, p2] -> Linear(p2 -> K).
+    # Skinning predictor head: MLP[trunk(+global), p0] -> MLP[p0, p1, p2] -> Linear(p2 -> K).
     predictor_widths: tuple[int, int, int] = (256, 256, 128)
+    # Width of the predictor's global code: MLP[trunk, g] of the max over the mesh's vertices
+    # of the trunk output, concatenated to every vertex's trunk output before the head. The
+    # trunk alone sees three rings of neighbours; the global code tells a vertex what body it
+    # is on (docs/network.md). 0 = none (the paper's predictor).
+    predictor_global_width: int = 0
     # Mesh encoder: local MLP[trunk, local], global MLP[trunk, global], Y = [local, global].
     encoder_local_width: int = 256
     encoder_global_width: int = 256

@@ -144,13 +144,20 @@ class SkinningPredictor(nn.Module):
         super().__init__()
         p0, p1, p2 = cfg.predictor_widths
         self.trunk = Trunk(cfg)
-        self.mlp0 = MLP((cfg.trunk_out, p0), cfg)
+        self.global_width = cfg.predictor_global_width
+        if self.global_width > 0:
+            self.global_mlp = MLP((cfg.trunk_out, self.global_width), cfg)
+        self.mlp0 = MLP((cfg.trunk_out + self.global_width, p0), cfg)
         self.mlp1 = MLP((p0, p1, p2), cfg)
         self.out = nn.Linear(p2, cfg.num_parts)
         self.smoothing_steps = cfg.weight_smoothing_steps
 
     def logits(self, graph: GraphBatch) -> Tensor:
-        return self.out(self.mlp1(self.mlp0(self.trunk(graph))))
+        features = self.trunk(graph)
+        if self.global_width > 0:
+            glob = self.global_mlp(max_per_mesh(features, graph.offsets))
+            features = torch.cat([features, glob[graph.batch]], dim=1)
+        return self.out(self.mlp1(self.mlp0(features)))
 
     def forward(self, graph: GraphBatch) -> Tensor:
         """ΣN×K skinning weights, rows on the simplex (diffused over the graph when the model

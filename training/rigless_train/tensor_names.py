@@ -48,7 +48,9 @@ def expected_tensors(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
     p0, p1, p2 = cfg.predictor_widths
     out: dict[str, tuple[int, ...]] = {}
     out.update(trunk_tensors("predictor.trunk", cfg))
-    out.update(_mlp("predictor.mlp0", (cfg.trunk_out, p0)))
+    if cfg.predictor_global_width > 0:
+        out.update(_mlp("predictor.global_mlp", (cfg.trunk_out, cfg.predictor_global_width)))
+    out.update(_mlp("predictor.mlp0", (cfg.trunk_out + cfg.predictor_global_width, p0)))
     out.update(_mlp("predictor.mlp1", (p0, p1, p2)))
     out.update(_linear("predictor.out", p2, cfg.num_parts))
     out.update(trunk_tensors("encoder.trunk", cfg))

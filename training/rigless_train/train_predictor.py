@@ -65,6 +65,9 @@ class PredictorConfig:
     smooth: float = 0.05
     # Re-initialise the predictor instead of starting from init's predictor.
     reinit_predictor: bool = False
+    # ModelConfig fields changed from init's (e.g. {"predictor_global_width": 64}): tensors
+    # whose shapes still match are copied from init, the others start fresh.
+    model_overrides: dict[str, Any] = field(default_factory=dict)
     # Exported with the part template (slot parents and names, docs/parts.md) and this many
     # diffusion steps of W at inference (chosen on held-out characters; re-export to change).
     weight_smoothing_steps: int = 0
@@ -120,6 +123,13 @@ class PredictorTrainer:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         (self.out_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
         self.model = export.load_model(cfg.init, self.device)
+        if cfg.model_overrides:
+            changed = PoseTransferModel(dataclasses.replace(self.model.cfg, **cfg.model_overrides))
+            state = changed.state_dict()
+            for name, tensor in self.model.state_dict().items():
+                if name in state and state[name].shape == tensor.shape:
+                    state[name].copy_(tensor)
+            self.model = changed.to(self.device)
         if cfg.reinit_predictor:
             fresh = PoseTransferModel(self.model.cfg)
             self.model.predictor.load_state_dict(fresh.predictor.state_dict())
