@@ -86,7 +86,8 @@ absl::StatusOr<std::unique_ptr<Predictor>> MakeModelPredictor(
   std::optional<PartTransformFilter> filter;
   if (options.temporal_smoothing != 0) {
     ASSIGN_OR_RETURN(filter,
-                     PartTransformFilter::Create({.smoothing = options.temporal_smoothing}));
+                     PartTransformFilter::Create({.smoothing = options.temporal_smoothing,
+                                                  .speed_scale = options.temporal_speed_scale}));
   }
   TransferOptions transfer;
   transfer.use_decoder = options.use_decoder;

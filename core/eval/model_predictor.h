@@ -52,6 +52,7 @@ struct ModelPredictorOptions {
   // final part transforms (TransferOptions::filter), restarted by BeginStream; the
   // name then reads "model+filterS:WEIGHTS". Default 0: off.
   float temporal_smoothing = 0;
+  float temporal_speed_scale = TemporalFilterOptions{}.speed_scale;  // its speed_scale
 };
 
 // Loads the weights at `weights` (errors: those of PoseTransferNetwork::Load).

@@ -144,7 +144,8 @@ absl::StatusOr<std::unique_ptr<Predictor>> Make(const char* base,
   std::optional<PartTransformFilter> filter;
   if (options.temporal_smoothing != 0) {
     ASSIGN_OR_RETURN(filter,
-                     PartTransformFilter::Create({.smoothing = options.temporal_smoothing}));
+                     PartTransformFilter::Create({.smoothing = options.temporal_smoothing,
+                                                  .speed_scale = options.temporal_speed_scale}));
   }
   return std::unique_ptr<Predictor>(std::make_unique<PartTransferPredictor>(
       Name(base, options, argument), std::move(parts_of), self_fit,

@@ -21,8 +21,9 @@
 namespace rigless {
 
 struct PartPredictorOptions {
-  int smooth_steps = 0;          // >= 0; default 0: hard parts
-  float temporal_smoothing = 0;  // 0..0.95; default 0: off
+  int smooth_steps = 0;                                              // >= 0; default 0: hard parts
+  float temporal_smoothing = 0;                                      // 0..0.95; default 0: off
+  float temporal_speed_scale = TemporalFilterOptions{}.speed_scale;  // the filter's speed_scale
 };
 
 // "oracle": the manifest's ground-truth parts of source and target (EvalCase::*_parts).

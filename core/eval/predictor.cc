@@ -75,11 +75,14 @@ struct Entry {
 ModelPredictorOptions ModelOptions(const PredictorOptions& o, bool use_decoder) {
   return {.use_decoder = use_decoder,
           .refine_iterations = o.refine_iterations,
-          .temporal_smoothing = o.temporal_smoothing};
+          .temporal_smoothing = o.temporal_smoothing,
+          .temporal_speed_scale = o.temporal_speed_scale};
 }
 
 PartPredictorOptions PartOptions(const PredictorOptions& o) {
-  return {.smooth_steps = o.smooth_steps, .temporal_smoothing = o.temporal_smoothing};
+  return {.smooth_steps = o.smooth_steps,
+          .temporal_smoothing = o.temporal_smoothing,
+          .temporal_speed_scale = o.temporal_speed_scale};
 }
 
 constexpr unsigned kPartOptions = kOptionSmooth | kOptionTemporalFilter;

@@ -18,6 +18,7 @@
 #include "absl/types/span.h"
 #include "core/eval/manifest.h"
 #include "core/geometry/mesh.h"
+#include "core/retarget/temporal_filter.h"
 
 namespace rigless {
 
@@ -91,6 +92,9 @@ struct PredictorOptions {
   // filter (core/retarget/temporal_filter.h), 0..0.95; 0 (default) = off. Restarted by
   // Predictor::BeginStream, so single-frame cases are never smoothed.
   float temporal_smoothing = 0;
+  // TemporalFilterOptions::speed_scale of that filter (height units per frame; 0 = a fixed
+  // weight). Default: the service's.
+  float temporal_speed_scale = TemporalFilterOptions{}.speed_scale;
 };
 
 // Bits naming the fields of PredictorOptions.

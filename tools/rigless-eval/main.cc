@@ -34,6 +34,7 @@ struct Args {
   int refine = 0;
   int smooth = 0;
   float temporal_filter = 0;
+  float temporal_speed_scale = rigless::TemporalFilterOptions{}.speed_scale;
   rigless::EvalOptions options;
   bool help = false;
 };
@@ -120,6 +121,9 @@ std::string Usage() {
       "  --temporal-filter S with --sequences: exponential smoothing of the part\n"
       "                      transforms from frame to frame (the service's\n"
       "                      temporal_smoothing, 0..0.95); 0 = off (default)\n"
+      "  --temporal-speed-scale V\n"
+      "                      the filter's speed scale (height units per frame): the\n"
+      "                      weight falls as a part moves faster; 0 = a fixed weight\n"
       "  --help              this text\n");
   return usage;
 }
@@ -142,7 +146,7 @@ std::string ParseArgs(int argc, char** argv, Args& args) {
                        name == "--baseline" || name == "--model" || name == "--library" ||
                        name == "--json" || name == "--write-predictions" || name == "--limit" ||
                        name == "--group" || name == "--refine" || name == "--smooth" ||
-                       name == "--temporal-filter";
+                       name == "--temporal-filter" || name == "--temporal-speed-scale";
     if (!known) return absl::StrCat("unknown argument \"", arg, "\"");
     if (!value) {
       if (i + 1 >= argc) return absl::StrCat(name, " needs a value");
@@ -173,6 +177,11 @@ std::string ParseArgs(int argc, char** argv, Args& args) {
     } else if (name == "--smooth") {
       if (!absl::SimpleAtoi(*value, &args.smooth) || args.smooth < 0) {
         return absl::StrCat("--smooth must be an integer >= 0, got \"", *value, "\"");
+      }
+    } else if (name == "--temporal-speed-scale") {
+      if (!absl::SimpleAtof(*value, &args.temporal_speed_scale) ||
+          !(args.temporal_speed_scale >= 0)) {
+        return absl::StrCat("--temporal-speed-scale must be a number >= 0, got \"", *value, "\"");
       }
     } else if (name == "--temporal-filter") {
       if (!absl::SimpleAtof(*value, &args.temporal_filter) ||
@@ -213,6 +222,7 @@ absl::StatusOr<std::unique_ptr<rigless::Predictor>> MakePredictor(const Args& ar
   options.refine_iterations = args.refine;
   options.smooth_steps = args.smooth;
   options.temporal_smoothing = args.temporal_filter;
+  options.temporal_speed_scale = args.temporal_speed_scale;
   for (const rigless::PredictorKind& k : rigless::PredictorKinds()) {
     if (k.name != kind) continue;
     const unsigned set = rigless::OptionsSet(options);

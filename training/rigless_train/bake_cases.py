@@ -156,6 +156,59 @@ class Baker:
                               {"source_factors": s_f, "target_factors": t_f,
                                "source": p.key, "target": p.key})
 
+    def sequences(self, per_group: int, max_frames: int, fps: float) -> None:
+        """Clip cases (the dev-seq format, docs/evaluation.md §Clips): every frame of a clip
+        of the group on a source and a target, in `source_frames` / `target_frames` folders
+        of frame_NNNN.obj. The clip of each case is the one whose frames move the target fastest."""
+        for members in self.ds.groups.values():
+            if len(members) < 2:
+                continue
+            pairs = [(s, t) for s in members for t in members if s != t][:per_group]
+            for s, t in pairs:
+                ps, pt = self.ds.entries[s].prepared, self.ds.entries[t].prepared
+                donors = [d for d in members if self.ds.entries[d].prepared.clips]
+                if not donors:
+                    continue
+                d = donors[0]
+                clips = self.ds.entries[d].prepared.clips
+                best = max(range(len(clips)), key=lambda c: self._clip_motion(t, d, c))
+                clip = clips[best]
+                frames = min(len(clip.times), max_frames)
+                case = f"heldout-seq/{Path(ps.key).stem}-{Path(pt.key).stem}/{clip.name}"
+                folder = self.out / "frames" / case.replace("/", "__")
+                files = {}
+                for side, i, p in (("source", s, ps), ("target", t, pt)):
+                    rest, _ = self._rest(i, p.rig, "")
+                    sub = folder / side
+                    sub.mkdir(parents=True, exist_ok=True)
+                    for f in range(frames):
+                        posed = skin(p.rig, anchor_locals(p.rig, self._locals(
+                            p.rig, self.ds.entries[i], ("clip", d, best, f))), full=True)
+                        write_obj(sub / f"frame_{f:04d}.obj", posed, p.faces)
+                    files[f"{side}_rest"] = rest
+                    files[f"{side}_frames"] = str((sub).relative_to(self.out))
+                self.cases.append({"id": case, "group": f"sequence/{self._family(t)}", **files,
+                                   "fps": fps, "frames": frames,
+                                   "meta": {"clip": clip.name, "source": ps.key,
+                                            "target": pt.key}})
+
+    def _clip_motion(self, t: int, d: int, c: int) -> float:
+        """Mean vertex speed (height units per frame) of clip c of donor d played on t: clip
+        cases are for temporal stability, so the clip that moves most between frames."""
+        rig = self.ds.entries[t].prepared.rig
+        clip = self.ds.entries[d].prepared.clips[c]
+        if len(clip.times) < 2:
+            return 0.0
+        h = float(rig.full_rest[:, 1].max() - rig.full_rest[:, 1].min())
+
+        def at(f: int) -> np.ndarray:
+            return skin(rig, anchor_locals(rig, self._locals(
+                rig, self.ds.entries[t], ("clip", d, c, f))), full=True)
+
+        picks = np.linspace(0, len(clip.times) - 2, 4).astype(int)
+        return float(np.mean([np.linalg.norm(at(f + 1) - at(f), axis=1).mean() / h
+                              for f in picks]))
+
     def write(self) -> Path:
         path = self.out / "manifest.jsonl"
         with open(path, "w", encoding="utf-8") as f:
@@ -172,15 +225,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--per-pair", type=int, default=2)
     parser.add_argument("--per-character", type=int, default=4)
     parser.add_argument("--max-pairs-per-group", type=int, default=6)
+    parser.add_argument("--sequences", action="store_true",
+                        help="write clip cases (every frame, --fps) instead of single frames")
+    parser.add_argument("--fps", type=float, default=30.0)
+    parser.add_argument("--max-frames", type=int, default=60)
     args = parser.parse_args(argv)
-    ds = AssetDataset(include=args.include, spread_samples=0, unpaired=False, verbose=False)
+    fps, frames = (args.fps, args.max_frames) if args.sequences else (15.0, 40)
+    ds = AssetDataset(include=args.include, spread_samples=0, unpaired=False, verbose=False,
+                      clip_fps=fps, max_clip_frames=frames)
     # Large groups (0 A.D. cattle: 8 characters) would dominate: keep a few members each.
     for g, members in ds.groups.items():
         keep = int(np.ceil(np.sqrt(args.max_pairs_per_group))) + 1
         ds.groups[g] = members[:keep]
     baker = Baker(ds, Path(args.out), args.seed)
-    baker.same_skeleton(args.per_pair)
-    baker.proportions(args.per_character)
+    if args.sequences:
+        baker.sequences(args.per_pair, args.max_frames, args.fps)
+    else:
+        baker.same_skeleton(args.per_pair)
+        baker.proportions(args.per_character)
     path = baker.write()
     groups: dict[str, int] = {}
     for c in baker.cases:
