@@ -26,6 +26,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
+#include "core/io/character_importer.h"
 
 namespace rigless {
 namespace {
@@ -154,8 +155,9 @@ std::vector<int> MergeSeams(const RawMesh& raw, const Eigen::MatrixXf& dense_wei
 
 // Removes the connected components (by shared face corners) of `raw` whose
 // vertices are all bound with weight >= 0.999 to one of `bones`; returns the
-// number of vertices removed. Vertices keep their order, faces are remapped.
-int DropRigidComponents(const std::vector<int>& bones, RawMesh* raw) {
+// number of vertices removed and fills `kept` (old index -> new, -1 if removed).
+// Vertices keep their order, faces are remapped.
+int DropRigidComponents(const std::vector<int>& bones, RawMesh* raw, std::vector<int>* kept) {
   const int n = static_cast<int>(raw->positions.size());
   std::vector<int> parent(n);
   std::iota(parent.begin(), parent.end(), 0);
@@ -188,6 +190,7 @@ int DropRigidComponents(const std::vector<int>& bones, RawMesh* raw) {
   }
   const int removed = n - static_cast<int>(out.positions.size());
   *raw = std::move(out);
+  *kept = std::move(old_to_new);
   return removed;
 }
 
@@ -398,6 +401,8 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
   // Meshes, in node order.
   RawMesh raw;
   CharacterLoadReport& report = character.report;
+  std::vector<MeshSource>& sources = character.sources;
+  std::vector<int> source_base;  // per source: its first raw vertex, -1 if dropped
   for (int n = 0; n < num_nodes; ++n) {
     const aiNode* node = table.nodes[n];
     for (unsigned k = 0; k < node->mNumMeshes; ++k) {
@@ -406,7 +411,18 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
                                              mesh->mNumVertices, " vertices, ");
       const int base = static_cast<int>(raw.positions.size());
       const int nv = static_cast<int>(mesh->mNumVertices);
+      sources.emplace_back();
+      MeshSource& source = sources.back();
+      source.node_name = NodeName(node);
+      source.mesh_name = mesh->mName.C_Str();
+      source.scene_node = n;
+      source.mesh_index = static_cast<int>(node->mMeshes[k]);
+      source.rest_vertex.assign(nv, -1);
+      source.dominant_joint.assign(nv, -1);
+      source_base.push_back(base);
       if (mesh->mNumBones > 0) {
+        source.binding = MeshSource::Binding::kSkinned;
+        source.to_rest = skinned_mesh_space(n).cast<float>();
         std::vector<Affine3d> skin(mesh->mNumBones);
         std::vector<int> bone_joint(mesh->mNumBones);
         for (unsigned b = 0; b < mesh->mNumBones; ++b) {
@@ -446,6 +462,10 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
             }
           }
           raw.positions.push_back(pos.cast<float>());
+          source.dominant_joint[v] =
+              std::max_element(weights.begin(), weights.end(), [](const auto& a, const auto& b) {
+                return a.second < b.second;
+              })->first;
           raw.weights.push_back(std::move(weights));
         }
         report.kept_meshes.push_back(absl::StrCat(label, "skinned)"));
@@ -455,17 +475,28 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
         int bound = 0;
         if (joint >= 0) {
           const int jnode = node_of_joint[joint];
+          to_world = bind_world[joint] * table.global[jnode].inverse() * table.global[n];
+          source.joint = joint;
+          source.to_rest = to_world.cast<float>();
+          source.dominant_joint.assign(nv, joint);
           if (options.drop_held_props &&
               HangsFromHeldPropJoint(table, jnode, n, options.held_prop_joint_names)) {
-            report.dropped_meshes.push_back(
-                absl::StrCat(label, "held prop under joint '", skeleton.joint_names[joint], "')"));
+            source.binding = MeshSource::Binding::kDropped;
+            source.drop_reason =
+                absl::StrCat("held prop under joint '", skeleton.joint_names[joint], "'");
+            report.dropped_meshes.push_back(absl::StrCat(label, source.drop_reason, ")"));
+            source_base.back() = -1;
             continue;
           }
-          to_world = bind_world[joint] * table.global[jnode].inverse() * table.global[n];
+          source.binding = MeshSource::Binding::kRigid;
           bound = joint;
           report.kept_meshes.push_back(
               absl::StrCat(label, "rigid on joint '", skeleton.joint_names[joint], "')"));
         } else {
+          source.binding = MeshSource::Binding::kStatic;
+          source.joint = 0;
+          source.to_rest = to_world.cast<float>();
+          source.dominant_joint.assign(nv, 0);
           report.kept_meshes.push_back(absl::StrCat(label, "static, on joint 0)"));
         }
         for (int v = 0; v < nv; ++v) {
@@ -491,6 +522,9 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
   }
 
   report.source_vertices = static_cast<int>(raw.positions.size());
+  // Raw vertex (as appended above) -> vertex after held_prop_bones, -1 if removed.
+  std::vector<int> after_drop(raw.positions.size());
+  std::iota(after_drop.begin(), after_drop.end(), 0);
   if (!options.held_prop_bones.empty()) {
     std::vector<int> bones;
     for (const std::string& name : options.held_prop_bones) {
@@ -501,7 +535,11 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
       }
       bones.push_back(joint);
     }
-    report.dropped_prop_vertices = DropRigidComponents(bones, &raw);
+    report.dropped_prop_vertices = DropRigidComponents(bones, &raw, &after_drop);
+    if (report.dropped_prop_vertices > 0) {
+      report.dropped_meshes.push_back(absl::StrCat(
+          report.dropped_prop_vertices, " vertices of skinned meshes rigidly on held_prop_bones"));
+    }
   }
   const int num_raw = static_cast<int>(raw.positions.size());
   Eigen::MatrixXf dense = Eigen::MatrixXf::Zero(num_raw, num_joints);
@@ -525,6 +563,13 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
   }
   const int num_vertices = static_cast<int>(representative.size());
   report.merged_vertices = num_raw - num_vertices;
+  for (size_t s = 0; s < sources.size(); ++s) {
+    if (source_base[s] < 0) continue;
+    for (int v = 0; v < sources[s].num_vertices(); ++v) {
+      const int kept = after_drop[source_base[s] + v];
+      sources[s].rest_vertex[v] = kept < 0 ? -1 : old_to_new[kept];
+    }
+  }
   character.rest.vertices.resize(num_vertices, 3);
   character.weights.resize(num_vertices, num_joints);
   for (int v = 0; v < num_vertices; ++v) {
@@ -614,6 +659,11 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
 }
 
 }  // namespace
+
+namespace internal {
+void ConfigureCharacterImporter(Assimp::Importer& importer) { ConfigureImporter(importer); }
+unsigned CharacterImportFlags() { return kImportFlags; }
+}  // namespace internal
 
 absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
                                         const CharacterLoadOptions& options) {

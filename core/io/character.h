@@ -114,6 +114,43 @@ struct CharacterLoadReport {
   std::vector<std::string> dropped_meshes;  // "node/mesh (N vertices, why)"
 };
 
+// Where the vertices of Character::rest come from: one entry per mesh instance of the file
+// (a mesh referenced by a node; for glTF, one primitive of a mesh under a node), kept or
+// dropped, so that results on the rest mesh can be put back on the file's own vertices.
+struct MeshSource {
+  enum class Binding {
+    kSkinned,  // a skinned mesh, put in its bind pose
+    kRigid,    // unskinned, under `joint`, bound to it with weight 1
+    kStatic,   // unskinned, under no joint: static, bound to joint 0
+    kDropped,  // not in the rest mesh (drop_reason says why); hangs under `joint` (or -1)
+  };
+  std::string node_name;  // the file's node holding the mesh
+  std::string mesh_name;  // the mesh's name as assimp reports it (may be empty)
+  // The node's index in a pre-order walk of assimp's node tree from its root (0), children
+  // in file order; the mesh's index in the scene's meshes as assimp numbers them (glTF:
+  // mesh 0's primitives first, then mesh 1's, ...). Together they identify the instance.
+  int scene_node = -1;
+  int mesh_index = -1;
+  Binding binding = Binding::kSkinned;
+  int joint = -1;  // kRigid, kStatic (0), kDropped under a joint: the joint; kSkinned: -1
+  std::string drop_reason;  // kDropped: why (also in CharacterLoadReport::dropped_meshes)
+  // Maps the mesh's own vertex positions (as stored in the file, in its mesh space) to the
+  // rest pose in world space: the skin's mesh space for skinned meshes, the joint's bind
+  // pose times the node's offset from the joint for kRigid and kDropped ones, the node's
+  // world transform for kStatic ones. For every kept vertex v, rest.vertices.row(
+  // rest_vertex[v]) == to_rest · position_v up to float rounding, except for a skinned
+  // mesh whose joints' bind poses another mesh defined differently.
+  Eigen::Affine3f to_rest = Eigen::Affine3f::Identity();
+  // Per vertex of the mesh (its own order): the row of Character::rest it became (several
+  // vertices share a row where seams were merged), or -1 where it was dropped (a dropped
+  // mesh, a component removed by CharacterLoadOptions::held_prop_bones).
+  std::vector<int> rest_vertex;
+  // Per vertex of the mesh: the joint with its largest weight (rigid and static meshes:
+  // `joint`; dropped meshes under no joint: -1).
+  std::vector<int> dominant_joint;
+  int num_vertices() const { return static_cast<int>(rest_vertex.size()); }
+};
+
 // A character in its rest (bind) pose with skin weights, skeleton and clips.
 struct Character {
   std::string name;  // file name without extension
@@ -127,6 +164,8 @@ struct Character {
   Skeleton skeleton;
   std::vector<AnimationClip> clips;
   CharacterLoadReport report;
+  // Every mesh instance of the file, kept or dropped, in node pre-order (see MeshSource).
+  std::vector<MeshSource> sources;
 };
 
 struct CharacterLoadOptions {
