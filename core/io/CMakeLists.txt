@@ -1,7 +1,7 @@
 # Mesh and motion I/O: file formats in and out of rigless::Mesh, validation of
 # untrusted meshes, BVH motion capture.
 target_sources(rigless_core PRIVATE mesh_io.cc validate.cc bvh.cc bvh_body.cc gltf_writer.cc read_file.cc
-  skinned_export.cc)
+  skinned_export.cc asset_info.cc)
 
 # Character loading (glTF/assimp) is a separate piece of work; it joins the
 # library as soon as its files exist so that its owner need not edit this list.

@@ -92,6 +92,7 @@ absl::StatusOr<std::unique_ptr<LbsFitter>> LbsFitter::Create(const Vertices& res
   }
   std::unique_ptr<LbsFitter> fitter(new LbsFitter());
   fitter->num_parts_ = num_parts;
+  fitter->options_ = options;
   fitter->rest_ = rest;
   fitter->weights_ = weights;
   fitter->centres_ = centres;
@@ -196,7 +197,82 @@ absl::StatusOr<PartTransforms> LbsFitter::Fit(const Vertices& posed,
       trhs.row(weights_.parts(i, j)) += weights_.weights(i, j) * residual;
     }
   }
-  const Eigen::MatrixXd tau = translation_.solve(trhs);
+  Eigen::MatrixXd tau = translation_.solve(trhs);
+
+  // Gauss-Newton on the rigid parameters (left rotation increments δ_k and τ_k): the
+  // projection above is exact only where the affine fit was; this removes what it lost.
+  const int n6 = 6 * num_parts;
+  auto residuals = [&](const std::vector<Eigen::Matrix3d>& r, const Eigen::MatrixXd& t,
+                       double* energy) {
+    *energy = 0;
+    for (int i = 0; i < posed.rows(); ++i) {
+      Eigen::Vector3d v = -posed.row(i).transpose().cast<double>() / h;
+      for (int j = 0; j < influences; ++j) {
+        const int p = weights_.parts(i, j);
+        const Eigen::Vector3d u = (rest_.row(i) - centres_.row(p)).transpose().cast<double>() / h;
+        v += weights_.weights(i, j) * (r[p] * u + t.row(p).transpose());
+      }
+      *energy += v.squaredNorm();
+    }
+  };
+  double energy = 0;
+  residuals(rotations, tau, &energy);
+  double damping = 1e-6;
+  for (int iteration = 0; iteration < options_.iterations; ++iteration) {
+    Eigen::MatrixXd jtj = Eigen::MatrixXd::Zero(n6, n6);
+    Eigen::VectorXd jtr = Eigen::VectorXd::Zero(n6);
+    std::vector<Eigen::Matrix<double, 3, 6>> blocks(influences);
+    for (int i = 0; i < posed.rows(); ++i) {
+      Eigen::Vector3d r = -posed.row(i).transpose().cast<double>() / h;
+      for (int j = 0; j < influences; ++j) {
+        const int p = weights_.parts(i, j);
+        const double w = weights_.weights(i, j);
+        const Eigen::Vector3d u = (rest_.row(i) - centres_.row(p)).transpose().cast<double>() / h;
+        const Eigen::Vector3d ru = rotations[p] * u;
+        r += w * (ru + tau.row(p).transpose());
+        Eigen::Matrix3d cross;
+        cross << 0, -ru.z(), ru.y(), ru.z(), 0, -ru.x(), -ru.y(), ru.x(), 0;
+        blocks[j].leftCols<3>() = -w * cross;
+        blocks[j].rightCols<3>() = w * Eigen::Matrix3d::Identity();
+      }
+      for (int j = 0; j < influences; ++j) {
+        const int pj = weights_.parts(i, j);
+        jtr.segment<6>(6 * pj) += blocks[j].transpose() * r;
+        for (int l = 0; l < influences; ++l) {
+          jtj.block<6, 6>(6 * pj, 6 * weights_.parts(i, l)) += blocks[j].transpose() * blocks[l];
+        }
+      }
+    }
+    const double scale = std::max(jtj.diagonal().maxCoeff(), 1e-30);
+    bool improved = false;
+    for (int attempt = 0; attempt < 8 && !improved; ++attempt) {
+      Eigen::MatrixXd system = jtj;
+      system.diagonal().array() += damping * scale;
+      const Eigen::VectorXd step = -system.ldlt().solve(jtr);
+      std::vector<Eigen::Matrix3d> r2 = rotations;
+      Eigen::MatrixXd t2 = tau;
+      for (int k = 0; k < num_parts; ++k) {
+        const Eigen::Vector3d delta = step.segment<3>(6 * k);
+        const double angle = delta.norm();
+        if (angle > 0) r2[k] = Eigen::AngleAxisd(angle, delta / angle).toRotationMatrix() * r2[k];
+        t2.row(k) += step.segment<3>(6 * k + 3).transpose();
+      }
+      double e2 = 0;
+      residuals(r2, t2, &e2);
+      if (e2 < energy) {
+        improved = true;
+        const double gain = energy - e2;
+        rotations = std::move(r2);
+        tau = std::move(t2);
+        energy = e2;
+        damping = std::max(damping / 4, 1e-12);
+        if (gain < 1e-14 * posed.rows()) iteration = options_.iterations;
+      } else {
+        damping *= 16;
+      }
+    }
+    if (!improved) break;
+  }
 
   PartTransforms out;
   out.rotations.resize(num_parts);

@@ -6,8 +6,9 @@
 // linear least-squares problem in the K affine maps A_k = [L_k | τ_k] (12K unknowns, 3N
 // equations) whose normal matrix depends only on the rest mesh and W: it is factored once
 // (LbsFitter) and every frame costs one solve. The affine solution is then projected on
-// rotations (nearest orthonormal L, det +1) and the translations re-solved with those
-// rotations fixed, so the result is rigid. Data that really is LBS of rigid transforms
+// rotations (nearest orthonormal L, det +1), the translations re-solved with those
+// rotations fixed, and a few damped Gauss-Newton steps on the rigid parameters (6K) finish
+// the fit, so the result is rigid. Data that really is LBS of rigid transforms
 // with these weights is recovered exactly where the parts are well determined (up to the
 // data's own rounding); parts that W barely constrains (tiny total weight, all their
 // vertices coplanar) are pulled towards a prior (the previous frame's fit, or the
@@ -32,6 +33,9 @@ struct LbsFitOptions {
   // matrix. Default 1e-7: negligible for parts carried by a few vertices at full weight,
   // decisive only for parts with (almost) no weight.
   double ridge = 1e-7;
+  // Gauss-Newton (damped) iterations on the rigid parameters after the projection; each
+  // step is kept only if it lowers the squared error. 0 = the projection alone.
+  int iterations = 10;
 };
 
 class LbsFitter {
@@ -58,6 +62,7 @@ class LbsFitter {
 
  private:
   LbsFitter() = default;
+  LbsFitOptions options_;
   int num_parts_ = 0;
   double scale_ = 1;  // the rest mesh's height (Y extent, else largest extent): unknowns in it
   Vertices rest_;

@@ -5,6 +5,8 @@
 //   rigless serve [server flags]          (the server; same flags as rigless-server)
 //   rigless health --server ADDR          (exit 0 iff SERVING: container health checks)
 //   rigless info --server ADDR            (model and limits of a server)
+//   rigless info FILE                     (meshes, materials, skeleton, clips of a file)
+//   rigless --version
 //
 // retarget and skinning talk to --server ADDR, or without it to an in-process server on
 // a loopback port with the shipped model, so the same code path is exercised either way.
@@ -19,6 +21,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
@@ -31,10 +34,17 @@
 #include "absl/strings/strip.h"
 #include "client/client.h"
 #include "core/base/status_macros.h"
+#include "core/base/version.h"
+#include "core/io/bvh.h"
+#include "core/io/asset_info.h"
+#include "core/io/bvh_body.h"
 #include "core/io/character.h"
 #include "core/io/gltf_writer.h"
 #include "core/io/mesh_io.h"
 #include "core/io/read_file.h"
+#include "core/io/skinned_export.h"
+#include "core/skinning/lbs_fit.h"
+#include "nlohmann/json.hpp"
 #include "core/render/contact_sheet.h"
 #include "core/render/palette.h"
 #include "server/log.h"
@@ -55,31 +65,49 @@ constexpr char kUsage[] =
     "  skinning   the predicted parts of a mesh, coloured (PNG picture or PLY)\n"
     "  serve      run the server (flags: rigless serve --help)\n"
     "  health     check a server's gRPC health; exit 0 iff SERVING\n"
-    "  info       print a server's model and limits\n"
+    "  info       what a file holds (meshes, materials, skeleton, clips): rigless info FILE;\n"
+    "             or a server's model and limits: rigless info --server ADDR\n"
     "  load       a load generator: concurrent streams over many targets, frames/s and\n"
     "             latency percentiles\n"
     "\n"
-    "`rigless COMMAND --help` explains each.\n";
+    "`rigless COMMAND --help` explains each; `rigless --version` prints the version.\n"
+    "\n"
+    "exit codes:\n"
+    "  0  success\n"
+    "  1  the work failed: a server error or an unreachable server, a file that cannot be\n"
+    "     written, a server that is not SERVING (health)\n"
+    "  2  usage or input error, before or without doing the work: an unknown command or\n"
+    "     flag, a bad value, an unknown output extension, a missing or unreadable input\n"
+    "     file, an input that is not valid (bad mesh, no clip of that name)\n";
 
 constexpr char kRetargetUsage[] =
     "usage: rigless retarget --source FILE_OR_DIR [--clip NAME] --target FILE --out OUT\n"
     "                        [--sheet PNG] [--fps F | --frames N] [--server ADDR] [options]\n"
     "\n"
     "  --source FILE     a skinned, animated character assimp reads (glTF/GLB, FBX, X, DAE, ...)\n"
+    "  --source F.bvh    or motion capture (BVH): a body of prisms along its bones drives\n"
+    "                    the target (shown in --sheet)\n"
     "  --source DIR      or a folder of posed OBJ/PLY frames (sorted by name), all with the\n"
     "                    vertex order of --source-rest (default: the first frame)\n"
     "  --source-rest F   rest mesh of a frame folder\n"
     "  --clip NAME       clip of an animated source (default: its first clip)\n"
-    "  --fps F           frames per second sampled from the clip (default 30)\n"
-    "  --frames N        or exactly N frames evenly over the clip\n"
+    "  --fps F           frames per second sampled from the clip or BVH (default 30)\n"
+    "  --frames N        or exactly N frames evenly over the clip or BVH\n"
     "  --target FILE     the character to pose: a mesh (OBJ, PLY, OFF, STL) or any file\n"
-    "                    assimp reads (its rest mesh)\n"
-    "  --out OUT.glb     a glTF binary: the target with one morph target per frame and an\n"
-    "                    animation playing them (Blender, three.js, any glTF viewer)\n"
-    "  --out DIR         or one OBJ per frame (frame_0000.obj, ...) in target vertex order\n"
+    "                    assimp reads\n"
+    "  --out FILE        .glb/.gltf (glTF), .fbx, .dae (COLLADA): the target file itself,\n"
+    "                    every mesh, material, texture and UV kept, with a skin of one\n"
+    "                    joint per part and one animation (its own skin and clips replaced)\n"
+    "  --out DIR/        or one OBJ per frame (frame_0000.obj, ...) in target vertex order\n"
+    "                    (a name without extension, or an existing folder)\n"
+    "  --output-mode M   skinned (default) or morph: a .glb with one morph target per frame\n"
+    "                    (the rest mesh only: no materials; about 24 bytes per vertex/frame)\n"
+    "  --influences N    joints per vertex in skinned output: 8 (default: JOINTS_0/1 and\n"
+    "                    WEIGHTS_0/1) or 4 (JOINTS_0/WEIGHTS_0 only; a little less exact)\n"
     "  --sheet PNG       also a contact sheet: source frames above, results below\n"
     "  --server ADDR     a rigless server (host:port); default: an in-process server with\n"
-    "                    --model (default models/default/model.safetensors)\n"
+    "                    --model (default: the shipped model, share/rigless/models/default\n"
+    "                    beside the installed binary, or models/default in the source tree)\n"
     "  --analytic        the analytic baseline (no decoder)\n"
     "  --refine N        edge-length refinement iterations on the target (0..50)\n"
     "  --smoothing S     temporal smoothing of the part transforms, 0..0.95 (default 0)\n"
@@ -164,6 +192,23 @@ absl::StatusOr<std::string> ReadText(const std::string& path, const std::string&
   return bytes;
 }
 
+// The shipped model: $RIGLESS_MODEL, else share/rigless beside the installed binary, else
+// the source tree the binary was built in, else models/default under the working folder.
+std::string DefaultModel() {
+  if (const char* env = std::getenv("RIGLESS_MODEL"); env != nullptr && *env != '\0') return env;
+  const fs::path relative = "models/default/model.safetensors";
+  std::error_code error;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", error);
+  if (!error) {
+    const fs::path bin = exe.parent_path();
+    for (const fs::path& candidate :
+         {bin / "../share/rigless" / relative, bin / "../../../.." / relative}) {
+      if (fs::is_regular_file(candidate, error)) return candidate.lexically_normal().string();
+    }
+  }
+  return relative.string();
+}
+
 // The server to talk to: --server, or an in-process one that lives as long as this.
 struct Connection {
   std::unique_ptr<server::RiglessServer> local;
@@ -179,7 +224,7 @@ absl::StatusOr<Connection> Connect(const Args& args) {
     server::ServerOptions local;
     local.listen = "127.0.0.1:0";
     local.metrics_listen = "";
-    local.model = args.Get("model", "models/default/model.safetensors");
+    local.model = args.Get("model", DefaultModel());
     local.service.replica = "in-process";
     server::SetLogLevel(server::LogLevel::kWarning);
     absl::StatusOr<std::unique_ptr<server::RiglessServer>> started =
@@ -228,7 +273,48 @@ struct SourceMotion {
   Mesh rest;
   std::vector<Vertices> frames;
   std::string description;
+  double fps = 30;  // rate of `frames`
 };
+
+// How many frames to sample over `duration_s` seconds: --frames N, or --fps (default 30).
+absl::StatusOr<int> FrameCount(const Args& args, double duration_s, double* fps) {
+  int count = 0;
+  *fps = 30;
+  if (args.Has("fps") && (!absl::SimpleAtod(args.Get("fps"), fps) || !(*fps > 0) || *fps > 1000)) {
+    return absl::InvalidArgumentError("--fps must be in (0, 1000], got '" + args.Get("fps") + "'");
+  }
+  if (args.Has("frames")) {
+    if (!absl::SimpleAtoi(args.Get("frames"), &count) || count < 1 || count > 100000) {
+      return absl::InvalidArgumentError("--frames must be 1..100000, got '" + args.Get("frames") +
+                                        "'");
+    }
+    if (!args.Has("fps") && count > 1 && duration_s > 0) *fps = (count - 1) / duration_s;
+  } else {
+    count = std::max(1, static_cast<int>(duration_s * *fps) + 1);
+  }
+  return count;
+}
+
+// A BVH file as a source: the body of its skeleton (core/io/bvh_body.h) in its motion.
+absl::StatusOr<SourceMotion> LoadBvhSource(const Args& args, const fs::path& path) {
+  absl::StatusOr<BvhMotion> bvh = ReadBvh(path);
+  if (!bvh.ok()) return absl::InvalidArgumentError(bvh.status().message());
+  ASSIGN_OR_RETURN(BvhBody body, BuildBvhBody(*bvh));
+  const double duration = (bvh->num_frames() - 1) * bvh->frame_time;
+  SourceMotion motion;
+  ASSIGN_OR_RETURN(const int count, FrameCount(args, duration, &motion.fps));
+  for (int f = 0; f < count; ++f) {
+    const double t = count == 1 ? 0.0 : duration * f / (count - 1);
+    const int frame = std::clamp(static_cast<int>(std::lround(t / bvh->frame_time)), 0,
+                                 bvh->num_frames() - 1);
+    ASSIGN_OR_RETURN(Vertices posed, PoseBvhBody(*bvh, body, frame));
+    motion.frames.push_back(std::move(posed));
+  }
+  motion.rest = std::move(body.rest);
+  motion.description = absl::StrCat(path.filename().string(), " (", bvh->joints.size(),
+                                    " joints, body of ", body.bones.size(), " bones)");
+  return motion;
+}
 
 absl::StatusOr<SourceMotion> LoadSource(const Args& args) {
   const fs::path path = args.Get("source");
@@ -259,6 +345,7 @@ absl::StatusOr<SourceMotion> LoadSource(const Args& args) {
     motion.description = absl::StrCat(path.filename().string(), " (", files.size(), " frames)");
     return motion;
   }
+  if (Lower(path.extension().string()) == ".bvh") return LoadBvhSource(args, path);
   ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
   if (character.clips.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(path.string(), " has no animation clips"));
@@ -275,20 +362,7 @@ absl::StatusOr<SourceMotion> LoadSource(const Args& args) {
     }
   }
   const AnimationClip& c = character.clips[clip];
-  int count = 0;
-  if (args.Has("frames")) {
-    if (!absl::SimpleAtoi(args.Get("frames"), &count) || count < 1 || count > 100000) {
-      return absl::InvalidArgumentError("--frames must be 1..100000, got '" + args.Get("frames") +
-                                        "'");
-    }
-  } else {
-    double fps = 30;
-    if (args.Has("fps") && (!absl::SimpleAtod(args.Get("fps"), &fps) || fps <= 0 || fps > 1000)) {
-      return absl::InvalidArgumentError("--fps must be in (0, 1000], got '" + args.Get("fps") +
-                                        "'");
-    }
-    count = std::max(1, static_cast<int>(c.duration_s * fps) + 1);
-  }
+  ASSIGN_OR_RETURN(const int count, FrameCount(args, c.duration_s, &motion.fps));
   for (int f = 0; f < count; ++f) {
     const double t = c.start_s + (count == 1 ? 0.0 : c.duration_s * f / (count - 1));
     motion.frames.push_back(PoseAtTime(character, clip, t));
@@ -369,11 +443,200 @@ absl::Status TransferOptionsFromArgs(const Args& args, v1::TransferOptions* opti
   return absl::OkStatus();
 }
 
+// What --out asks for, decided before any work.
+struct OutputPlan {
+  enum class Kind { kSkinned, kMorph, kObjFolder } kind = Kind::kSkinned;
+  std::string path;
+  int influences = 8;
+};
+
+absl::StatusOr<OutputPlan> PlanOutput(const Args& args) {
+  OutputPlan plan;
+  plan.path = args.Get("out");
+  const std::string mode = args.Get("output-mode", "skinned");
+  if (mode != "skinned" && mode != "morph") {
+    return absl::InvalidArgumentError("--output-mode must be skinned or morph, got '" + mode + "'");
+  }
+  if (args.Has("influences")) {
+    if (!absl::SimpleAtoi(args.Get("influences"), &plan.influences) ||
+        (plan.influences != 4 && plan.influences != 8)) {
+      return absl::InvalidArgumentError("--influences must be 4 or 8, got '" +
+                                        args.Get("influences") + "'");
+    }
+  }
+  const fs::path out(plan.path);
+  const std::string ext = Lower(out.extension().string());
+  std::error_code error;
+  if (ext.empty() || fs::is_directory(out, error) || plan.path.back() == '/') {
+    plan.kind = OutputPlan::Kind::kObjFolder;
+    return plan;
+  }
+  if (mode == "morph") {
+    if (ext != ".glb") {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--out ", plan.path, ": morph-target output is written as .glb only (or a folder of "
+          "OBJ frames); '", ext, "' needs --output-mode skinned"));
+    }
+    plan.kind = OutputPlan::Kind::kMorph;
+    return plan;
+  }
+  if (!IsSkinnedOutputExtension(ext)) {
+    return absl::InvalidArgumentError(absl::StrCat("--out ", plan.path, ": unknown extension '",
+                                                   ext, "'; write ", kSkinnedOutputExtensions,
+                                                   " or a folder of OBJ frames (DIR/)"));
+  }
+  const fs::path folder = out.parent_path().empty() ? fs::path(".") : out.parent_path();
+  if (!fs::is_directory(folder, error)) {
+    return absl::InvalidArgumentError("--out " + plan.path + ": folder " + folder.string() +
+                                      " does not exist");
+  }
+  return plan;
+}
+
+// The target: its rest mesh and, for a character file, what the loader kept and dropped.
+struct TargetAsset {
+  fs::path path;
+  Mesh rest;
+  std::optional<Character> character;  // absent for a plain mesh
+  std::vector<MeshSource> sources;
+};
+
+absl::StatusOr<TargetAsset> LoadTarget(const fs::path& path) {
+  TargetAsset target;
+  target.path = path;
+  if (IsPlainMesh(path)) {
+    ASSIGN_OR_RETURN(target.rest, ReadMesh(path));
+    target.sources = SourcesForPlainMesh(target.rest, path.stem().string());
+    return target;
+  }
+  ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
+  target.rest = character.rest;
+  target.sources = character.sources;
+  target.character = std::move(character);
+  return target;
+}
+
+// The part names of the server's model (ModelConfig::part_names), or empty.
+std::vector<std::string> PartNames(Client& client) {
+  absl::StatusOr<v1::ModelInfo> info = client.ModelInfo();
+  if (!info.ok()) return {};
+  const nlohmann::json config =
+      nlohmann::json::parse(info->model_config_json(), nullptr, /*allow_exceptions=*/false);
+  std::vector<std::string> names;
+  if (config.is_object() && config.contains("part_names") && config["part_names"].is_array()) {
+    for (const auto& name : config["part_names"]) {
+      names.push_back(name.is_string() ? name.get<std::string>() : std::string());
+    }
+  }
+  return names;
+}
+
+// The skin of the target that reproduces `results`: the server's top-k weights (GetSkinning)
+// and, until part transforms travel on the wire, the transforms recovered from the vertex
+// stream (core/skinning/lbs_fit.h). Prints how closely 8 and 4 influences reproduce it.
+absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const TargetAsset& target,
+                          const MeshRef& target_ref, const std::vector<Vertices>& results,
+                          double fps, Client& client) {
+  ASSIGN_OR_RETURN(v1::GetSkinningResponse skinning, client.Skinning(target_ref));
+  const int n = target.rest.num_vertices();
+  const int top_k = static_cast<int>(skinning.top_k());
+  if (static_cast<int>(skinning.vertex_count()) != n || top_k < 1 ||
+      skinning.part_ids_size() != n * top_k || skinning.weights_size() != n * top_k) {
+    return absl::InternalError(absl::StrCat("the server's skinning of ", target.path.string(),
+                                            " has ", skinning.vertex_count(), " vertices x ",
+                                            top_k, " influences; the target has ", n));
+  }
+  SparseWeights weights;
+  weights.num_parts = static_cast<int>(skinning.num_parts());
+  weights.parts.resize(n, top_k);
+  weights.weights.resize(n, top_k);
+  for (int i = 0; i < n * top_k; ++i) {
+    weights.parts.data()[i] = static_cast<int32_t>(skinning.part_ids(i));
+    weights.weights.data()[i] = skinning.weights(i);
+  }
+  std::vector<std::string> taken;
+  if (target.character) taken = target.character->skeleton.joint_names;
+  for (const MeshSource& s : target.sources) taken.push_back(s.node_name);
+  const std::vector<std::string> names = PartNames(client);
+  const Character* character = target.character ? &*target.character : nullptr;
+  const float height = target.rest.vertices.col(1).maxCoeff() - target.rest.vertices.col(1).minCoeff();
+  // The difference to the vertex stream with 8 and with 4 influences.
+  double error[2] = {0, 0};
+  int error_frame[2] = {0, 0}, error_vertex[2] = {0, 0};
+  PartSkin written;
+  for (int pass = 0; pass < 2; ++pass) {
+    // Each skin's transforms are fitted with its own (renormalised) weights: the best skin
+    // of that many influences, not the 8-influence transforms with weights cut off.
+    const int influences = std::min(pass == 0 ? 8 : 4, top_k);
+    ASSIGN_OR_RETURN(const SparseWeights kept, KeepTopInfluences(weights, influences));
+    ASSIGN_OR_RETURN(const PartCentres centres, PartWeightedCentres(target.rest.vertices, kept));
+    ASSIGN_OR_RETURN(std::unique_ptr<LbsFitter> fitter,
+                     LbsFitter::Create(target.rest.vertices, kept, centres));
+    std::vector<PartTransforms> transforms;
+    for (size_t f = 0; f < results.size(); ++f) {
+      ASSIGN_OR_RETURN(PartTransforms t, fitter->Fit(results[f], transforms.empty()
+                                                                     ? nullptr
+                                                                     : &transforms.back()));
+      transforms.push_back(std::move(t));
+    }
+    ASSIGN_OR_RETURN(PartSkin skin,
+                     BuildPartSkin(target.rest, character, kept, centres, transforms, names,
+                                   taken, fps, influences));
+    for (size_t f = 0; f < results.size(); ++f) {
+      const Vertices played = PlayPartSkin(target.rest, skin, static_cast<int>(f));
+      Eigen::Index vertex = 0;
+      const double e = (played - results[f]).rowwise().norm().maxCoeff(&vertex) / height;
+      if (e > error[pass]) {
+        error[pass] = e;
+        error_frame[pass] = static_cast<int>(f);
+        error_vertex[pass] = static_cast<int>(vertex);
+      }
+    }
+    if (influences == plan.influences || (pass == 0 && plan.influences > top_k)) {
+      written = std::move(skin);
+    }
+  }
+  std::fprintf(stderr,
+               "skinned playback vs the vertex stream: max %.2g of the height with 8 influences "
+               "(frame %d, vertex %d), %.2g with 4 (frame %d, vertex %d)\n",
+               error[0], error_frame[0], error_vertex[0], error[1], error_frame[1],
+               error_vertex[1]);
+  // Anything that is not LBS of rigid part transforms (a per-vertex correction) cannot be
+  // carried by a skin: refuse rather than write something else than what was computed.
+  constexpr double kMaxSkinError = 1e-3;
+  if (error[0] > kMaxSkinError) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the result is not linear blend skinning of rigid part transforms (frame ",
+        error_frame[0], ", vertex ", error_vertex[0], " is ", error[0],
+        " of the height away from any skin, limit ", kMaxSkinError,
+        "): skinned output cannot carry it; use --output-mode morph or an OBJ folder"));
+  }
+  written.note = absl::StrCat("rigless ", kVersion, ": motion of ", args.Get("source"),
+                              " retargeted; part transforms recovered from the vertex stream, ",
+                              "max difference ", error[written.influences == 8 ? 0 : 1],
+                              " of the height");
+  SkinnedWriteReport report;
+  RETURN_IF_ERROR(WriteSkinnedAsset(target.path, target.sources,
+                                    target.character ? nullptr : &target.rest, character, written,
+                                    plan.path, &report));
+  for (const std::string& note : report.notes) std::fprintf(stderr, "note: %s\n", note.c_str());
+  std::error_code size_error;
+  const auto bytes = fs::file_size(plan.path, size_error);
+  std::printf(
+      "wrote %s (%s): %d skinned primitives, %d pieces re-parented to part joints, %d static; "
+      "%d joints x %zu frames (%d bytes of animation per frame), %.1f KB\n",
+      plan.path.c_str(), report.writer.c_str(), report.skinned_primitives, report.reparented_nodes,
+      report.static_primitives, written.num_joints(), results.size(),
+      28 * written.num_joints() + 4, size_error ? 0.0 : bytes / 1e3);
+  return absl::OkStatus();
+}
+
 absl::Status Retarget(const std::vector<std::string>& argv) {
   ASSIGN_OR_RETURN(Args args, ParseArgs(argv,
                                         {"source", "source-rest", "clip", "fps", "frames", "target",
                                          "out", "sheet", "server", "model", "refine", "smoothing",
-                                         "token-file", "tls-ca", "tls-cert", "tls-key"},
+                                         "output-mode", "influences", "token-file", "tls-ca",
+                                         "tls-cert", "tls-key"},
                                         {"analytic", "help"}));
   if (args.Has("help")) {
     std::cout << kRetargetUsage;
@@ -385,10 +648,21 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
           absl::StrCat("--", required, " is required\n\n", kRetargetUsage));
     }
   }
+  ASSIGN_OR_RETURN(const OutputPlan plan, PlanOutput(args));
   v1::TransferOptions options;
   RETURN_IF_ERROR(TransferOptionsFromArgs(args, &options));
   ASSIGN_OR_RETURN(SourceMotion source, LoadSource(args));
-  ASSIGN_OR_RETURN(Mesh target, LoadRest(args.Get("target")));
+  ASSIGN_OR_RETURN(TargetAsset target_asset, LoadTarget(args.Get("target")));
+  const Mesh& target = target_asset.rest;
+  if (target_asset.character) {
+    for (const std::string& dropped : target_asset.character->report.dropped_meshes) {
+      std::fprintf(stderr, "note: %s: not given to the network: %s%s\n",
+                   args.Get("target").c_str(), dropped.c_str(),
+                   plan.kind == OutputPlan::Kind::kSkinned
+                       ? "; in the output it follows the part of its bone"
+                       : "; left out of this output (skinned output keeps it)");
+    }
+  }
   ASSIGN_OR_RETURN(Connection connection, Connect(args));
 
   ASSIGN_OR_RETURN(MeshRef source_ref, Client::PrepareMesh(source.rest, args.Get("source")));
@@ -428,16 +702,19 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
       stats.bytes_sent / (static_cast<double>(results.size()) * source.rest.num_vertices()),
       stats.resumes > 0 ? absl::StrCat(" (", stats.resumes, " resumes)").c_str() : "");
 
-  const std::string out = args.Get("out");
-  if (Lower(fs::path(out).extension().string()) == ".glb") {
+  const std::string out = plan.path;
+  if (plan.kind == OutputPlan::Kind::kSkinned) {
+    RETURN_IF_ERROR(
+        WriteSkinned(args, plan, target_asset, target_ref, results, source.fps, *connection.client));
+  } else if (plan.kind == OutputPlan::Kind::kMorph) {
     AnimatedMeshOptions glb;
     glb.name = fs::path(args.Get("target")).stem().string();
-    if (args.Has("fps") && (!absl::SimpleAtod(args.Get("fps"), &glb.frames_per_second) ||
-                            !(glb.frames_per_second > 0))) {
-      return absl::InvalidArgumentError("--fps must be a positive number");
-    }
+    glb.frames_per_second = source.fps;
     RETURN_IF_ERROR(WriteAnimatedGlb(out, target, results, glb));
-    std::printf("wrote %s (%zu frames as morph targets)\n", out.c_str(), results.size());
+    std::error_code size_error;
+    const auto bytes = fs::file_size(out, size_error);
+    std::printf("wrote %s (%zu frames as morph targets), %.1f KB\n", out.c_str(), results.size(),
+                size_error ? 0.0 : bytes / 1e3);
   } else {
     std::error_code error;
     fs::create_directories(out, error);
@@ -519,16 +796,31 @@ absl::Status Skinning(const std::vector<std::string>& argv) {
   return absl::OkStatus();
 }
 
+// rigless info FILE: what the file holds.
+absl::Status InfoFile(const std::string& path) {
+  absl::StatusOr<std::string> text = DescribeAssetFile(path);
+  if (!text.ok()) return absl::InvalidArgumentError(text.status().message());
+  std::printf("%s", text->c_str());
+  return absl::OkStatus();
+}
+
 absl::Status Health(const std::vector<std::string>& argv, bool info) {
   ASSIGN_OR_RETURN(
       Args args,
       ParseArgs(argv, {"server", "token-file", "tls-ca", "tls-cert", "tls-key", "timeout"},
                 {"help"}));
+  if (info && !args.Has("help") && !args.Has("server") && args.positional.size() == 1) {
+    return InfoFile(args.positional[0]);
+  }
   if (args.Has("help") || !args.Has("server")) {
-    std::cout << (info ? "usage: rigless info --server ADDR\n"
+    std::cout << (info ? "usage: rigless info FILE          meshes, primitives, materials, "
+                         "skeleton, clips\n"
+                         "       rigless info --server ADDR  a server's model and limits\n"
                        : "usage: rigless health --server ADDR [--timeout SECONDS]\n"
                          "exit 0 iff the server's grpc.health.v1 status is SERVING\n");
-    return args.Has("help") ? absl::OkStatus() : absl::InvalidArgumentError("--server is required");
+    return args.Has("help") ? absl::OkStatus()
+                            : absl::InvalidArgumentError(info ? "a FILE or --server is required"
+                                                              : "--server is required");
   }
   ASSIGN_OR_RETURN(Connection connection, Connect(args));
   if (info) {
@@ -739,6 +1031,10 @@ int main(int argc, char** argv) {
     return argc < 2 ? 2 : 0;
   }
   const std::string command = argv[1];
+  if (command == "--version" || command == "version") {
+    std::cout << "rigless " << rigless::kVersion << "\n";
+    return 0;
+  }
   const std::vector<std::string> rest(argv + 2, argv + argc);
   if (command == "serve") return rigless::server::RunServerProcess("rigless serve", rest);
   absl::Status status;
@@ -756,7 +1052,12 @@ int main(int argc, char** argv) {
   }
   if (!status.ok()) {
     std::cerr << "rigless " << command << ": " << status.message() << "\n";
-    return status.code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
+    // Exit codes (kUsage): 2 for usage and input errors, 1 for everything else.
+    const absl::StatusCode code = status.code();
+    return code == absl::StatusCode::kInvalidArgument || code == absl::StatusCode::kNotFound ||
+                   code == absl::StatusCode::kFailedPrecondition
+               ? 2
+               : 1;
   }
   return 0;
 }
