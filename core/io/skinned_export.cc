@@ -617,47 +617,54 @@ absl::Status WriteEditedGltf(const fs::path& target_file, const std::vector<Mesh
     }
   };
   for (const json& root : j["scenes"][scene]["nodes"]) visit(root.get<int>());
-  // assimp numbers meshes by primitive: mesh m's primitives start at offset[m].
-  std::vector<int> offset;
-  int total = 0;
-  for (const json& mesh : j["meshes"]) {
-    offset.push_back(total);
-    total += static_cast<int>(mesh["primitives"].size());
+  // Mesh instances in the order assimp imports them: the scene's nodes in pre-order, a
+  // node's primitives in order (assimp's own mesh numbering differs from glTF's, so the
+  // sources are matched by node order, and checked by name and vertex counts).
+  std::vector<std::vector<const MeshSource*>> by_node;
+  for (const MeshSource& s : sources) {
+    if (by_node.empty() || by_node.back().front()->scene_node != s.scene_node) by_node.emplace_back();
+    by_node.back().push_back(&s);
   }
-  std::map<int, std::vector<const MeshSource*>> queue;  // by assimp mesh index, pre-order
-  for (const MeshSource& s : sources) queue[s.mesh_index].push_back(&s);
-  std::map<int, size_t> taken;
   struct Instance {
     int node;
     int mesh;
     std::vector<const MeshSource*> primitives;
   };
   std::vector<Instance> instances;
+  size_t next = 0;
   for (int n : order) {
     const json& node = j["nodes"][n];
     if (!node.contains("mesh")) continue;
     const int m = node["mesh"].get<int>();
-    Instance instance{n, m, {}};
-    for (size_t p = 0; p < j["meshes"][m]["primitives"].size(); ++p) {
-      const int index = offset[m] + static_cast<int>(p);
-      std::vector<const MeshSource*>& q = queue[index];
-      if (taken[index] >= q.size()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            file, ": node ", n, " ('", node.value("name", ""), "') primitive ", p, " of mesh ", m,
-            " has no counterpart in the loaded character (assimp mesh ", index, ")"));
-      }
-      const MeshSource* s = q[taken[index]++];
-      const json& prim = j["meshes"][m]["primitives"][p];
-      const int count = j["accessors"][prim["attributes"]["POSITION"].get<int>()]["count"];
-      if (count != s->num_vertices()) {
+    const std::string name = node.value("name", std::string());
+    const json& primitives = j["meshes"][m]["primitives"];
+    if (next >= by_node.size() || by_node[next].size() != primitives.size()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          file, ": node ", n, " ('", name, "') has ", primitives.size(),
+          " primitive(s) of mesh ", m, "; the loaded character has ",
+          next < by_node.size() ? absl::StrCat(by_node[next].size(), " for node '",
+                                               by_node[next].front()->node_name, "'")
+                                : std::string("no more mesh instances")));
+    }
+    Instance instance{n, m, by_node[next++]};
+    if (!name.empty() && name != instance.primitives.front()->node_name) {
+      report->notes.push_back(absl::StrCat("glTF node ", n, " '", name, "' matched to '",
+                                           instance.primitives.front()->node_name, "' by order"));
+    }
+    for (size_t p = 0; p < primitives.size(); ++p) {
+      const int count = j["accessors"][primitives[p]["attributes"]["POSITION"].get<int>()]["count"];
+      if (count != instance.primitives[p]->num_vertices()) {
         return absl::InvalidArgumentError(absl::StrCat(
             file, ": mesh ", m, " ('", j["meshes"][m].value("name", ""), "') primitive ", p,
-            " has ", count, " vertices; the loader read ", s->num_vertices(), " for node '",
-            s->node_name, "'"));
+            " of node '", name, "' has ", count, " vertices; the loader read ",
+            instance.primitives[p]->num_vertices()));
       }
-      instance.primitives.push_back(s);
     }
     instances.push_back(std::move(instance));
+  }
+  if (next != by_node.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(file, ": the loader read ", by_node.size(),
+                                                   " nodes with meshes, the glTF scene has ", next));
   }
 
   // Remove the input's skins, animations and old joint weights.
@@ -928,6 +935,56 @@ aiScene* SceneOfMesh(const Mesh& mesh, const std::string& name) {
   return scene;
 }
 
+// assimp 5.2's binary FBX writer (FBX 7.5, 64-bit record headers) leaves out the null
+// record that must close every nested list, so neither assimp nor Blender can read its
+// files back ("block offset is out of range", "failed to read nested block sentinel").
+// Re-serialises the record tree with those sentinels; properties are copied unchanged.
+absl::StatusOr<std::string> AddFbxNestedListSentinels(const std::string& in,
+                                                      const std::string& file) {
+  constexpr size_t kHeader = 27, kRecord = 25;
+  if (in.size() < kHeader + kRecord || in.compare(0, 20, "Kaydara FBX Binary  ") != 0) {
+    return absl::InternalError(absl::StrCat(file, ": not a binary FBX file"));
+  }
+  uint32_t version = 0;
+  std::memcpy(&version, in.data() + 23, 4);
+  if (version < 7500) return in;  // 32-bit headers: not the writer this works around
+  auto u64 = [&](size_t at) {
+    uint64_t v = 0;
+    std::memcpy(&v, in.data() + at, 8);
+    return v;
+  };
+  std::string out = in.substr(0, kHeader);
+  // Copies the records in [at, end) (stopping at a null record), with sentinels.
+  std::function<absl::StatusOr<size_t>(size_t, size_t)> copy =
+      [&](size_t at, size_t end) -> absl::StatusOr<size_t> {
+    while (at + kRecord <= end) {
+      const uint64_t record_end = u64(at);
+      if (record_end == 0) return at + kRecord;  // an existing null record
+      const uint64_t props_length = u64(at + 16);
+      const size_t name_length = static_cast<uint8_t>(in[at + 24]);
+      const size_t props_end = at + kRecord + name_length + props_length;
+      if (record_end > end || props_end > record_end) {
+        return absl::InternalError(
+            absl::StrCat(file, ": FBX record at byte ", at, " ends past its parent"));
+      }
+      const size_t start = out.size();
+      out.append(in, at, props_end - at);
+      if (props_end < record_end) {
+        ASSIGN_OR_RETURN(const size_t children_end, copy(props_end, record_end));
+        (void)children_end;
+        out.append(kRecord, '\0');
+      }
+      const uint64_t new_end = out.size();
+      std::memcpy(&out[start], &new_end, 8);
+      at = record_end;
+    }
+    return at;
+  };
+  ASSIGN_OR_RETURN(const size_t top_end, copy(kHeader, in.size()));
+  out.append(in, top_end - kRecord, std::string::npos);  // the top null record and footer
+  return out;
+}
+
 absl::Status WriteWithAssimp(const fs::path& target_file, const std::vector<MeshSource>& sources,
                              const Mesh* plain_mesh, const PartSkin& skin, const fs::path& output,
                              SkinnedWriteReport* report) {
@@ -1039,8 +1096,10 @@ absl::Status WriteWithAssimp(const fs::path& target_file, const std::vector<Mesh
   delete[] scene->mAnimations;
   aiAnimation* animation = new aiAnimation();
   animation->mName = skin.animation_name;
-  animation->mTicksPerSecond = skin.frames_per_second;
-  animation->mDuration = std::max(0, skin.num_frames() - 1);
+  // Keys in seconds (one tick per second): the COLLADA exporter writes key times as they
+  // are, the others divide by mTicksPerSecond, so this is the one choice all agree on.
+  animation->mTicksPerSecond = 1;
+  animation->mDuration = std::max(0, skin.num_frames() - 1) / skin.frames_per_second;
   animation->mNumChannels = skin.num_joints();
   animation->mChannels = new aiNodeAnim*[skin.num_joints()];
   for (int k = 0; k < skin.num_joints(); ++k) {
@@ -1054,9 +1113,10 @@ absl::Status WriteWithAssimp(const fs::path& target_file, const std::vector<Mesh
     for (unsigned f = 0; f < frames; ++f) {
       const Eigen::Vector3f& t = skin.translations[f][k];
       const Eigen::Quaternionf& q = skin.rotations[f][k];
-      channel->mPositionKeys[f] = aiVectorKey(f, aiVector3D(t.x(), t.y(), t.z()));
-      channel->mRotationKeys[f] = aiQuatKey(f, aiQuaternion(q.w(), q.x(), q.y(), q.z()));
-      channel->mScalingKeys[f] = aiVectorKey(f, aiVector3D(1, 1, 1));
+      const double time = f / skin.frames_per_second;
+      channel->mPositionKeys[f] = aiVectorKey(time, aiVector3D(t.x(), t.y(), t.z()));
+      channel->mRotationKeys[f] = aiQuatKey(time, aiQuaternion(q.w(), q.x(), q.y(), q.z()));
+      channel->mScalingKeys[f] = aiVectorKey(time, aiVector3D(1, 1, 1));
     }
     animation->mChannels[k] = channel;
   }
@@ -1071,6 +1131,13 @@ absl::Status WriteWithAssimp(const fs::path& target_file, const std::vector<Mesh
   if (exporter.Export(scene.get(), format, output.string()) != AI_SUCCESS) {
     return absl::InternalError(absl::StrCat("assimp's ", format, " exporter could not write ",
                                             output.string(), ": ", exporter.GetErrorString()));
+  }
+  if (format == "fbx") {
+    ASSIGN_OR_RETURN(const std::string written, ReadBytes(output, "written FBX"));
+    ASSIGN_OR_RETURN(const std::string fixed, AddFbxNestedListSentinels(written, output.string()));
+    std::ofstream out(output, std::ios::binary | std::ios::trunc);
+    out << fixed;
+    if (!out) return absl::InternalError(absl::StrCat("writing ", output.string(), " failed"));
   }
   return absl::OkStatus();
 }
