@@ -15,6 +15,9 @@ if(RIGLESS_BUILD_TESTS)
   rigless_add_test(bvh_test SOURCES bvh_test.cc LIBS rigless_core GTest::gmock)
   rigless_add_test(gltf_writer_test SOURCES gltf_writer_test.cc LIBS rigless_core GTest::gmock assimp::assimp
                    nlohmann_json::nlohmann_json)
+  rigless_add_test(skinned_export_test SOURCES skinned_export_test.cc LIBS rigless_core GTest::gmock
+                   nlohmann_json::nlohmann_json)
+  rigless_add_test(bvh_body_test SOURCES bvh_body_test.cc LIBS rigless_core GTest::gmock)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/character_test.cc)
     rigless_add_test(character_test SOURCES character_test.cc LIBS rigless_core GTest::gmock)
   endif()
