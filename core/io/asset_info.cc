@@ -25,13 +25,11 @@ void DescribeNodes(const aiScene* scene, const aiNode* node, std::string* out) {
     if (mesh->mMaterialIndex < scene->mNumMaterials) {
       scene->mMaterials[mesh->mMaterialIndex]->Get(AI_MATKEY_NAME, material);
     }
-    absl::StrAppendFormat(out, "  %s/%s: %u vertices, %u faces, %u UV set(s), %s, material '%s'%s\n",
-                          node->mName.C_Str(), mesh->mName.C_Str(), mesh->mNumVertices,
-                          mesh->mNumFaces, mesh->GetNumUVChannels(),
-                          mesh->HasNormals() ? "normals" : "no normals", material.C_Str(),
-                          mesh->mNumBones > 0 ? absl::StrCat(", skinned (", mesh->mNumBones,
-                                                             " bones)")
-                                              : "");
+    absl::StrAppendFormat(
+        out, "  %s/%s: %u vertices, %u faces, %u UV set(s), %s, material '%s'%s\n",
+        node->mName.C_Str(), mesh->mName.C_Str(), mesh->mNumVertices, mesh->mNumFaces,
+        mesh->GetNumUVChannels(), mesh->HasNormals() ? "normals" : "no normals", material.C_Str(),
+        mesh->mNumBones > 0 ? absl::StrCat(", skinned (", mesh->mNumBones, " bones)") : "");
   }
   for (unsigned c = 0; c < node->mNumChildren; ++c) DescribeNodes(scene, node->mChildren[c], out);
 }
@@ -57,8 +55,9 @@ absl::StatusOr<std::string> DescribeAssetFile(const std::filesystem::path& path)
   }
   if (ext == ".obj" || ext == ".ply" || ext == ".off" || ext == ".stl") {
     ASSIGN_OR_RETURN(const Mesh mesh, ReadMesh(path));
-    absl::StrAppendFormat(&out, "plain mesh: %d vertices, %d triangles; no materials, skeleton "
-                                "or clips are read from it\n",
+    absl::StrAppendFormat(&out,
+                          "plain mesh: %d vertices, %d triangles; no materials, skeleton "
+                          "or clips are read from it\n",
                           mesh.num_vertices(), mesh.num_faces());
     return out;
   }
@@ -91,8 +90,9 @@ absl::StatusOr<std::string> DescribeAssetFile(const std::filesystem::path& path)
   for (int p : skeleton.parents) roots += p < 0;
   absl::StrAppendFormat(&out, "skeleton: %d joints, %d root(s) ('%s')\n", skeleton.num_joints(),
                         roots, skeleton.joint_names.front());
-  absl::StrAppendFormat(&out, "as a rigless character: %d vertices after merging seams, %zu of %zu "
-                              "mesh instances kept",
+  absl::StrAppendFormat(&out,
+                        "as a rigless character: %d vertices after merging seams, %zu of %zu "
+                        "mesh instances kept",
                         character->rest.num_vertices(), character->report.kept_meshes.size(),
                         character->sources.size());
   for (const std::string& dropped : character->report.dropped_meshes) {
@@ -102,8 +102,8 @@ absl::StatusOr<std::string> DescribeAssetFile(const std::filesystem::path& path)
   for (const AnimationClip& clip : character->clips) {
     size_t keys = 0;
     for (const JointTrack& track : clip.tracks) {
-      keys = std::max({keys, track.translations.size(), track.rotations.size(),
-                       track.scales.size()});
+      keys =
+          std::max({keys, track.translations.size(), track.rotations.size(), track.scales.size()});
     }
     const double length = clip.duration_s - clip.start_s;
     absl::StrAppendFormat(&out, "  '%s': %zu frames, %.3f s%s\n", clip.name, keys, length,

@@ -81,17 +81,19 @@ absl::StatusOr<BvhBody> BuildBvhBody(const BvhMotion& motion, const BvhBodyOptio
   for (const Segment& s : segments) {
     const float length = (s.b - s.a).norm();
     if (!(length > options.min_length_of_height * height) || !(height > 0)) continue;
-    const float r = std::clamp(options.radius_of_length * length,
-                               options.min_radius_of_height * height,
-                               options.max_radius_of_height * height);
+    const float r =
+        std::clamp(options.radius_of_length * length, options.min_radius_of_height * height,
+                   options.max_radius_of_height * height);
     body.bones.push_back({s.joint, s.a, s.b, static_cast<int>(vertices.size())});
     AddPrism(s.a, s.b, r, &vertices, &faces);
     body.vertex_joint.insert(body.vertex_joint.end(), kVerticesPerBone, s.joint);
   }
   if (body.bones.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "BVH body: no bone is longer than ", options.min_length_of_height, " of the skeleton's "
-        "height (", height, " file units)"));
+    return absl::InvalidArgumentError(absl::StrCat("BVH body: no bone is longer than ",
+                                                   options.min_length_of_height,
+                                                   " of the skeleton's "
+                                                   "height (",
+                                                   height, " file units)"));
   }
   body.rest.vertices.resize(static_cast<Eigen::Index>(vertices.size()), 3);
   for (size_t v = 0; v < vertices.size(); ++v) body.rest.vertices.row(v) = vertices[v].transpose();

@@ -88,7 +88,8 @@ TEST(BvhBodyTest, MocapFilesGetABody) {
     const absl::StatusOr<BvhBody> body = BuildBvhBody(*motion);
     ASSERT_TRUE(body.ok()) << body.status();
     EXPECT_GT(body->bones.size(), 15u) << name;
-    const float height = body->rest.vertices.col(1).maxCoeff() - body->rest.vertices.col(1).minCoeff();
+    const float height =
+        body->rest.vertices.col(1).maxCoeff() - body->rest.vertices.col(1).minCoeff();
     ExpectBodyFollowsSkeleton(*motion, *body, 1e-4f * height);
   }
 }

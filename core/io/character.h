@@ -132,7 +132,7 @@ struct MeshSource {
   int scene_node = -1;
   int mesh_index = -1;
   Binding binding = Binding::kSkinned;
-  int joint = -1;  // kRigid, kStatic (0), kDropped under a joint: the joint; kSkinned: -1
+  int joint = -1;           // kRigid, kStatic (0), kDropped under a joint: the joint; kSkinned: -1
   std::string drop_reason;  // kDropped: why (also in CharacterLoadReport::dropped_meshes)
   // Maps the mesh's own vertex positions (as stored in the file, in its mesh space) to the
   // rest pose in world space: the skin's mesh space for skinned meshes, the joint's bind

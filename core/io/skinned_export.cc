@@ -1,10 +1,10 @@
 #include "core/io/skinned_export.h"
 
-#include <assimp/Exporter.hpp>
-#include <assimp/Importer.hpp>
 #include <assimp/scene.h>
 
 #include <algorithm>
+#include <assimp/Exporter.hpp>
+#include <assimp/Importer.hpp>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -66,14 +66,13 @@ absl::StatusOr<PartSkin> BuildPartSkin(const Mesh& rest, const Character* charac
         absl::StrCat("part skin: frames per second must be > 0, got ", frames_per_second));
   }
   if (!part_names.empty() && static_cast<int>(part_names.size()) != num_parts) {
-    return absl::InvalidArgumentError(absl::StrCat("part skin: ", part_names.size(),
-                                                   " part names for ", num_parts, " parts"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("part skin: ", part_names.size(), " part names for ", num_parts, " parts"));
   }
   for (size_t f = 0; f < frames.size(); ++f) {
     if (frames[f].num_parts() != num_parts) {
-      return absl::InvalidArgumentError(absl::StrCat("part skin: frame ", f, " has ",
-                                                     frames[f].num_parts(), " parts, not ",
-                                                     num_parts));
+      return absl::InvalidArgumentError(absl::StrCat(
+          "part skin: frame ", f, " has ", frames[f].num_parts(), " parts, not ", num_parts));
     }
   }
   ASSIGN_OR_RETURN(const SparseWeights kept, KeepTopInfluences(weights, influences));
@@ -84,15 +83,14 @@ absl::StatusOr<PartSkin> BuildPartSkin(const Mesh& rest, const Character* charac
   for (int i = 0; i < kept.num_vertices(); ++i) {
     for (int j = 0; j < kept.influences(); ++j) part_mass[kept.parts(i, j)] += kept.weights(i, j);
   }
-  const int most_used = static_cast<int>(
-      std::max_element(part_mass.begin(), part_mass.end()) - part_mass.begin());
+  const int most_used =
+      static_cast<int>(std::max_element(part_mass.begin(), part_mass.end()) - part_mass.begin());
   if (character != nullptr) {
     const int num_bones = character->skeleton.num_joints();
     if (character->weights.rows() != rest.num_vertices()) {
-      return absl::InvalidArgumentError(absl::StrCat("part skin: the character has ",
-                                                     character->weights.rows(),
-                                                     " weighted vertices, the rest mesh ",
-                                                     rest.num_vertices()));
+      return absl::InvalidArgumentError(
+          absl::StrCat("part skin: the character has ", character->weights.rows(),
+                       " weighted vertices, the rest mesh ", rest.num_vertices()));
     }
     Eigen::MatrixXd overlap = Eigen::MatrixXd::Zero(num_bones, num_parts);
     for (int i = 0; i < kept.num_vertices(); ++i) {
@@ -135,8 +133,8 @@ absl::StatusOr<PartSkin> BuildPartSkin(const Mesh& rest, const Character* charac
   for (int k = 0; k < num_parts; ++k) {
     if (!used[k]) continue;
     joint_of_part[k] = skin.num_joints();
-    std::string name = part_names.empty() || part_names[k].empty() ? absl::StrCat("part_", k)
-                                                                    : part_names[k];
+    std::string name =
+        part_names.empty() || part_names[k].empty() ? absl::StrCat("part_", k) : part_names[k];
     if (taken.count(name) > 0) name += "_part";
     skin.joint_names.push_back(name);
     skin.joint_part.push_back(k);
@@ -304,8 +302,8 @@ absl::StatusOr<GltfDocument> ReadGltf(const fs::path& path) {
   std::string text;
   if (bytes.size() >= 12 && bytes.compare(0, 4, "glTF") == 0) {
     if (Le32(bytes, 4) != 2) {
-      return absl::InvalidArgumentError(absl::StrCat(file, ": GLB version ", Le32(bytes, 4),
-                                                     ", only 2 is supported"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": GLB version ", Le32(bytes, 4), ", only 2 is supported"));
     }
     size_t at = 12;
     while (at + 8 <= bytes.size()) {
@@ -376,8 +374,8 @@ absl::StatusOr<GltfDocument> ReadGltf(const fs::path& path) {
       image["bufferView"] = doc.j["bufferViews"].size() - 1;
       if (!image.contains("mimeType")) {
         image["mimeType"] = absl::StartsWith(uri, "data:image/jpeg") ? "image/jpeg"
-                            : absl::StartsWith(uri, "data:")        ? "image/png"
-                                                                    : MimeTypeOf(uri);
+                            : absl::StartsWith(uri, "data:")         ? "image/png"
+                                                                     : MimeTypeOf(uri);
       }
     }
   }
@@ -418,8 +416,8 @@ void ForEachAccessorRef(json& j, F&& f) {
   if (j.contains("nodes")) {
     for (json& node : j["nodes"]) {
       if (node.contains("extensions") && node["extensions"].contains("EXT_mesh_gpu_instancing")) {
-        for (auto& [name, index] : node["extensions"]["EXT_mesh_gpu_instancing"]["attributes"]
-                                       .items()) {
+        for (auto& [name, index] :
+             node["extensions"]["EXT_mesh_gpu_instancing"]["attributes"].items()) {
           f(index);
         }
       }
@@ -622,7 +620,8 @@ absl::Status WriteEditedGltf(const fs::path& target_file, const std::vector<Mesh
   // sources are matched by node order, and checked by name and vertex counts).
   std::vector<std::vector<const MeshSource*>> by_node;
   for (const MeshSource& s : sources) {
-    if (by_node.empty() || by_node.back().front()->scene_node != s.scene_node) by_node.emplace_back();
+    if (by_node.empty() || by_node.back().front()->scene_node != s.scene_node)
+      by_node.emplace_back();
     by_node.back().push_back(&s);
   }
   struct Instance {
@@ -639,12 +638,12 @@ absl::Status WriteEditedGltf(const fs::path& target_file, const std::vector<Mesh
     const std::string name = node.value("name", std::string());
     const json& primitives = j["meshes"][m]["primitives"];
     if (next >= by_node.size() || by_node[next].size() != primitives.size()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          file, ": node ", n, " ('", name, "') has ", primitives.size(),
-          " primitive(s) of mesh ", m, "; the loaded character has ",
-          next < by_node.size() ? absl::StrCat(by_node[next].size(), " for node '",
-                                               by_node[next].front()->node_name, "'")
-                                : std::string("no more mesh instances")));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": node ", n, " ('", name, "') has ", primitives.size(),
+                       " primitive(s) of mesh ", m, "; the loaded character has ",
+                       next < by_node.size() ? absl::StrCat(by_node[next].size(), " for node '",
+                                                            by_node[next].front()->node_name, "'")
+                                             : std::string("no more mesh instances")));
     }
     Instance instance{n, m, by_node[next++]};
     if (!name.empty() && name != instance.primitives.front()->node_name) {
@@ -654,17 +653,18 @@ absl::Status WriteEditedGltf(const fs::path& target_file, const std::vector<Mesh
     for (size_t p = 0; p < primitives.size(); ++p) {
       const int count = j["accessors"][primitives[p]["attributes"]["POSITION"].get<int>()]["count"];
       if (count != instance.primitives[p]->num_vertices()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            file, ": mesh ", m, " ('", j["meshes"][m].value("name", ""), "') primitive ", p,
-            " of node '", name, "' has ", count, " vertices; the loader read ",
-            instance.primitives[p]->num_vertices()));
+        return absl::InvalidArgumentError(
+            absl::StrCat(file, ": mesh ", m, " ('", j["meshes"][m].value("name", ""),
+                         "') primitive ", p, " of node '", name, "' has ", count,
+                         " vertices; the loader read ", instance.primitives[p]->num_vertices()));
       }
     }
     instances.push_back(std::move(instance));
   }
   if (next != by_node.size()) {
     return absl::InvalidArgumentError(absl::StrCat(file, ": the loader read ", by_node.size(),
-                                                   " nodes with meshes, the glTF scene has ", next));
+                                                   " nodes with meshes, the glTF scene has ",
+                                                   next));
   }
 
   // Remove the input's skins, animations and old joint weights.
@@ -822,12 +822,12 @@ absl::Status WriteEditedGltf(const fs::path& target_file, const std::vector<Mesh
       SetTrs(Eigen::Translation3f(-skin.joint_rest[joint]) * first.to_rest, &node);
       reparented.insert(instance.node);
       ++report->reparented_nodes;
-      report->notes.push_back(absl::StrCat(
-          "'", first.node_name, "' (", first.binding == MeshSource::Binding::kDropped
-                                           ? absl::StrCat("not seen by the network: ",
-                                                          first.drop_reason)
-                                           : std::string("unskinned under a bone"),
-          ") follows joint '", skin.joint_names[joint], "'"));
+      report->notes.push_back(
+          absl::StrCat("'", first.node_name, "' (",
+                       first.binding == MeshSource::Binding::kDropped
+                           ? absl::StrCat("not seen by the network: ", first.drop_reason)
+                           : std::string("unskinned under a bone"),
+                       ") follows joint '", skin.joint_names[joint], "'"));
     }
   }
 
@@ -849,13 +849,13 @@ absl::Status WriteEditedGltf(const fs::path& target_file, const std::vector<Mesh
     samplers.push_back({{"input", input},
                         {"output", AddAccessor(&doc, Bytes(t), 5126, frames, "VEC3")},
                         {"interpolation", "LINEAR"}});
-    channels.push_back(
-        {{"sampler", samplers.size() - 1}, {"target", {{"node", joint_node[k]}, {"path", "translation"}}}});
+    channels.push_back({{"sampler", samplers.size() - 1},
+                        {"target", {{"node", joint_node[k]}, {"path", "translation"}}}});
     samplers.push_back({{"input", input},
                         {"output", AddAccessor(&doc, Bytes(r), 5126, frames, "VEC4")},
                         {"interpolation", "LINEAR"}});
-    channels.push_back(
-        {{"sampler", samplers.size() - 1}, {"target", {{"node", joint_node[k]}, {"path", "rotation"}}}});
+    channels.push_back({{"sampler", samplers.size() - 1},
+                        {"target", {{"node", joint_node[k]}, {"path", "rotation"}}}});
   }
   j["animations"] = json::array(
       {{{"name", skin.animation_name}, {"samplers", samplers}, {"channels", channels}}});
@@ -912,7 +912,7 @@ aiScene* SceneOfMesh(const Mesh& mesh, const std::string& name) {
   node->mMeshes = new unsigned[1]{0};
   AddChild(scene->mRootNode, node);
   scene->mNumMaterials = 1;
-  scene->mMaterials = new aiMaterial*[1]{new aiMaterial()};
+  scene->mMaterials = new aiMaterial* [1] { new aiMaterial() };
   aiMesh* m = new aiMesh();
   m->mName = name;
   m->mMaterialIndex = 0;
@@ -931,7 +931,7 @@ aiScene* SceneOfMesh(const Mesh& mesh, const std::string& name) {
                                             static_cast<unsigned>(mesh.faces(f, 2))};
   }
   scene->mNumMeshes = 1;
-  scene->mMeshes = new aiMesh*[1]{m};
+  scene->mMeshes = new aiMesh* [1] { m };
   return scene;
 }
 
@@ -990,10 +990,10 @@ absl::Status WriteWithAssimp(const fs::path& target_file, const std::vector<Mesh
                              SkinnedWriteReport* report) {
   const std::string file = target_file.string();
   const std::string ext = Lower(output.extension().string());
-  const std::string format = ext == ".fbx"    ? "fbx"
-                             : ext == ".dae"  ? "collada"
-                             : ext == ".glb"  ? "glb2"
-                                              : "gltf2";
+  const std::string format = ext == ".fbx"   ? "fbx"
+                             : ext == ".dae" ? "collada"
+                             : ext == ".glb" ? "glb2"
+                                             : "gltf2";
   Assimp::Importer importer;
   std::unique_ptr<aiScene> scene;
   if (plain_mesh != nullptr) {
@@ -1026,17 +1026,17 @@ absl::Status WriteWithAssimp(const fs::path& target_file, const std::vector<Mesh
   std::set<unsigned> done_meshes;
   std::set<aiNode*> reparented;
   for (const MeshSource& s : sources) {
-    if (s.scene_node < 0 || s.scene_node >= static_cast<int>(nodes.size()) ||
-        s.mesh_index < 0 || s.mesh_index >= static_cast<int>(scene->mNumMeshes)) {
+    if (s.scene_node < 0 || s.scene_node >= static_cast<int>(nodes.size()) || s.mesh_index < 0 ||
+        s.mesh_index >= static_cast<int>(scene->mNumMeshes)) {
       return absl::InvalidArgumentError(absl::StrCat(file, ": mesh '", s.mesh_name, "' of node '",
                                                      s.node_name, "' is not in assimp's scene"));
     }
     aiNode* node = nodes[s.scene_node];
     aiMesh* mesh = scene->mMeshes[s.mesh_index];
     if (static_cast<int>(mesh->mNumVertices) != s.num_vertices()) {
-      return absl::InvalidArgumentError(absl::StrCat(file, ": mesh '", s.mesh_name, "' has ",
-                                                     mesh->mNumVertices, " vertices, the loader read ",
-                                                     s.num_vertices()));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": mesh '", s.mesh_name, "' has ", mesh->mNumVertices,
+                       " vertices, the loader read ", s.num_vertices()));
     }
     if (s.binding == MeshSource::Binding::kSkinned) {
       ++report->skinned_primitives;
@@ -1078,16 +1078,16 @@ absl::Status WriteWithAssimp(const fs::path& target_file, const std::vector<Mesh
       if (ancestor_moved) continue;
       const int joint = JointOfPiece(skin, s.joint);
       if (node->mParent != nullptr) RemoveChild(node->mParent, node);
-      node->mTransformation =
-          ToAssimp(Eigen::Translation3f(-skin.joint_rest[joint]) * s.to_rest);
+      node->mTransformation = ToAssimp(Eigen::Translation3f(-skin.joint_rest[joint]) * s.to_rest);
       AddChild(joint_nodes[joint], node);
       reparented.insert(node);
       ++report->reparented_nodes;
-      report->notes.push_back(absl::StrCat(
-          "'", s.node_name, "' (", s.binding == MeshSource::Binding::kDropped
-                                       ? absl::StrCat("not seen by the network: ", s.drop_reason)
-                                       : std::string("unskinned under a bone"),
-          ") follows joint '", skin.joint_names[joint], "'"));
+      report->notes.push_back(
+          absl::StrCat("'", s.node_name, "' (",
+                       s.binding == MeshSource::Binding::kDropped
+                           ? absl::StrCat("not seen by the network: ", s.drop_reason)
+                           : std::string("unskinned under a bone"),
+                       ") follows joint '", skin.joint_names[joint], "'"));
     }
   }
 
@@ -1121,9 +1121,8 @@ absl::Status WriteWithAssimp(const fs::path& target_file, const std::vector<Mesh
     animation->mChannels[k] = channel;
   }
   scene->mNumAnimations = 1;
-  scene->mAnimations = new aiAnimation*[1]{animation};
-  const std::string replaced =
-      Replaced(plain_mesh != nullptr ? 0 : 1, old_animations, skin);
+  scene->mAnimations = new aiAnimation* [1] { animation };
+  const std::string replaced = Replaced(plain_mesh != nullptr ? 0 : 1, old_animations, skin);
   report->notes.insert(report->notes.begin(), replaced);
   report->writer = absl::StrCat("assimp ", format, " exporter");
 
@@ -1151,10 +1150,9 @@ absl::Status WriteSkinnedAsset(const fs::path& target_file, const std::vector<Me
   (void)character;
   const std::string ext = Lower(output.extension().string());
   if (!IsSkinnedOutputExtension(ext)) {
-    return absl::InvalidArgumentError(absl::StrCat("output ", output.string(),
-                                                   ": unknown extension '", ext,
-                                                   "'; skinned output writes ",
-                                                   kSkinnedOutputExtensions));
+    return absl::InvalidArgumentError(
+        absl::StrCat("output ", output.string(), ": unknown extension '", ext,
+                     "'; skinned output writes ", kSkinnedOutputExtensions));
   }
   SkinnedWriteReport local;
   if (report == nullptr) report = &local;

@@ -51,8 +51,8 @@ namespace rigless {
 // The part skin of a target: joints, per-vertex influences and the per-frame joint motion.
 struct PartSkin {
   // J joints, one per used part, in increasing part order.
-  std::vector<std::string> joint_names;  // unique; canonical slot names or "part_<k>"
-  std::vector<int> joint_part;           // part id (0..K-1) of each joint
+  std::vector<std::string> joint_names;     // unique; canonical slot names or "part_<k>"
+  std::vector<int> joint_part;              // part id (0..K-1) of each joint
   std::vector<Eigen::Vector3f> joint_rest;  // rest position = part centre, world units
   // Per row of the rest mesh: `influences` (joint index, weight) pairs, largest first,
   // weights summing to 1 (unused trailing slots: joint 0, weight 0).
@@ -107,10 +107,10 @@ bool IsSkinnedOutputExtension(const std::string& extension);
 constexpr char kSkinnedOutputExtensions[] = ".glb, .gltf, .fbx, .dae";
 
 struct SkinnedWriteReport {
-  int skinned_primitives = 0;  // primitives (mesh instances) given the part skin
-  int reparented_nodes = 0;    // unskinned pieces moved under a part joint
-  int static_primitives = 0;   // meshes under no bone, left where they are
-  int unmapped_vertices = 0;   // vertices the network did not see, following their bone
+  int skinned_primitives = 0;      // primitives (mesh instances) given the part skin
+  int reparented_nodes = 0;        // unskinned pieces moved under a part joint
+  int static_primitives = 0;       // meshes under no bone, left where they are
+  int unmapped_vertices = 0;       // vertices the network did not see, following their bone
   std::vector<std::string> notes;  // one line per thing the user should know
   std::string writer;              // "glTF document edit" or "assimp <format id>"
 };

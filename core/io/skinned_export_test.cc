@@ -44,7 +44,8 @@ Fixture MakeFixture(const fs::path& file, int frames, int influences) {
     PartTransforms t = PartTransforms::Identity(f.weights.num_parts);
     for (int k = 0; k < t.num_parts(); ++k) {
       const Eigen::Vector3f axis(n(rng), n(rng), n(rng));
-      t.rotations[k] = Eigen::AngleAxisf(0.2f * frame / frames, axis.normalized()).toRotationMatrix();
+      t.rotations[k] =
+          Eigen::AngleAxisf(0.2f * frame / frames, axis.normalized()).toRotationMatrix();
       t.translations[k] = 0.02f * height * frame * Eigen::Vector3f(n(rng), n(rng), n(rng));
     }
     transforms.push_back(t);
@@ -96,9 +97,9 @@ TEST(SkinnedExportTest, KnightGlbKeepsTheAssetAndPlaysTheSkin) {
   const Fixture f = MakeFixture(knight, 5, 8);
   const fs::path out = fs::path(::testing::TempDir()) / "knight_skinned.glb";
   SkinnedWriteReport report;
-  ASSERT_TRUE(WriteSkinnedAsset(knight, f.character.sources, nullptr, &f.character, f.skin, out,
-                                &report)
-                  .ok());
+  ASSERT_TRUE(
+      WriteSkinnedAsset(knight, f.character.sources, nullptr, &f.character, f.skin, out, &report)
+          .ok());
   EXPECT_EQ(report.writer, "glTF document edit");
   EXPECT_EQ(report.skinned_primitives, 6);
   EXPECT_EQ(report.reparented_nodes, 9);  // 5 shields, 2 swords, helmet, cape
@@ -135,8 +136,9 @@ TEST(SkinnedExportTest, KnightGlbKeepsTheAssetAndPlaysTheSkin) {
   for (int frame : {0, 2, 4}) {
     const Vertices posed = PoseAtTime(*reloaded, 0, frame / 30.0);
     int matched = 0;
-    const double error = WorstPlaybackError(f.character.rest, PlayPartSkin(f.character.rest, f.skin, frame),
-                                            reloaded->rest, posed, &matched);
+    const double error =
+        WorstPlaybackError(f.character.rest, PlayPartSkin(f.character.rest, f.skin, frame),
+                           reloaded->rest, posed, &matched);
     EXPECT_GT(matched, f.character.rest.num_vertices() * 9 / 10) << "frame " << frame;
     EXPECT_LT(error, 1e-5 * height) << "frame " << frame;
   }
@@ -149,9 +151,9 @@ TEST(SkinnedExportTest, KnightFbxAndColladaKeepEveryPrimitive) {
   for (const char* name : {"knight_skinned.fbx", "knight_skinned.dae"}) {
     const fs::path out = fs::path(::testing::TempDir()) / name;
     SkinnedWriteReport report;
-    ASSERT_TRUE(WriteSkinnedAsset(knight, f.character.sources, nullptr, &f.character, f.skin, out,
-                                  &report)
-                    .ok())
+    ASSERT_TRUE(
+        WriteSkinnedAsset(knight, f.character.sources, nullptr, &f.character, f.skin, out, &report)
+            .ok())
         << name;
     EXPECT_THAT(report.writer, HasSubstr("assimp"));
     absl::StatusOr<Character> reloaded = LoadCharacter(out);
@@ -176,16 +178,15 @@ TEST(SkinnedExportTest, PlainMeshTargetGetsOneSkinnedMesh) {
   const PartCentres centres = *PartWeightedCentres(mesh.vertices, w);
   PartTransforms t = PartTransforms::Identity(2);
   t.translations[1] = Eigen::Vector3f(0, 0.5f, 0);
-  const PartSkin skin =
-      *BuildPartSkin(mesh, nullptr, w, centres, {PartTransforms::Identity(2), t}, {"a", ""}, {"a"},
-                     10, 2);
+  const PartSkin skin = *BuildPartSkin(mesh, nullptr, w, centres, {PartTransforms::Identity(2), t},
+                                       {"a", ""}, {"a"}, 10, 2);
   EXPECT_EQ(skin.joint_names, (std::vector<std::string>{"a_part", "part_1"}));
   const Vertices played = PlayPartSkin(mesh, skin, 1);
   EXPECT_NEAR(played(1, 1), 0.125f, 1e-6f);  // 0.25 of the 0.5 lift
   const fs::path out = fs::path(::testing::TempDir()) / "plain_skinned.glb";
-  ASSERT_TRUE(WriteSkinnedAsset("tetra.obj", SourcesForPlainMesh(mesh, "tetra"), &mesh, nullptr,
-                                skin, out)
-                  .ok());
+  ASSERT_TRUE(
+      WriteSkinnedAsset("tetra.obj", SourcesForPlainMesh(mesh, "tetra"), &mesh, nullptr, skin, out)
+          .ok());
   absl::StatusOr<Character> reloaded = LoadCharacter(out);
   ASSERT_TRUE(reloaded.ok()) << reloaded.status();
   ASSERT_EQ(reloaded->clips.size(), 1u);
@@ -216,9 +217,8 @@ TEST(SkinnedExportTest, KhronosValidatorAcceptsTheEditedDocument) {
   ASSERT_TRUE(
       WriteSkinnedAsset(knight, f.character.sources, nullptr, &f.character, f.skin, out).ok());
   const fs::path log = fs::path(::testing::TempDir()) / "validator.json";
-  const int rc = std::system(("node " + script.string() + " " + out.string() + " > " +
-                              log.string() + " 2>&1")
-                                 .c_str());
+  const int rc = std::system(
+      ("node " + script.string() + " " + out.string() + " > " + log.string() + " 2>&1").c_str());
   const std::string text = *ReadFileBytes(log, "validator output");
   EXPECT_EQ(rc, 0) << text;
   EXPECT_THAT(text, HasSubstr("\"numErrors\": 0"));

@@ -49,8 +49,7 @@ absl::StatusOr<PartCentres> PartWeightedCentres(const Vertices& rest,
       mass[weights.parts(i, j)] += w;
     }
   }
-  const Eigen::RowVector3f centre =
-      0.5f * (rest.colwise().minCoeff() + rest.colwise().maxCoeff());
+  const Eigen::RowVector3f centre = 0.5f * (rest.colwise().minCoeff() + rest.colwise().maxCoeff());
   PartCentres centres(num_parts, 3);
   for (int k = 0; k < num_parts; ++k) {
     centres.row(k) = mass[k] > 0 ? (sum.row(k) / mass[k]).cast<float>().eval() : centre;
@@ -86,9 +85,8 @@ absl::StatusOr<std::unique_ptr<LbsFitter>> LbsFitter::Create(const Vertices& res
   if (absl::Status s = CheckShapes(rest, weights); !s.ok()) return s;
   const int num_parts = weights.num_parts;
   if (centres.rows() != num_parts || !centres.allFinite()) {
-    return absl::InvalidArgumentError(absl::StrCat("LBS fit: ", centres.rows(),
-                                                   " centres (must be finite) for ", num_parts,
-                                                   " parts"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "LBS fit: ", centres.rows(), " centres (must be finite) for ", num_parts, " parts"));
   }
   std::unique_ptr<LbsFitter> fitter(new LbsFitter());
   fitter->num_parts_ = num_parts;
@@ -107,8 +105,8 @@ absl::StatusOr<std::unique_ptr<LbsFitter>> LbsFitter::Create(const Vertices& res
     for (int j = 0; j < influences; ++j) {
       const int p = weights.parts(i, j);
       const double w = weights.weights(i, j);
-      phi[j].head<3>() = w * (rest.row(i) - centres.row(p)).transpose().cast<double>() /
-                         fitter->scale_;
+      phi[j].head<3>() =
+          w * (rest.row(i) - centres.row(p)).transpose().cast<double>() / fitter->scale_;
       phi[j][3] = w;
     }
     for (int j = 0; j < influences; ++j) {
@@ -136,8 +134,8 @@ absl::StatusOr<PartTransforms> LbsFitter::Fit(const Vertices& posed,
                                                    " vertices; the rest mesh has ", rest_.rows()));
   }
   if (prior != nullptr && prior->num_parts() != num_parts) {
-    return absl::InvalidArgumentError(absl::StrCat("LBS fit: prior has ", prior->num_parts(),
-                                                   " parts, not ", num_parts));
+    return absl::InvalidArgumentError(
+        absl::StrCat("LBS fit: prior has ", prior->num_parts(), " parts, not ", num_parts));
   }
   const PartTransforms identity = PartTransforms::Identity(num_parts);
   const PartTransforms& anchor = prior != nullptr ? *prior : identity;

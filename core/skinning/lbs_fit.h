@@ -18,8 +18,8 @@
 // Thread safety: a constructed LbsFitter is immutable; Fit may run concurrently.
 #pragma once
 
-#include <Eigen/Core>
 #include <Eigen/Cholesky>
+#include <Eigen/Core>
 #include <memory>
 
 #include "absl/status/statusor.h"

@@ -35,18 +35,18 @@
 #include "client/client.h"
 #include "core/base/status_macros.h"
 #include "core/base/version.h"
-#include "core/io/bvh.h"
 #include "core/io/asset_info.h"
+#include "core/io/bvh.h"
 #include "core/io/bvh_body.h"
 #include "core/io/character.h"
 #include "core/io/gltf_writer.h"
 #include "core/io/mesh_io.h"
 #include "core/io/read_file.h"
 #include "core/io/skinned_export.h"
-#include "core/skinning/lbs_fit.h"
-#include "nlohmann/json.hpp"
 #include "core/render/contact_sheet.h"
 #include "core/render/palette.h"
+#include "core/skinning/lbs_fit.h"
+#include "nlohmann/json.hpp"
 #include "server/log.h"
 #include "server/run.h"
 #include "server/server.h"
@@ -305,8 +305,8 @@ absl::StatusOr<SourceMotion> LoadBvhSource(const Args& args, const fs::path& pat
   ASSIGN_OR_RETURN(const int count, FrameCount(args, duration, &motion.fps));
   for (int f = 0; f < count; ++f) {
     const double t = count == 1 ? 0.0 : duration * f / (count - 1);
-    const int frame = std::clamp(static_cast<int>(std::lround(t / bvh->frame_time)), 0,
-                                 bvh->num_frames() - 1);
+    const int frame =
+        std::clamp(static_cast<int>(std::lround(t / bvh->frame_time)), 0, bvh->num_frames() - 1);
     ASSIGN_OR_RETURN(Vertices posed, PoseBvhBody(*bvh, body, frame));
     motion.frames.push_back(std::move(posed));
   }
@@ -473,9 +473,11 @@ absl::StatusOr<OutputPlan> PlanOutput(const Args& args) {
   }
   if (mode == "morph") {
     if (ext != ".glb") {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "--out ", plan.path, ": morph-target output is written as .glb only (or a folder of "
-          "OBJ frames); '", ext, "' needs --output-mode skinned"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("--out ", plan.path,
+                       ": morph-target output is written as .glb only (or a folder of "
+                       "OBJ frames); '",
+                       ext, "' needs --output-mode skinned"));
     }
     plan.kind = OutputPlan::Kind::kMorph;
     return plan;
@@ -543,8 +545,8 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
   if (static_cast<int>(skinning.vertex_count()) != n || top_k < 1 ||
       skinning.part_ids_size() != n * top_k || skinning.weights_size() != n * top_k) {
     return absl::InternalError(absl::StrCat("the server's skinning of ", target.path.string(),
-                                            " has ", skinning.vertex_count(), " vertices x ",
-                                            top_k, " influences; the target has ", n));
+                                            " has ", skinning.vertex_count(), " vertices x ", top_k,
+                                            " influences; the target has ", n));
   }
   SparseWeights weights;
   weights.num_parts = static_cast<int>(skinning.num_parts());
@@ -559,7 +561,8 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
   for (const MeshSource& s : target.sources) taken.push_back(s.node_name);
   const std::vector<std::string> names = PartNames(client);
   const Character* character = target.character ? &*target.character : nullptr;
-  const float height = target.rest.vertices.col(1).maxCoeff() - target.rest.vertices.col(1).minCoeff();
+  const float height =
+      target.rest.vertices.col(1).maxCoeff() - target.rest.vertices.col(1).minCoeff();
   // The difference to the vertex stream with 8 and with 4 influences.
   double error[2] = {0, 0};
   int error_frame[2] = {0, 0}, error_vertex[2] = {0, 0};
@@ -574,14 +577,12 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
                      LbsFitter::Create(target.rest.vertices, kept, centres));
     std::vector<PartTransforms> transforms;
     for (size_t f = 0; f < results.size(); ++f) {
-      ASSIGN_OR_RETURN(PartTransforms t, fitter->Fit(results[f], transforms.empty()
-                                                                     ? nullptr
-                                                                     : &transforms.back()));
+      ASSIGN_OR_RETURN(PartTransforms t,
+                       fitter->Fit(results[f], transforms.empty() ? nullptr : &transforms.back()));
       transforms.push_back(std::move(t));
     }
-    ASSIGN_OR_RETURN(PartSkin skin,
-                     BuildPartSkin(target.rest, character, kept, centres, transforms, names,
-                                   taken, fps, influences));
+    ASSIGN_OR_RETURN(PartSkin skin, BuildPartSkin(target.rest, character, kept, centres, transforms,
+                                                  names, taken, fps, influences));
     for (size_t f = 0; f < results.size(); ++f) {
       const Vertices played = PlayPartSkin(target.rest, skin, static_cast<int>(f));
       Eigen::Index vertex = 0;
@@ -606,15 +607,15 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
   constexpr double kMaxSkinError = 1e-3;
   if (error[0] > kMaxSkinError) {
     return absl::FailedPreconditionError(absl::StrCat(
-        "the result is not linear blend skinning of rigid part transforms (frame ",
-        error_frame[0], ", vertex ", error_vertex[0], " is ", error[0],
-        " of the height away from any skin, limit ", kMaxSkinError,
+        "the result is not linear blend skinning of rigid part transforms (frame ", error_frame[0],
+        ", vertex ", error_vertex[0], " is ", error[0], " of the height away from any skin, limit ",
+        kMaxSkinError,
         "): skinned output cannot carry it; use --output-mode morph or an OBJ folder"));
   }
-  written.note = absl::StrCat("rigless ", kVersion, ": motion of ", args.Get("source"),
-                              " retargeted; part transforms recovered from the vertex stream, ",
-                              "max difference ", error[written.influences == 8 ? 0 : 1],
-                              " of the height");
+  written.note =
+      absl::StrCat("rigless ", kVersion, ": motion of ", args.Get("source"),
+                   " retargeted; part transforms recovered from the vertex stream, ",
+                   "max difference ", error[written.influences == 8 ? 0 : 1], " of the height");
   SkinnedWriteReport report;
   RETURN_IF_ERROR(WriteSkinnedAsset(target.path, target.sources,
                                     target.character ? nullptr : &target.rest, character, written,
@@ -626,18 +627,18 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
       "wrote %s (%s): %d skinned primitives, %d pieces re-parented to part joints, %d static; "
       "%d joints x %zu frames (%d bytes of animation per frame), %.1f KB\n",
       plan.path.c_str(), report.writer.c_str(), report.skinned_primitives, report.reparented_nodes,
-      report.static_primitives, written.num_joints(), results.size(),
-      28 * written.num_joints() + 4, size_error ? 0.0 : bytes / 1e3);
+      report.static_primitives, written.num_joints(), results.size(), 28 * written.num_joints() + 4,
+      size_error ? 0.0 : bytes / 1e3);
   return absl::OkStatus();
 }
 
 absl::Status Retarget(const std::vector<std::string>& argv) {
-  ASSIGN_OR_RETURN(Args args, ParseArgs(argv,
-                                        {"source", "source-rest", "clip", "fps", "frames", "target",
-                                         "out", "sheet", "server", "model", "refine", "smoothing",
-                                         "output-mode", "influences", "token-file", "tls-ca",
-                                         "tls-cert", "tls-key"},
-                                        {"analytic", "help"}));
+  ASSIGN_OR_RETURN(Args args,
+                   ParseArgs(argv,
+                             {"source", "source-rest", "clip", "fps", "frames", "target", "out",
+                              "sheet", "server", "model", "refine", "smoothing", "output-mode",
+                              "influences", "token-file", "tls-ca", "tls-cert", "tls-key"},
+                             {"analytic", "help"}));
   if (args.Has("help")) {
     std::cout << kRetargetUsage;
     return absl::OkStatus();
@@ -656,8 +657,8 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
   const Mesh& target = target_asset.rest;
   if (target_asset.character) {
     for (const std::string& dropped : target_asset.character->report.dropped_meshes) {
-      std::fprintf(stderr, "note: %s: not given to the network: %s%s\n",
-                   args.Get("target").c_str(), dropped.c_str(),
+      std::fprintf(stderr, "note: %s: not given to the network: %s%s\n", args.Get("target").c_str(),
+                   dropped.c_str(),
                    plan.kind == OutputPlan::Kind::kSkinned
                        ? "; in the output it follows the part of its bone"
                        : "; left out of this output (skinned output keeps it)");
@@ -704,8 +705,8 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
 
   const std::string out = plan.path;
   if (plan.kind == OutputPlan::Kind::kSkinned) {
-    RETURN_IF_ERROR(
-        WriteSkinned(args, plan, target_asset, target_ref, results, source.fps, *connection.client));
+    RETURN_IF_ERROR(WriteSkinned(args, plan, target_asset, target_ref, results, source.fps,
+                                 *connection.client));
   } else if (plan.kind == OutputPlan::Kind::kMorph) {
     AnimatedMeshOptions glb;
     glb.name = fs::path(args.Get("target")).stem().string();

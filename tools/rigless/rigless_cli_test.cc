@@ -186,12 +186,21 @@ TEST(RiglessCliTest, RetargetsTheDemoClipWithTheDefaultModel) {
               (dir / "result.glb").string() + " --sheet " + (dir / "sheet.png").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("retargeted 4 frames"), std::string::npos) << r.output;
-  EXPECT_GT(fs::file_size(dir / "result.glb"), 4u * 2124 * 12);  // 4 morph targets of 2124 vertices
   EXPECT_GT(fs::file_size(dir / "sheet.png"), 1000u);
+
+  // Skinned by default: the playback of the skin matches the vertex stream (the tool refuses
+  // to write a skin that differs by more than 1e-3 of the height).
+  EXPECT_NE(r.output.find("skinned playback vs the vertex stream: max"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("glTF document edit"), std::string::npos) << r.output;
+  ToolResult morph = Rigless("retarget" + common + " --clip Epileptisch --frames 4 --out " +
+                             (dir / "morph.glb").string() + " --output-mode morph");
+  ASSERT_EQ(morph.exit_code, 0) << morph.output;
+  EXPECT_GT(fs::file_size(dir / "morph.glb"), 4u * 2124 * 12);  // 4 morph targets of 2124 vertices
 
   ToolResult bad_clip =
       Rigless("retarget" + common + " --clip Dance --out " + (dir / "x").string());
-  EXPECT_EQ(bad_clip.exit_code, 1);
+  EXPECT_EQ(bad_clip.exit_code, 2);
   EXPECT_NE(bad_clip.output.find("Epileptisch"), std::string::npos) << bad_clip.output;
 
   ToolResult parts = Rigless("skinning " + (assets / "Testwuson.glb").string() + " --model " +
@@ -200,6 +209,67 @@ TEST(RiglessCliTest, RetargetsTheDemoClipWithTheDefaultModel) {
   absl::StatusOr<rigless::Mesh> ply = rigless::ReadMesh(dir / "parts.ply");
   ASSERT_TRUE(ply.ok()) << ply.status();
   EXPECT_EQ(ply->num_vertices(), 2124);
+  fs::remove_all(dir);
+}
+
+// Output formats are checked before any work; a wrong one is a usage error (exit 2).
+TEST(RiglessCliTest, UnknownOutputExtensionFailsBeforeWork) {
+  const std::string args =
+      " --source missing.glb --target missing.glb --model " + TinyModel().string();
+  ToolResult usdz = Rigless("retarget" + args + " --out result.usdz");
+  EXPECT_EQ(usdz.exit_code, 2);
+  EXPECT_NE(usdz.output.find("unknown extension '.usdz'"), std::string::npos) << usdz.output;
+  EXPECT_EQ(usdz.output.find("missing.glb"), std::string::npos) << "checked before reading";
+  ToolResult morph_fbx = Rigless("retarget" + args + " --out result.fbx --output-mode morph");
+  EXPECT_EQ(morph_fbx.exit_code, 2);
+  EXPECT_NE(morph_fbx.output.find("morph-target output is written as .glb only"), std::string::npos)
+      << morph_fbx.output;
+  EXPECT_EQ(Rigless("retarget" + args + " --out r.glb --influences 3").exit_code, 2);
+  ToolResult version = Rigless("--version");
+  EXPECT_EQ(version.exit_code, 0);
+  EXPECT_EQ(version.output.rfind("rigless ", 0), 0u) << version.output;
+  ToolResult help = Rigless("--help");
+  EXPECT_NE(help.output.find("exit codes:"), std::string::npos) << help.output;
+}
+
+TEST(RiglessCliTest, InfoDescribesAFile) {
+  RIGLESS_REQUIRE_SHARED();
+  const fs::path assets = *rigless::testing::SharedDir() / "assets";
+  ToolResult knight = Rigless("info " + (assets / "kaykit-adventurers/Knight.glb").string());
+  ASSERT_EQ(knight.exit_code, 0) << knight.output;
+  for (const char* expected : {"meshes: 15 primitives", "materials: 1", "skeleton: 41 joints",
+                               "clips: 76", "frames", "fps", "UV set"}) {
+    EXPECT_NE(knight.output.find(expected), std::string::npos) << expected << "\n" << knight.output;
+  }
+  ToolResult bvh = Rigless("info " + (assets / "mocap-bvh/01_01.bvh").string());
+  ASSERT_EQ(bvh.exit_code, 0) << bvh.output;
+  EXPECT_NE(bvh.output.find("31 joints"), std::string::npos) << bvh.output;
+  EXPECT_NE(bvh.output.find("2752 frames at 120"), std::string::npos) << bvh.output;
+  EXPECT_EQ(Rigless("info /does/not/exist.glb").exit_code, 2);
+}
+
+// Issue 14's done-criterion: a BVH of ../shared drives Knight.glb, written as .glb and .fbx
+// that keep all 15 primitives and their material.
+TEST(RiglessCliTest, BvhSourceOntoKnightWritesGlbAndFbx) {
+  RIGLESS_REQUIRE_SHARED();
+  const fs::path assets = *rigless::testing::SharedDir() / "assets";
+  const fs::path dir = TempDir("rigless_cli_bvh");
+  for (const char* name : {"knight_walk.glb", "knight_walk.fbx"}) {
+    ToolResult r = Rigless("retarget --model " + DefaultModel().string() + " --source " +
+                           (assets / "mocap-bvh/01_01.bvh").string() + " --frames 6 --target " +
+                           (assets / "kaykit-adventurers/Knight.glb").string() + " --out " +
+                           (dir / name).string() + " --sheet " + (dir / "sheet.png").string());
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find("01_01.bvh (31 joints, body of"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("6 skinned primitives, 9 pieces re-parented"), std::string::npos)
+        << r.output;
+    // Nothing dropped silently: the held props are named.
+    EXPECT_NE(r.output.find("2H_Sword"), std::string::npos) << r.output;
+    ToolResult info = Rigless("info " + (dir / name).string());
+    ASSERT_EQ(info.exit_code, 0) << info.output;
+    EXPECT_NE(info.output.find("meshes: 15 primitives"), std::string::npos) << info.output;
+    EXPECT_NE(info.output.find("'knight_texture'"), std::string::npos) << info.output;
+  }
   fs::remove_all(dir);
 }
 
