@@ -776,3 +776,43 @@ TEST(CharacterOptionsTest, HeldPropsUnderHandSlotsAreDroppedUnlessAsked) {
 
 }  // namespace
 }  // namespace rigless
+
+namespace rigless {
+namespace {
+
+// Issue 14: every primitive keeps a map back from the rest mesh to its own vertices, dropped
+// pieces included, so results can be put back on the user's asset.
+TEST(CharacterSourcesTest, KnightMapsEveryFileVertex) {
+  RIGLESS_REQUIRE_SHARED();
+  const absl::StatusOr<Character> knight =
+      LoadCharacter(*testing::SharedDir() / "assets/kaykit-adventurers/Knight.glb");
+  ASSERT_TRUE(knight.ok()) << knight.status();
+  ASSERT_EQ(knight->sources.size(), 15u);
+  int file_vertices = 0, dropped = 0, skinned = 0;
+  std::vector<char> referenced(knight->rest.num_vertices(), 0);
+  for (const MeshSource& s : knight->sources) {
+    file_vertices += s.num_vertices();
+    dropped += s.binding == MeshSource::Binding::kDropped;
+    skinned += s.binding == MeshSource::Binding::kSkinned;
+    EXPECT_EQ(s.dominant_joint.size(), s.rest_vertex.size());
+    for (int v = 0; v < s.num_vertices(); ++v) {
+      if (s.binding == MeshSource::Binding::kDropped) {
+        EXPECT_EQ(s.rest_vertex[v], -1) << s.node_name;
+        continue;
+      }
+      ASSERT_GE(s.rest_vertex[v], 0) << s.node_name << " vertex " << v;
+      referenced[s.rest_vertex[v]] = 1;
+    }
+    if (s.binding == MeshSource::Binding::kDropped) {
+      EXPECT_NE(s.drop_reason.find("held prop"), std::string::npos);
+      EXPECT_GE(s.joint, 0);
+    }
+  }
+  EXPECT_EQ(file_vertices, 7024);  // the file's own vertex count, all 15 primitives
+  EXPECT_EQ(dropped, 7);           // 5 shields and 2 swords in the hand slots
+  EXPECT_EQ(skinned, 6);
+  EXPECT_EQ(std::count(referenced.begin(), referenced.end(), 1), knight->rest.num_vertices());
+}
+
+}  // namespace
+}  // namespace rigless

@@ -237,7 +237,7 @@ TEST(RiglessCliTest, InfoDescribesAFile) {
   const fs::path assets = *rigless::testing::SharedDir() / "assets";
   ToolResult knight = Rigless("info " + (assets / "kaykit-adventurers/Knight.glb").string());
   ASSERT_EQ(knight.exit_code, 0) << knight.output;
-  for (const char* expected : {"meshes: 15 primitives", "materials: 1", "skeleton: 41 joints",
+  for (const char* expected : {"meshes: 15 primitives", "'knight_texture'", "skeleton: 41 joints",
                                "clips: 76", "frames", "fps", "UV set"}) {
     EXPECT_NE(knight.output.find(expected), std::string::npos) << expected << "\n" << knight.output;
   }
