@@ -21,6 +21,10 @@
 //   * options the server's range checks accept make PartTransformFilter::Create succeed;
 //   * FrameFromProto + FrameToProto round-trip the fields;
 //   * a decoded frame has vertex_count x 3 finite positions;
+//   * the coordinate bound the server then applies to a frame (ValidateFrame, as
+//     Retargeter::Transfer does, raw and quantised frames alike) accepts a decoded frame
+//     exactly when every coordinate is within ±MeshLimits::max_abs_coordinate, and a
+//     refusal is INVALID_ARGUMENT naming the frame and a vertex;
 //   * an upload whose bytes hash to its id and decode passes ValidateMesh only with every
 //     index in range.
 #include <cstddef>
@@ -172,6 +176,21 @@ bool DecodeFrame(const v1::EncodedPositions& positions, rigless::FrameDecoder& d
   FUZZ_CHECK(posed->rows() == frame->vertex_count && posed->allFinite(),
              "decoded frame: %td rows for %d vertices, or a non-finite value",
              static_cast<ptrdiff_t>(posed->rows()), frame->vertex_count);
+  const rigless::MeshLimits limits;
+  const absl::Status bounded = rigless::ValidateFrame("posed frame 3", *posed, limits);
+  const bool within = posed->cwiseAbs().maxCoeff() <= limits.max_abs_coordinate;
+  FUZZ_CHECK(bounded.ok() == within, "ValidateFrame %s a frame whose largest |coordinate| is %g",
+             bounded.ok() ? "accepted" : "refused",
+             static_cast<double>(posed->cwiseAbs().maxCoeff()));
+  if (!bounded.ok()) {
+    const std::string message(bounded.message());
+    FUZZ_CHECK(absl::IsInvalidArgument(bounded) &&
+                   message.find("posed frame 3: vertex ") != std::string::npos &&
+                   message.find("max_abs_coordinate") != std::string::npos,
+               "ValidateFrame's refusal does not name the frame, vertex and limit: %s",
+               message.c_str());
+    return false;  // the server ends the stream with that INVALID_FRAME
+  }
   return true;
 }
 

@@ -13,7 +13,33 @@ namespace {
 
 constexpr const char* kAxisNames[3] = {"x", "y", "z"};
 
+// The coordinate check rest meshes and frames share: finite and within ±max_abs_coordinate.
+// `name` starts the message, which names the vertex, the axis and the value.
+absl::Status CheckCoordinates(const std::string& name, const Vertices& vertices,
+                              const MeshLimits& limits) {
+  for (Eigen::Index v = 0; v < vertices.rows(); ++v) {
+    for (int axis = 0; axis < 3; ++axis) {
+      const float value = vertices(v, axis);
+      if (std::isfinite(value)) {
+        if (std::abs(value) <= limits.max_abs_coordinate) continue;
+        return absl::InvalidArgumentError(absl::StrCat(
+            name, ": vertex ", v, " has ", kAxisNames[axis], " coordinate ", value,
+            ", beyond the limit of ±", limits.max_abs_coordinate, " (max_abs_coordinate)"));
+      }
+      const char* what = std::isnan(value) ? "a NaN" : (value > 0 ? "a +inf" : "a -inf");
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, ": vertex ", v, " has ", what, " ", kAxisNames[axis], " coordinate"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
+
+absl::Status ValidateFrame(std::string_view frame_name, const Vertices& positions,
+                           const MeshLimits& limits) {
+  return CheckCoordinates(std::string(frame_name), positions, limits);
+}
 
 absl::StatusOr<ValidationReport> ValidateMesh(std::string_view mesh_name, Mesh& mesh,
                                               const MeshLimits& limits) {
@@ -38,20 +64,7 @@ absl::StatusOr<ValidationReport> ValidateMesh(std::string_view mesh_name, Mesh& 
         name, ": ", num_faces, " faces exceed the limit of ", limits.max_faces, " (max_faces)"));
   }
 
-  for (Eigen::Index v = 0; v < num_vertices; ++v) {
-    for (int axis = 0; axis < 3; ++axis) {
-      const float value = mesh.vertices(v, axis);
-      if (std::isfinite(value)) {
-        if (std::abs(value) <= limits.max_abs_coordinate) continue;
-        return absl::InvalidArgumentError(absl::StrCat(
-            name, ": vertex ", v, " has ", kAxisNames[axis], " coordinate ", value,
-            ", beyond the limit of ±", limits.max_abs_coordinate, " (max_abs_coordinate)"));
-      }
-      const char* what = std::isnan(value) ? "a NaN" : (value > 0 ? "a +inf" : "a -inf");
-      return absl::InvalidArgumentError(
-          absl::StrCat(name, ": vertex ", v, " has ", what, " ", kAxisNames[axis], " coordinate"));
-    }
-  }
+  if (absl::Status s = CheckCoordinates(name, mesh.vertices, limits); !s.ok()) return s;
 
   for (Eigen::Index f = 0; f < num_faces; ++f) {
     for (int corner = 0; corner < 3; ++corner) {

@@ -65,4 +65,16 @@ struct ValidationReport {
 absl::StatusOr<ValidationReport> ValidateMesh(std::string_view mesh_name, Mesh& mesh,
                                               const MeshLimits& limits = {});
 
+// Checks the positions of a posed frame (an animation frame of a mesh, from an untrusted
+// source) with the same coordinate bound as ValidateMesh's check 3: every coordinate finite
+// and within ±limits.max_abs_coordinate. Past the bound a frame is refused rather than
+// transferred: the normalisation and the network would otherwise turn it into far-away or
+// infinite results without an error. `frame_name` starts the message, which names the
+// vertex, the axis and the value, e.g.
+//   "posed frame of mesh 7f669ca5596e: vertex 17 has y coordinate 1e+31, beyond the limit
+//    of ±1e+08 (max_abs_coordinate)".
+// Errors: INVALID_ARGUMENT. Thread safety: touches only its arguments.
+absl::Status ValidateFrame(std::string_view frame_name, const Vertices& positions,
+                           const MeshLimits& limits = {});
+
 }  // namespace rigless

@@ -82,6 +82,23 @@ TEST(ValidateMeshTest, CoordinateBeyondTheLimitNamesVertexAxisValueAndLimit) {
   EXPECT_FALSE(ValidateMesh("upload", mesh, {.max_abs_coordinate = 1e7f}).ok());
 }
 
+// Frames get the rest meshes' bound: a 1e31 coordinate in a frame used to be transferred.
+TEST(ValidateFrameTest, HoldsFramesToTheMeshCoordinateBound) {
+  Vertices frame = Square().vertices;
+  EXPECT_TRUE(ValidateFrame("frame 3", frame).ok());
+  frame(2, 1) = 1e31f;
+  absl::Status s = ValidateFrame("frame 3", frame);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(s.message(),
+            "frame 3: vertex 2 has y coordinate 1e+31, beyond the limit of ±1e+08 "
+            "(max_abs_coordinate)");
+  frame(2, 1) = -1e8f;  // the limit itself is accepted
+  EXPECT_TRUE(ValidateFrame("frame 3", frame).ok());
+  frame(0, 2) = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_EQ(ValidateFrame("frame 3", frame).message(), "frame 3: vertex 0 has a NaN z coordinate");
+  EXPECT_FALSE(ValidateFrame("frame 3", Square().vertices, {.max_abs_coordinate = 0.5f}).ok());
+}
+
 TEST(ValidateMeshTest, FaceIndexOutOfRangeNamesFaceCornerValueAndCount) {
   for (int bad : {5, -1}) {
     Mesh mesh = Square();

@@ -74,7 +74,8 @@ absl::StatusOr<std::unique_ptr<Retargeter>> Retargeter::Create(
 }
 
 absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
-    Mesh mesh, std::string_view name) const {
+    Mesh mesh, std::string_view name, const PrepareControl& control) const {
+  RETURN_IF_ERROR(control.Check());
   auto prepared = std::make_shared<PreparedMesh>();
   prepared->name = std::string(name);
   absl::StatusOr<ValidationReport> report = ValidateMesh(name, mesh, options_.limits);
@@ -82,20 +83,24 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   prepared->degenerate_faces_dropped =
       report->degenerate_faces_dropped + report->zero_area_faces_dropped;
 
+  RETURN_IF_ERROR(control.Check());
   absl::StatusOr<Normalization> normalization = ComputeNormalization(mesh.vertices);
   if (!normalization.ok()) return Named(name, normalization.status());
   prepared->normalization = *normalization;
 
+  RETURN_IF_ERROR(control.Check());
   absl::StatusOr<Proxy> proxy = BuildProxy(mesh, ProxyOptions{.max_faces = proxy_max_faces_});
   if (!proxy.ok()) return Named(name, proxy.status());
   prepared->proxy = *std::move(proxy);
 
+  RETURN_IF_ERROR(control.Check());
   const Vertices proxy_normalized = Normalize(prepared->proxy.mesh.vertices, *normalization);
   absl::StatusOr<NetworkMesh> network_mesh =
       MakeNetworkMesh(proxy_normalized, prepared->proxy.mesh.faces);
   if (!network_mesh.ok()) return Named(name, network_mesh.status());
   prepared->proxy_rest = *std::move(network_mesh);
 
+  RETURN_IF_ERROR(control.Check());
   Workspace workspace;
   const NetworkMesh& rest = prepared->proxy_rest;
   absl::StatusOr<DenseWeights> weights =
@@ -104,20 +109,24 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   prepared->proxy_weights = *std::move(weights);
   prepared->proxy_pooling = network_->PartPoolingWeights(prepared->proxy_weights);
 
+  RETURN_IF_ERROR(control.Check());
   absl::StatusOr<PartCentres> centres = ComputePartCentres(rest.vertices, prepared->proxy_weights);
   if (!centres.ok()) return Named(name, centres.status());
   prepared->centres = *std::move(centres);
 
+  RETURN_IF_ERROR(control.Check());
   absl::StatusOr<PartCodes> codes =
       network_->Encode(rest.features, rest.graph, prepared->proxy_pooling, &workspace);
   if (!codes.ok()) return Named(name, codes.status());
   prepared->rest_codes = *std::move(codes);
 
+  RETURN_IF_ERROR(control.Check());
   absl::StatusOr<PartRigidFitter> fitter =
       PartRigidFitter::Create(rest.vertices, prepared->proxy_weights);
   if (!fitter.ok()) return Named(name, fitter.status());
   prepared->fitter = std::make_unique<PartRigidFitter>(*std::move(fitter));
 
+  RETURN_IF_ERROR(control.Check());
   // Weights of every original vertex, barycentric from the proxy; the network
   // never sees the full mesh, only LBS does.
   const DenseWeights full_weights = TransferToOriginal(prepared->proxy, prepared->proxy_weights);
@@ -125,6 +134,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   if (!sparse.ok()) return Named(name, sparse.status());
   prepared->weights = *std::move(sparse);
 
+  RETURN_IF_ERROR(control.Check());
   // Proxy vertices sit on original vertices (Proxy::source_vertex), so their
   // rows of the full mesh's LBS weights are the proxy's LBS weights: the
   // refinement optimises the same blend that poses the output.
@@ -168,12 +178,10 @@ absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
   for (size_t p = 0; p < gather.size(); ++p) {
     posed_proxy.row(static_cast<Eigen::Index>(p)) = source_posed.row(gather[p]);
   }
-  for (Eigen::Index i = 0; i < source_posed.rows(); ++i) {
-    if (!source_posed.row(i).allFinite()) {
-      return absl::InvalidArgumentError(absl::StrCat("posed frame of ", source.name, ": vertex ", i,
-                                                     " has a non-finite coordinate"));
-    }
-  }
+  // The rest mesh's bound holds for its frames too: past it the normalisation and the
+  // network turn a frame into far-away or infinite results without an error.
+  RETURN_IF_ERROR(
+      ValidateFrame(absl::StrCat("posed frame of ", source.name), source_posed, options_.limits));
   posed_proxy = Normalize(posed_proxy, source.normalization);
   ASSIGN_OR_RETURN(VertexFeatureMatrix features,
                    VertexFeatures(posed_proxy, source.proxy.mesh.faces, Normalization::Identity()));

@@ -14,6 +14,7 @@
 #pragma once
 
 #include <cstddef>
+#include <functional>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -69,6 +70,18 @@ struct PreparedMesh {
   std::vector<int32_t> PartIds() const;
 };
 
+// Lets the caller of PrepareMesh stop it early (a server whose clients have all gone, a
+// deadline). `check` is called before each stage (validation, normalisation, proxy,
+// network features, skinning, part centres, part codes, rigid fitting, weights on the
+// original vertices, refinement set-up); a non-OK status ends PrepareMesh with that
+// status. A running stage is not interrupted, so a stop takes effect after the stage in
+// progress (for a large mesh the proxy, core/geometry, is the longest). Default: no check.
+struct PrepareControl {
+  std::function<absl::Status()> check;
+
+  absl::Status Check() const { return check ? check() : absl::OkStatus(); }
+};
+
 struct TransferOptions {
   // false: the analytic baseline of docs/EVALUATION.md (T̂ = Tˢ, no decoder).
   bool use_decoder = true;
@@ -98,15 +111,18 @@ class Retargeter {
       std::shared_ptr<const PoseTransferNetwork> network, const RetargeterOptions& options = {});
 
   // Errors: InvalidArgument naming `name` for a mesh that fails validation
-  // (empty, non-finite, bad face index, over a limit, zero height), and the
-  // errors of proxy building and the network. Thread-safe.
-  absl::StatusOr<std::shared_ptr<const PreparedMesh>> PrepareMesh(Mesh mesh,
-                                                                  std::string_view name) const;
+  // (empty, non-finite, bad face index, over a limit, zero height), the errors of
+  // proxy building and the network, and whatever `control.check` returned when it
+  // stopped the preparation. Thread-safe.
+  absl::StatusOr<std::shared_ptr<const PreparedMesh>> PrepareMesh(
+      Mesh mesh, std::string_view name, const PrepareControl& control = {}) const;
 
   // Reposes `target` like `source_posed`, a frame of `source` (N_source×3, same
   // vertex order as source.mesh, its units). Returns N_target×3 in the target's
   // units and vertex order. Errors: InvalidArgument if the frame has the wrong
-  // vertex count or a non-finite coordinate (names the vertex). Thread-safe.
+  // vertex count or a coordinate that is not finite or beyond
+  // RetargeterOptions::limits.max_abs_coordinate (names the vertex; ValidateFrame).
+  // Thread-safe.
   absl::StatusOr<Vertices> Transfer(const PreparedMesh& source, const Vertices& source_posed,
                                     const PreparedMesh& target, const TransferOptions& options = {},
                                     TransferTimings* timings = nullptr) const;

@@ -165,6 +165,17 @@ TEST(RetargeterTest, RejectsBadFramesAndMeshesWithNamedErrors) {
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(st.message().find("vertex 17"), std::string_view::npos) << st;
 
+  // Past the bound of rest meshes (MeshLimits::max_abs_coordinate) a frame is refused too:
+  // a 1e31 coordinate used to come back as a target vertex at 5e30.
+  Vertices far_frame = mesh.vertices;
+  far_frame(5, 0) = 1e31f;
+  st = retargeter->Transfer(**s, far_frame, **s).status();
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("walk source: vertex 5 has x coordinate 1e+31"),
+            std::string_view::npos)
+      << st;
+  EXPECT_NE(st.message().find("max_abs_coordinate"), std::string_view::npos) << st;
+
   Mesh flat = mesh;
   flat.vertices.col(1).setZero();
   st = retargeter->PrepareMesh(flat, "flat target").status();
@@ -175,6 +186,29 @@ TEST(RetargeterTest, RejectsBadFramesAndMeshesWithNamedErrors) {
   too_many.lbs_top_k = 9;
   EXPECT_FALSE(Retargeter::Create(TinyNetwork(), too_many).ok());
   EXPECT_FALSE(Retargeter::Create(nullptr).ok());
+}
+
+// PrepareControl: a check that fails stops the preparation with its status, between
+// stages; without one (or with one that passes) nothing changes.
+TEST(RetargeterTest, PrepareMeshStopsWhenItsControlSaysSo) {
+  auto retargeter = MakeRetargeter();
+  const Mesh mesh = testing::StickFigure(1);
+  int checks = 0;
+  const PrepareControl counting{[&checks] {
+    ++checks;
+    return absl::OkStatus();
+  }};
+  ASSERT_TRUE(retargeter->PrepareMesh(mesh, "counted", counting).ok());
+  EXPECT_GE(checks, 8) << "the control is polled between the stages";
+  for (const int stop_at : {1, 3, checks}) {
+    int seen = 0;
+    const PrepareControl stopping{[&seen, stop_at] {
+      return ++seen >= stop_at ? absl::CancelledError("the caller has gone") : absl::OkStatus();
+    }};
+    const absl::Status st = retargeter->PrepareMesh(mesh, "stopped", stopping).status();
+    EXPECT_TRUE(absl::IsCancelled(st)) << stop_at << ": " << st;
+    EXPECT_EQ(seen, stop_at) << "no stage ran after the stop";
+  }
 }
 
 }  // namespace
