@@ -1,6 +1,8 @@
 #include "core/io/character.h"
 
 #include <assimp/BaseImporter.h>
+#include <assimp/DefaultIOSystem.h>
+#include <assimp/MemoryIOWrapper.h>
 #include <assimp/config.h>
 #include <assimp/importerdesc.h>
 #include <assimp/postprocess.h>
@@ -12,9 +14,13 @@
 #include <cctype>
 #include <cmath>
 #include <cstring>
+#include <fstream>
+#include <iterator>
 #include <limits>
+#include <nlohmann/json.hpp>
 #include <numeric>
 #include <optional>
+#include <set>
 #include <string>
 #include <tuple>
 #include <unordered_map>
@@ -251,6 +257,118 @@ void ConfigureImporter(Assimp::Importer& importer) {
   importer.SetPropertyBool(AI_CONFIG_IMPORT_FBX_PRESERVE_PIVOTS, false);
 }
 
+// --- glTF nodes that share a name ---------------------------------------------------
+//
+// glTF refers to nodes by index (skins list joint indices, animation channels target an
+// index) and lets names repeat; exporters of stylised humanoids repeat bone names. assimp's
+// glTF reader keeps the names and hands bones and channels over by name only, so repeated
+// names would be ambiguous (CharacterFromScene refused them). Before assimp reads a glTF,
+// the later nodes of a repeated name are renamed "<name>#2", "#3", … (first free), in
+// node order; the name assimp gives a nameless node ("nodes[i]") counts as a name.
+
+constexpr uint32_t kGlbMagic = 0x46546C67;      // "glTF"
+constexpr uint32_t kGlbJsonChunk = 0x4E4F534A;  // "JSON"
+// Deeper JSON is left to assimp: nlohmann's dump recurses once per level.
+constexpr int kMaxJsonDepth = 64;
+
+uint32_t ReadU32(std::string_view bytes, size_t at) {
+  uint32_t v = 0;
+  std::memcpy(&v, bytes.data() + at, 4);  // GLB is little-endian, as is every target here
+  return v;
+}
+
+void WriteU32(std::string& bytes, size_t at, uint32_t v) { std::memcpy(bytes.data() + at, &v, 4); }
+
+// The JSON with unique node names, or nullopt if its names are unique already (or it is not
+// a glTF JSON document we can rewrite).
+std::optional<std::string> UniqueNodeNamesInJson(std::string_view text) {
+  int depth = 0;
+  const nlohmann::json::parser_callback_t track = [&depth](int d, nlohmann::json::parse_event_t,
+                                                           nlohmann::json&) {
+    depth = std::max(depth, d);
+    return true;
+  };
+  nlohmann::json doc = nlohmann::json::parse(text.begin(), text.end(), track,
+                                             /*allow_exceptions=*/false);
+  if (doc.is_discarded() || !doc.is_object() || depth > kMaxJsonDepth) return std::nullopt;
+  auto nodes = doc.find("nodes");
+  if (nodes == doc.end() || !nodes->is_array()) return std::nullopt;
+  std::vector<std::string> names(nodes->size());
+  for (size_t i = 0; i < nodes->size(); ++i) {
+    const nlohmann::json& node = (*nodes)[i];
+    const auto name = node.is_object() ? node.find("name") : node.end();
+    names[i] = node.is_object() && name != node.end() && name->is_string() &&
+                       !name->get_ref<const std::string&>().empty()
+                   ? name->get<std::string>()
+                   : absl::StrCat("nodes[", i, "]");
+  }
+  const std::set<std::string> taken(names.begin(), names.end());
+  if (taken.size() == names.size()) return std::nullopt;
+  std::set<std::string> used;
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (used.insert(names[i]).second) continue;
+    if (!(*nodes)[i].is_object()) return std::nullopt;
+    std::string unique;
+    for (int k = 2;; ++k) {
+      unique = absl::StrCat(names[i], "#", k);
+      if (!taken.count(unique) && !used.count(unique)) break;
+    }
+    used.insert(unique);
+    (*nodes)[i]["name"] = unique;
+  }
+  // replace: a string that is not UTF-8 must not throw here (assimp then judges the file).
+  return doc.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
+// `bytes` of a .gltf (JSON) or .glb (binary container) file with unique node names, or
+// nullopt when nothing needs renaming or the bytes are neither (assimp reports those).
+std::optional<std::string> WithUniqueGltfNodeNames(std::string_view bytes) {
+  if (bytes.size() >= 20 && ReadU32(bytes, 0) == kGlbMagic) {
+    // header: magic, version, total length; then chunk 0: length, type, data.
+    const uint32_t json_length = ReadU32(bytes, 12);
+    if (ReadU32(bytes, 16) != kGlbJsonChunk || json_length > bytes.size() - 20) return std::nullopt;
+    std::optional<std::string> json = UniqueNodeNamesInJson(bytes.substr(20, json_length));
+    if (!json.has_value()) return std::nullopt;
+    json->append((4 - json->size() % 4) % 4, ' ');  // chunks are 4-byte aligned
+    std::string out(bytes.substr(0, 20));
+    out += *json;
+    out += bytes.substr(20 + json_length);
+    WriteU32(out, 8, static_cast<uint32_t>(out.size()));
+    WriteU32(out, 12, static_cast<uint32_t>(json->size()));
+    return out;
+  }
+  return UniqueNodeNamesInJson(bytes);
+}
+
+// Serves one file's bytes from memory and every other file from disk: a .gltf rewritten by
+// WithUniqueGltfNodeNames still finds its external buffers and images beside it.
+class OneFileFromMemory final : public Assimp::DefaultIOSystem {
+ public:
+  OneFileFromMemory(std::string path, std::string bytes)
+      : path_(std::move(path)), bytes_(std::move(bytes)) {}
+
+  bool Exists(const char* file) const override {
+    return IsTheFile(file) || DefaultIOSystem::Exists(file);
+  }
+  Assimp::IOStream* Open(const char* file, const char* mode) override {
+    if (IsTheFile(file)) {
+      return new Assimp::MemoryIOStream(reinterpret_cast<const uint8_t*>(bytes_.data()),
+                                        bytes_.size());
+    }
+    return DefaultIOSystem::Open(file, mode);
+  }
+
+ private:
+  bool IsTheFile(const char* file) const { return ComparePaths(file, path_.c_str()); }
+
+  const std::string path_;
+  const std::string bytes_;
+};
+
+bool IsGltfExtension(const std::string& lower_extension) {
+  return lower_extension == ".gltf" || lower_extension == ".glb";
+}
+
 // No other post-processing: vertex merging, the bind pose and node transforms
 // are ours (aiProcess_PreTransformVertices would discard the bones).
 constexpr unsigned kImportFlags = aiProcess_Triangulate;
@@ -272,6 +390,8 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
           absl::StrCat(file, ": ", what, " '", name, "' names no node of the scene"));
     }
     if (table.name_count[name] > 1) {
+      // glTF files are renamed before assimp reads them (WithUniqueGltfNodeNames); in the
+      // other formats assimp hands over only the name, so which node is meant is unknown.
       return absl::InvalidArgumentError(absl::StrCat(file, ": ", what, " '", name, "' matches ",
                                                      table.name_count[name],
                                                      " nodes; bone names must be unique"));
@@ -624,14 +744,21 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
   }
   Assimp::Importer importer;
   ConfigureImporter(importer);
+  const std::string extension = absl::AsciiStrToLower(path.extension().string());
+  if (IsGltfExtension(extension)) {
+    std::ifstream in(path, std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (std::optional<std::string> unique = WithUniqueGltfNodeNames(bytes)) {
+      importer.SetIOHandler(new OneFileFromMemory(file, *std::move(unique)));  // importer owns it
+    }
+  }
   const aiScene* scene = importer.ReadFile(file, kImportFlags);
   if (scene == nullptr || scene->mRootNode == nullptr) {
     return absl::InvalidArgumentError(absl::StrCat("assimp cannot read character file ", file, ": ",
                                                    importer.GetErrorString(), " (",
                                                    kCharacterFormatsHelp, ")"));
   }
-  return CharacterFromScene(scene, file, absl::AsciiStrToLower(path.extension().string()),
-                            path.stem().string(), options);
+  return CharacterFromScene(scene, file, extension, path.stem().string(), options);
 }
 
 absl::StatusOr<Character> LoadCharacterFromMemory(std::string_view bytes,
@@ -646,8 +773,12 @@ absl::StatusOr<Character> LoadCharacterFromMemory(std::string_view bytes,
   }
   Assimp::Importer importer;
   ConfigureImporter(importer);
-  // assimp picks the reader by the hint (the extension without its dot), then by content.
+  // assimp picks the reader by the hint (the extension without its dot), then by content;
+  // glTF without a hint is recognised by its content here too.
   const std::string hint = ext.empty() ? std::string() : ext.substr(1);
+  std::optional<std::string> unique;
+  if (IsGltfExtension(ext) || ext.empty()) unique = WithUniqueGltfNodeNames(bytes);
+  if (unique.has_value()) bytes = *unique;
   const aiScene* scene =
       importer.ReadFileFromMemory(bytes.data(), bytes.size(), kImportFlags, hint.c_str());
   if (scene == nullptr || scene->mRootNode == nullptr) {

@@ -48,7 +48,9 @@ namespace rigless {
 // joint, J = joint_names.size().
 struct Skeleton {
   // Unique node names from the file (assimp's generated name where the file
-  // has none).
+  // has none). Names are labels, the node is the identity: glTF nodes that share
+  // a name (a common export of stylised humanoids) are told apart by "#2", "#3",
+  // … appended to the later ones in the file's node order.
   std::vector<std::string> joint_names;
   // Parent joint index, -1 for roots. parents[j] < j: parents come before
   // children, so one forward pass computes world transforms.
@@ -164,8 +166,9 @@ struct CharacterLoadOptions {
 //   NOT_FOUND         the file does not exist;
 //   INVALID_ARGUMENT  assimp cannot read it (its message is included), the scene
 //                     has no triangles, no mesh is skinned, a bone names a node
-//                     that is missing or not unique, or a bind matrix is singular
-//                     or not finite.
+//                     that is missing or (outside glTF, whose files refer to nodes
+//                     by index and so may repeat names) not unique, or a bind
+//                     matrix is singular or not finite.
 absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
                                         const CharacterLoadOptions& options = {});
 

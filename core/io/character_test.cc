@@ -7,6 +7,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -274,6 +275,84 @@ TEST(LoadCharacterTest, KeyTimesOutOfOrderAreInvalidArgument) {
       LoadCharacterFromMemory(CharacterRegression("basic-skinned-triangle.gltf"), "gltf", "basic");
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   EXPECT_EQ(loaded->clips.size(), 1u);
+}
+
+// Stylised humanoids are often exported with repeated bone names (Quaternius-style exports);
+// glTF refers to nodes by index, so they load: names are labels, nodes the identity. The
+// files are made here from small glTFs by giving joints one name.
+TEST(LoadCharacterTest, RepeatedBoneNamesInGltfLoadAsDistinctJoints) {
+  // The repository's two-joint triangle (root -> tip, a clip rotating tip), with both
+  // joints named "root".
+  nlohmann::json doc = nlohmann::json::parse(CharacterRegression("basic-skinned-triangle.gltf"));
+  const absl::StatusOr<Character> unique = LoadCharacterFromMemory(doc.dump(), "gltf", "basic");
+  ASSERT_TRUE(unique.ok()) << unique.status();
+  doc["nodes"][2]["name"] = "root";
+  const std::string repeated = doc.dump();
+  {
+    const absl::StatusOr<Character> c = LoadCharacterFromMemory(repeated, "gltf", "repeated");
+    ASSERT_TRUE(c.ok()) << c.status();
+    EXPECT_EQ(c->skeleton.joint_names, (std::vector<std::string>{"root", "root#2"}));
+    EXPECT_EQ(c->skeleton.parents, unique->skeleton.parents);
+    ASSERT_EQ(c->clips.size(), 1u);
+    // The clip's channel targets the second "root" (the former tip), not the first.
+    EXPECT_TRUE(c->clips[0].tracks[0].rotations.empty());
+    EXPECT_FALSE(c->clips[0].tracks[1].rotations.empty());
+    EXPECT_TRUE(PoseAtTime(*c, 0, 0.75).isApprox(PoseAtTime(*unique, 0, 0.75)));
+  }
+}
+
+TEST(LoadCharacterTest, RepeatedBoneNamesInSharedAssetsPoseLikeTheOriginals) {
+  RIGLESS_REQUIRE_SHARED();
+  const fs::path dir = fs::path(::testing::TempDir()) / "character_test_repeated";
+  fs::create_directories(dir);
+  // SimpleSkin.gltf (a .gltf: read from the file, its buffers embedded): every joint "Bone".
+  const fs::path simple = *::rigless::testing::SharedDir() / "assets/gltf-samples/SimpleSkin.gltf";
+  std::ifstream simple_in(simple);
+  nlohmann::json doc = nlohmann::json::parse(simple_in);
+  for (int joint : doc["skins"][0]["joints"]) doc["nodes"][joint]["name"] = "Bone";
+  const fs::path simple_out = dir / "SimpleSkinBones.gltf";
+  std::ofstream(simple_out) << doc.dump();
+  // Fox.glb (a .glb: the JSON chunk rewritten in its container): every joint "Bone".
+  const fs::path fox = *::rigless::testing::SharedDir() / "assets/gltf-samples/Fox.glb";
+  std::ifstream fox_in(fox, std::ios::binary);
+  const std::string glb((std::istreambuf_iterator<char>(fox_in)), std::istreambuf_iterator<char>());
+  ASSERT_GT(glb.size(), 20u);
+  uint32_t json_length = 0;
+  std::memcpy(&json_length, glb.data() + 12, 4);
+  nlohmann::json fox_doc = nlohmann::json::parse(glb.substr(20, json_length));
+  for (int joint : fox_doc["skins"][0]["joints"]) fox_doc["nodes"][joint]["name"] = "Bone";
+  std::string json = fox_doc.dump();
+  json.append((4 - json.size() % 4) % 4, ' ');
+  std::string out = glb.substr(0, 20) + json + glb.substr(20 + json_length);
+  const uint32_t total = static_cast<uint32_t>(out.size()),
+                 length = static_cast<uint32_t>(json.size());
+  std::memcpy(out.data() + 8, &total, 4);
+  std::memcpy(out.data() + 12, &length, 4);
+  const fs::path fox_out = dir / "FoxBones.glb";
+  std::ofstream(fox_out, std::ios::binary) << out;
+
+  for (const auto& [original, repeated] :
+       {std::pair{simple, simple_out}, std::pair{fox, fox_out}}) {
+    const absl::StatusOr<Character> a = LoadCharacter(original);
+    const absl::StatusOr<Character> b = LoadCharacter(repeated);
+    ASSERT_TRUE(a.ok()) << a.status();
+    ASSERT_TRUE(b.ok()) << repeated << ": " << b.status();
+    ASSERT_EQ(b->skeleton.num_joints(), a->skeleton.num_joints()) << repeated;
+    EXPECT_EQ(b->skeleton.parents, a->skeleton.parents) << repeated;
+    const std::vector<std::string>& names = b->skeleton.joint_names;
+    EXPECT_EQ(std::count(names.begin(), names.end(), "Bone"), 1) << repeated;
+    for (const std::string& name : names) EXPECT_EQ(name.rfind("Bone", 0), 0u) << name;
+    EXPECT_EQ(std::set<std::string>(names.begin(), names.end()).size(), names.size())
+        << "joint names are unique";
+    EXPECT_EQ(b->rest.vertices, a->rest.vertices) << repeated;
+    ASSERT_EQ(b->clips.size(), a->clips.size());
+    for (size_t clip = 0; clip < a->clips.size(); ++clip) {
+      const double t = 0.37 * a->clips[clip].duration_s + a->clips[clip].start_s;
+      EXPECT_TRUE(PoseAtTime(*b, static_cast<int>(clip), t)
+                      .isApprox(PoseAtTime(*a, static_cast<int>(clip), t), 1e-5f))
+          << repeated << " clip " << clip;
+    }
+  }
 }
 
 // Found by fuzz/character_fuzzer: assimp's BVH reader leaked its nodes when it threw on a bad
