@@ -6,6 +6,7 @@
 #include <condition_variable>
 #include <mutex>
 #include <optional>
+#include <random>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -28,7 +29,8 @@ absl::Status ToAbsl(const grpc::Status& status, const std::string& what) {
 }
 
 // Errors the service made carry an ErrorDetail; those without one come from the transport
-// or a proxy (a replica lost mid-call), and are worth another attempt.
+// or a proxy (a replica lost mid-call), and are worth another attempt. The decision reads
+// the detail's fields, never the message text.
 bool Retryable(const grpc::Status& status) {
   v1::ErrorDetail detail;
   const bool ours = wire::ErrorDetailOf(status, &detail);
@@ -37,9 +39,10 @@ bool Retryable(const grpc::Status& status) {
     case grpc::StatusCode::ABORTED:
       return true;
     case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      // QUEUE_FULL: busy now. LIMIT_EXCEEDED only with a retry hint (every stream slot
+      // taken); without one the request itself is over a limit and would fail again.
       return !ours || detail.reason() == "QUEUE_FULL" ||
-             (detail.reason() == "LIMIT_EXCEEDED" &&
-              status.error_message().find("streams") != std::string::npos);
+             (detail.reason() == "LIMIT_EXCEEDED" && detail.retry_after_ms() > 0);
     case grpc::StatusCode::NOT_FOUND:
       return ours && detail.reason() == "MESH_NOT_FOUND";
     case grpc::StatusCode::INTERNAL:
@@ -49,6 +52,14 @@ bool Retryable(const grpc::Status& status) {
     default:
       return false;
   }
+}
+
+// The server's ErrorDetail.retry_after_ms (0: none).
+std::chrono::milliseconds RetryHint(const grpc::Status& status) {
+  v1::ErrorDetail detail;
+  if (!wire::ErrorDetailOf(status, &detail)) return std::chrono::milliseconds(0);
+  // A hint is capped: a server's estimate must not park a client for minutes.
+  return std::chrono::milliseconds(std::min<uint64_t>(detail.retry_after_ms(), 30'000));
 }
 
 std::vector<std::string> MissingIds(const grpc::Status& status) {
@@ -76,11 +87,20 @@ struct Client::Impl {
     }
   }
 
-  void Backoff(int attempt) const {
-    const auto wait = std::min<std::chrono::milliseconds>(
-        options.backoff * (1 << std::min(attempt, 10)), std::chrono::milliseconds(2000));
-    std::this_thread::sleep_for(wait);
+  // Waits before retry `attempt` (0 = the first retry) after `status`.
+  void Backoff(int attempt, const grpc::Status& status = grpc::Status::OK) const {
+    const std::chrono::milliseconds nominal = std::min<std::chrono::milliseconds>(
+        options.backoff * (1 << std::min(attempt, 16)), options.max_backoff);
+    std::chrono::milliseconds wait = nominal / 2;
+    if (const int64_t spread = nominal.count() - wait.count(); spread > 0) {
+      std::lock_guard<std::mutex> lock(random_mutex);
+      wait += std::chrono::milliseconds(std::uniform_int_distribution<int64_t>(0, spread)(random));
+    }
+    std::this_thread::sleep_for(std::max(wait, RetryHint(status)));
   }
+
+  mutable std::mutex random_mutex;
+  mutable std::mt19937_64 random{std::random_device{}()};
 
   grpc::Status Upload(const MeshRef& mesh, const std::string& affinity_id) const {
     grpc::ClientContext context;
@@ -185,6 +205,10 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Create(const ClientOptions& opti
     return absl::InvalidArgumentError("ClientOptions.max_attempts must be at least 1");
   }
   if (options.window < 1) return absl::InvalidArgumentError("ClientOptions.window must be ≥ 1");
+  if (options.backoff.count() < 0 || options.max_backoff < options.backoff) {
+    return absl::InvalidArgumentError(
+        "ClientOptions.backoff must be ≥ 0 and ClientOptions.max_backoff ≥ backoff");
+  }
   if (options.chunk_bytes < 1024 || options.chunk_bytes > (size_t{1} << 20)) {
     return absl::InvalidArgumentError("ClientOptions.chunk_bytes must be in [1 KiB, 1 MiB]");
   }
@@ -250,12 +274,14 @@ absl::StatusOr<MeshRef> Client::PrepareMesh(const Mesh& rest, const std::string&
 absl::StatusOr<int> Client::EnsureMeshes(const std::vector<const MeshRef*>& meshes,
                                          const std::string& affinity_id) {
   grpc::Status status;
+  // Counted over every attempt: an upload that went through before a later step failed was
+  // still an upload.
+  int uploaded = 0;
   for (int attempt = 0; attempt < impl_->options.max_attempts; ++attempt) {
-    int uploaded = 0;
     status = impl_->Ensure(meshes, affinity_id, &uploaded);
     if (status.ok()) return uploaded;
     if (!Retryable(status)) break;
-    impl_->Backoff(attempt);
+    if (attempt + 1 < impl_->options.max_attempts) impl_->Backoff(attempt, status);
   }
   return ToAbsl(status, "uploading meshes");
 }
@@ -292,8 +318,8 @@ absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices&
     if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
       grpc::Status up = impl_->Reupload(status, meshes, target.id, nullptr);
       if (!up.ok() && !Retryable(up)) return ToAbsl(up, "re-uploading meshes");
-    } else {
-      impl_->Backoff(attempt);
+    } else if (attempt + 1 < impl_->options.max_attempts) {
+      impl_->Backoff(attempt, status);
     }
   }
   if (!status.ok()) return ToAbsl(status, "Transfer");
@@ -463,9 +489,9 @@ absl::Status Client::Stream(
       if (!up.ok() && !Retryable(up)) return ToAbsl(up, "re-uploading meshes");
       // A first NOT_FOUND is routine (another replica took the call); repeated ones mean
       // the proxy is still routing to a replica that keeps losing the mesh: back off.
-      if (failures > 1) impl_->Backoff(failures - 2);
-    } else {
-      impl_->Backoff(failures - 1);
+      if (failures > 1) impl_->Backoff(failures - 2, status);
+    } else if (failures < impl_->options.max_attempts) {
+      impl_->Backoff(failures - 1, status);
     }
   }
   return absl::OkStatus();
@@ -505,8 +531,8 @@ absl::StatusOr<v1::GetSkinningResponse> Client::Skinning(const MeshRef& mesh) {
     if (!Retryable(status)) break;
     if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
       impl_->Reupload(status, {&mesh}, mesh.id, nullptr);
-    } else {
-      impl_->Backoff(attempt);
+    } else if (attempt + 1 < impl_->options.max_attempts) {
+      impl_->Backoff(attempt, status);
     }
   }
   return ToAbsl(status, "GetSkinning");

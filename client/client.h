@@ -13,7 +13,8 @@
 // `x-rigless-target: <target mesh id>` so an L7 proxy can route a target's work to the
 // replica that has it cached; NOT_FOUND (a replica without the mesh: restarted, evicted,
 // or a different replica after failover) is answered by re-uploading and retrying;
-// UNAVAILABLE / QUEUE_FULL are retried with exponential backoff; a stream that breaks is
+// UNAVAILABLE (a replica draining or lost) and QUEUE_FULL are retried with jittered
+// exponential backoff, never sooner than the server's retry hint; a stream that breaks is
 // resumed on a new call from the first frame not yet answered, so the callback sees every
 // frame exactly once, in order.
 //
@@ -40,10 +41,17 @@ struct ClientOptions {
   std::chrono::milliseconds call_timeout{60'000};
   // Deadline of one StreamTransfer call (a resumed stream gets a new one). Default 1 h.
   std::chrono::milliseconds stream_timeout{3'600'000};
-  // Attempts per operation (first try included) on retryable errors. Default 6.
-  int max_attempts = 6;
-  // First backoff between attempts, doubled each time (capped at 2 s). Default 50 ms.
+  // Attempts per operation (first try included) on retryable errors. Default 12: with the
+  // backoff below the retries span 6.6-13 s, longer than a proxy takes to stop routing to
+  // a replica that turned NOT_SERVING (HAProxy's consistent hashing sends every retry of a
+  // call to the same replica until then; docs/deploy.md, "Draining").
+  int max_attempts = 12;
+  // First backoff between attempts, doubled each time up to max_backoff. Each wait is
+  // drawn from [b/2, b] for backoff b ("equal jitter"), so that clients refused together do
+  // not come back together; never shorter than the server's ErrorDetail.retry_after_ms.
+  // Defaults 50 ms and 2 s.
   std::chrono::milliseconds backoff{50};
+  std::chrono::milliseconds max_backoff{2'000};
   // Frames sent ahead of the last answer (flow control). Default 4.
   int window = 4;
   // Draco position bits of uploads. Default 14 (error ≤ height / 16384).

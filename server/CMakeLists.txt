@@ -4,7 +4,8 @@
 add_subdirectory(metrics)
 
 add_library(rigless_server STATIC
-  call_watchdog.cc errors.cc flags.cc log.cc mesh_cache.cc run.cc server.cc service.cc service_metrics.cc worker_pool.cc)
+  call_watchdog.cc errors.cc flags.cc log.cc mesh_cache.cc prepare_queue.cc run.cc server.cc
+  service.cc service_metrics.cc worker_pool.cc)
 target_link_libraries(rigless_server
   PUBLIC rigless_core rigless_proto rigless_wire rigless_metrics gRPC::grpc++
   PRIVATE gRPC::grpc++_reflection OpenSSL::Crypto)
@@ -17,6 +18,7 @@ rigless_target_warnings(rigless-server)
 if(RIGLESS_BUILD_TESTS)
   rigless_add_test(mesh_cache_test SOURCES mesh_cache_test.cc LIBS rigless_server)
   rigless_add_test(worker_pool_test SOURCES worker_pool_test.cc LIBS rigless_server)
+  rigless_add_test(prepare_queue_test SOURCES prepare_queue_test.cc LIBS rigless_server)
   rigless_add_test(flags_test SOURCES flags_test.cc LIBS rigless_server)
   rigless_add_test(call_watchdog_test SOURCES call_watchdog_test.cc LIBS rigless_server)
   rigless_add_test(service_test SOURCES service_test.cc LIBS rigless_server rigless_client)

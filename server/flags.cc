@@ -82,6 +82,24 @@ std::vector<Flag> Flags() {
        [](const std::string& v, const std::string& s, C* c) {
          return ParseInteger(v, s, 0, 1 << 20, &c->options.queue_capacity);
        }},
+      {"prepare-threads", std::to_string(d.prepare.threads),
+       "threads preparing meshes (uploads, rebuilds of evicted meshes), apart from the worker "
+       "threads",
+       [](const std::string& v, const std::string& s, C* c) {
+         return ParseInteger(v, s, 1, 256, &c->options.prepare.threads);
+       }},
+      {"prepare-queue", std::to_string(d.prepare.queue_capacity),
+       "mesh preparations that may wait for a thread; beyond it uploads get RESOURCE_EXHAUSTED "
+       "(QUEUE_FULL) with a retry hint",
+       [](const std::string& v, const std::string& s, C* c) {
+         return ParseInteger(v, s, 0, 1 << 20, &c->options.prepare.queue_capacity);
+       }},
+      {"prepare-timeout", std::to_string(d.prepare.timeout.count() / 1000),
+       "seconds a mesh preparation may take from being queued (then DEADLINE_EXCEEDED); 0 = no "
+       "limit",
+       [](const std::string& v, const std::string& s, C* c) {
+         return ParseMillis(v, s, &c->options.prepare.timeout);
+       }},
       {"cache-upload-mib", std::to_string(d.cache.upload_budget_bytes >> 20),
        "MiB of uploaded Draco bytes kept (LRU) to rebuild evicted meshes",
        [](const std::string& v, const std::string& s, C* c) {
@@ -119,12 +137,21 @@ std::vector<Flag> Flags() {
        [](const std::string& v, const std::string& s, C* c) {
          return ParseInteger(v, s, 1, 1 << 20, &c->options.service.max_concurrent_streams);
        }},
-      {"grace", "30", "seconds in-flight calls may finish after SIGTERM before they are cancelled",
+      {"drain-delay", std::to_string(d.drain_delay.count() / 1000),
+       "seconds after SIGTERM during which new calls are still accepted while health says "
+       "NOT_SERVING, so that a proxy stops routing here first (longer than its health checks "
+       "take to notice); a second signal ends it",
+       [](const std::string& v, const std::string& s, C* c) {
+         return ParseMillis(v, s, &c->options.drain_delay);
+       }},
+      {"grace", "30",
+       "seconds in-flight calls may finish after the drain delay before they are cancelled",
        [](const std::string& v, const std::string& s, C* c) {
          return ParseMillis(v, s, &c->options.grace);
        }},
       {"max-connection-age", "300",
-       "seconds after which a connection is closed gracefully (rebalancing); 0 = never",
+       "seconds after which a connection takes no new calls (GOAWAY: clients reconnect and "
+       "rebalance); the calls running on it finish; 0 = never",
        [](const std::string& v, const std::string& s, C* c) {
          return ParseMillis(v, s, &c->options.max_connection_age);
        }},
@@ -255,9 +282,11 @@ std::string ServerFlagsHelp(const std::string& program) {
   std::string text = absl::StrCat(
       "usage: ", program, " [flags]\n\n",
       "Serves rigless.v1.Retarget (pose transfer) over gRPC, with grpc.health.v1, server\n"
-      "reflection and Prometheus metrics. SIGTERM/SIGINT: health turns NOT_SERVING, calls in\n"
-      "flight get --grace seconds to finish, then the server exits. Logs are JSON lines on\n"
-      "stderr. Every flag can also be set through the environment variable shown.\n\nflags:\n");
+      "reflection and Prometheus metrics. SIGTERM/SIGINT: health turns NOT_SERVING, new calls\n"
+      "are still accepted for --drain-delay seconds (a second signal ends that), then refused;\n"
+      "calls in flight get --grace seconds to finish, then the server exits. Logs are JSON\n"
+      "lines on stderr. Every flag can also be set through the environment variable shown.\n"
+      "\nflags:\n");
   for (const Flag& flag : Flags()) {
     absl::StrAppend(&text, absl::StrFormat("  --%-24s %s\n", flag.name + "=VALUE", flag.help));
     absl::StrAppend(&text, absl::StrFormat("  %-26s env %s, default '%s'\n", "", EnvName(flag.name),

@@ -50,6 +50,27 @@ TEST(ServerFlagsTest, TokenComesFromAFileAndIsTrimmed) {
   EXPECT_FALSE(ParseServerFlags({"--auth-token-file=/nonexistent/token"}).ok());
 }
 
+TEST(ServerFlagsTest, DrainAndPreparationLimits) {
+  const ServerOptions d;
+  EXPECT_EQ(d.drain_delay.count(), 6'000);
+  EXPECT_EQ(d.prepare.threads, 1);
+  EXPECT_EQ(d.prepare.queue_capacity, 16);
+  EXPECT_EQ(d.prepare.timeout.count(), 120'000);
+  absl::StatusOr<ServerCommandLine> parsed = ParseServerFlags(
+      {"--drain-delay=2.5", "--prepare-threads=3", "--prepare-queue", "0", "--prepare-timeout=0"});
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  EXPECT_EQ(parsed->options.drain_delay.count(), 2'500);
+  EXPECT_EQ(parsed->options.prepare.threads, 3);
+  EXPECT_EQ(parsed->options.prepare.queue_capacity, 0);
+  EXPECT_EQ(parsed->options.prepare.timeout.count(), 0);
+  EXPECT_FALSE(ParseServerFlags({"--prepare-threads=0"}).ok());
+  const std::string help = ServerFlagsHelp("rigless-server");
+  for (const char* flag : {"--drain-delay", "--prepare-threads", "--prepare-queue",
+                           "--prepare-timeout", "RIGLESS_DRAIN_DELAY"}) {
+    EXPECT_NE(help.find(flag), std::string::npos) << flag;
+  }
+}
+
 TEST(ServerFlagsTest, ClientDeadlinesAndMessageSize) {
   const ServerOptions d;
   EXPECT_EQ(d.service.first_message_timeout.count(), 10'000);

@@ -116,7 +116,8 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
 
   // Returns the pinned prepared mesh, building it from `upload` (or the cached upload)
   // once per id. `upload` non-null: an Insert.
-  absl::StatusOr<PreparedHandle> Acquire(const std::string& id, std::string* upload) {
+  absl::StatusOr<PreparedHandle> Acquire(const std::string& id, std::string* upload,
+                                         const PrepareControl& control) {
     std::unique_lock<std::mutex> lock(mutex);
     for (;;) {
       auto it = entries.find(id);
@@ -134,7 +135,17 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
         lock.unlock();
         const BuildResult& result = pending.get();
         lock.lock();
-        if (!result.ok()) return result.status();
+        if (!result.ok()) {
+          // That build's own caller stopped it: not a verdict on the mesh, so build it for
+          // this caller (unless this caller is stopping too).
+          const bool stopped =
+              absl::IsCancelled(result.status()) || absl::IsDeadlineExceeded(result.status());
+          if (!stopped) return result.status();
+          lock.unlock();
+          absl::Status mine = control.Check();
+          lock.lock();
+          if (!mine.ok()) return mine;
+        }
         continue;  // stored by the builder: pin it on the next pass (or rebuild if evicted)
       }
       if (upload == nullptr) {
@@ -149,7 +160,7 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
       e.building = promise.get_future().share();
       ++stats.builds;
       lock.unlock();
-      BuildResult built = builder(id, bytes);
+      BuildResult built = builder(id, bytes, control);
       lock.lock();
       Entry& after = entries[id];
       after.building = std::shared_future<BuildResult>();
@@ -192,12 +203,31 @@ bool MeshCache::Contains(const std::string& id) const {
          (it->second.has_upload || it->second.prepared != nullptr || it->second.building.valid());
 }
 
-absl::StatusOr<PreparedHandle> MeshCache::Insert(const std::string& id, std::string draco_bytes) {
-  return state_->Acquire(id, &draco_bytes);
+absl::StatusOr<PreparedHandle> MeshCache::Insert(const std::string& id, std::string draco_bytes,
+                                                 const PrepareControl& control) {
+  return state_->Acquire(id, &draco_bytes, control);
 }
 
-absl::StatusOr<PreparedHandle> MeshCache::Get(const std::string& id) {
-  return state_->Acquire(id, nullptr);
+absl::StatusOr<PreparedHandle> MeshCache::Get(const std::string& id,
+                                              const PrepareControl& control) {
+  return state_->Acquire(id, nullptr, control);
+}
+
+absl::StatusOr<PreparedHandle> MeshCache::Peek(const std::string& id) {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  auto it = state_->entries.find(id);
+  if (it != state_->entries.end() && it->second.prepared != nullptr) {
+    State::Entry& e = it->second;
+    ++state_->stats.hits;
+    state_->TouchPrepared(e);
+    return state_->Pin(e, id);
+  }
+  if (it == state_->entries.end() || (!it->second.has_upload && !it->second.building.valid())) {
+    ++state_->stats.misses;
+    return absl::NotFoundError(absl::StrCat("mesh ", id, " is not cached"));
+  }
+  // Counted by the Get that builds it.
+  return absl::UnavailableError(absl::StrCat("mesh ", id, " must be prepared first"));
 }
 
 void MeshCache::Clear() {

@@ -8,8 +8,12 @@
 // caller holds the handle (a stream keeps its source and target pinned): eviction skips
 // pinned entries, so the cache may exceed its budget while everything is in use, never
 // drop a mesh in use. Concurrent misses for one id build once; the other callers wait for
-// that build and share its result (or its error).
+// that build and share its result (or its error) — except a build its own caller stopped
+// (PrepareControl: CANCELLED or DEADLINE_EXCEEDED), after which the others build again
+// rather than inherit someone else's cancellation.
 //
+// Insert and Get may run a build and so block for as long as one takes: the server calls
+// them only from its preparation threads (server/prepare_queue.h). Peek never blocks.
 // Thread-safe. Handles may outlive the cache.
 #pragma once
 
@@ -47,9 +51,10 @@ using PreparedHandle = std::shared_ptr<const PreparedMesh>;
 
 class MeshCache {
  public:
-  // Decodes Draco bytes and prepares the mesh; `id` names it in errors.
+  // Decodes Draco bytes and prepares the mesh; `id` names it in errors. `control` is the
+  // caller's of Insert/Get (poll it between stages: Retargeter::PrepareMesh does).
   using Builder = std::function<absl::StatusOr<std::shared_ptr<const PreparedMesh>>(
-      const std::string& id, const std::string& draco_bytes)>;
+      const std::string& id, const std::string& draco_bytes, const PrepareControl& control)>;
 
   MeshCache(const MeshCacheOptions& options, Builder builder);
   ~MeshCache();
@@ -61,11 +66,18 @@ class MeshCache {
 
   // Stores verified upload bytes and returns the prepared mesh (building it unless it is
   // cached already). Errors: the builder's (nothing is stored then).
-  absl::StatusOr<PreparedHandle> Insert(const std::string& id, std::string draco_bytes);
+  absl::StatusOr<PreparedHandle> Insert(const std::string& id, std::string draco_bytes,
+                                        const PrepareControl& control = {});
 
   // The prepared mesh of `id`, rebuilt from its cached upload if it was evicted.
   // Errors: NotFound("mesh <id> is not cached") if neither is here; the builder's.
-  absl::StatusOr<PreparedHandle> Get(const std::string& id);
+  absl::StatusOr<PreparedHandle> Get(const std::string& id, const PrepareControl& control = {});
+
+  // Without blocking: the prepared mesh of `id` if it is cached now (counted as a hit).
+  // Errors: NotFound("mesh <id> is not cached") if neither it nor its upload is here (a
+  // miss); Unavailable if it must be built first (only its upload is cached, or a build is
+  // running): Get on a preparation thread does that.
+  absl::StatusOr<PreparedHandle> Peek(const std::string& id);
 
   // Drops every entry that is not pinned (operators, tests).
   void Clear();

@@ -18,10 +18,11 @@ struct FakeBuilder {
   std::atomic<int> calls{0};
   int delay_ms = 0;
   MeshCache::Builder Make() {
-    return [this](const std::string& id,
-                  const std::string& bytes) -> absl::StatusOr<std::shared_ptr<const PreparedMesh>> {
+    return [this](const std::string& id, const std::string& bytes, const PrepareControl& control)
+               -> absl::StatusOr<std::shared_ptr<const PreparedMesh>> {
       ++calls;
       if (delay_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+      if (absl::Status s = control.Check(); !s.ok()) return s;
       if (bytes == "bad") return absl::InvalidArgumentError("mesh " + id + " is invalid");
       auto mesh = std::make_shared<PreparedMesh>();
       mesh->name = id;
@@ -163,6 +164,51 @@ TEST(MeshCacheTest, ConcurrentMissesBuildOnce) {
   for (std::thread& t : threads) t.join();
   EXPECT_EQ(builder.calls.load(), before + 1);
   for (const PreparedHandle& h : handles) EXPECT_EQ(h.get(), handles[0].get());
+}
+
+TEST(MeshCacheTest, PeekNeverBuilds) {
+  FakeBuilder builder;
+  MeshCacheOptions options;
+  options.prepared_budget_bytes = 1;  // a's prepared form is evicted at once
+  MeshCache cache(options, builder.Make());
+  EXPECT_TRUE(absl::IsNotFound(cache.Peek("a").status()));
+  ASSERT_TRUE(cache.Insert("a", Bytes(10)).ok());
+  const int builds = builder.calls.load();
+  // Only the upload is here: Peek says a build is needed and does not run it.
+  EXPECT_TRUE(absl::IsUnavailable(cache.Peek("a").status()));
+  EXPECT_EQ(builder.calls.load(), builds);
+  absl::StatusOr<PreparedHandle> built = cache.Get("a");
+  ASSERT_TRUE(built.ok());
+  absl::StatusOr<PreparedHandle> peeked = cache.Peek("a");  // pinned by `built`: still here
+  ASSERT_TRUE(peeked.ok()) << peeked.status();
+  EXPECT_EQ(peeked->get(), built->get());
+  EXPECT_EQ(builder.calls.load(), builds + 1);
+}
+
+// A build its own caller stopped (its PrepareControl said CANCELLED) is not the verdict on
+// the mesh for the others waiting for it: they build it themselves.
+TEST(MeshCacheTest, ACancelledBuildDoesNotFailTheOthersWaitingForIt) {
+  FakeBuilder builder;
+  builder.delay_ms = 200;
+  MeshCacheOptions options;
+  options.prepared_budget_bytes = 1;
+  MeshCache cache(options, builder.Make());
+  ASSERT_TRUE(cache.Insert("a", Bytes(10)).ok());
+  std::atomic<bool> stop{false};
+  const PrepareControl stopping{[&stop]() -> absl::Status {
+    return stop.load() ? absl::CancelledError("caller gone") : absl::OkStatus();
+  }};
+  absl::Status first;
+  std::thread leaver([&] { first = cache.Get("a", stopping).status(); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // the leaver's build runs
+  absl::StatusOr<PreparedHandle> second;
+  std::thread stayer([&] { second = cache.Get("a"); });
+  stop.store(true);
+  leaver.join();
+  stayer.join();
+  EXPECT_TRUE(absl::IsCancelled(first)) << first;
+  ASSERT_TRUE(second.ok()) << second.status();
+  EXPECT_EQ((*second)->name, "a");
 }
 
 TEST(MeshCacheTest, HandlesMayOutliveTheCache) {

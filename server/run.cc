@@ -1,7 +1,10 @@
 #include "server/run.h"
 
+#include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <ctime>
+#include <thread>
 
 #include "server/flags.h"
 #include "server/log.h"
@@ -38,7 +41,21 @@ int RunServerProcess(const std::string& program, const std::vector<std::string>&
   int signal = 0;
   sigwait(&stop_signals, &signal);
   Log(LogLevel::kInfo, "signal", {{"signal", signal == SIGTERM ? "SIGTERM" : "SIGINT"}});
-  (*server)->Shutdown();
+  // The drain runs on its own thread so that a second signal (an operator's second ^C)
+  // can cut its delay short: new calls are refused from then on.
+  std::atomic<bool> drained{false};
+  std::thread drain([&] {
+    (*server)->Shutdown();
+    drained.store(true);
+  });
+  const timespec poll = {0, 100'000'000};
+  while (!drained.load()) {
+    if (sigtimedwait(&stop_signals, nullptr, &poll) > 0) {
+      Log(LogLevel::kInfo, "signal", {{"signal", "again: ending the drain delay"}});
+      (*server)->EndDrainDelay();
+    }
+  }
+  drain.join();
   return 0;
 }
 

@@ -1,12 +1,19 @@
 #include "server/server.h"
 
+#include <arpa/inet.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <condition_variable>
+#include <cstring>
 #include <mutex>
 #include <thread>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
 #include "core/base/version.h"
@@ -28,6 +35,35 @@ std::string HostName() {
   return name;
 }
 
+// Why gRPC could not listen on `address` (it reports no reason): binding it ourselves
+// tells. Only for the message; an IPv4 host:port (what deployments use) is checked,
+// anything else gets a generic reason.
+std::string ListenFailure(const std::string& address) {
+  const size_t colon = address.rfind(':');
+  int port = 0;
+  in_addr host{};
+  if (colon == std::string::npos || !absl::SimpleAtoi(address.substr(colon + 1), &port) ||
+      inet_pton(AF_INET, address.substr(0, colon).c_str(), &host) != 1) {
+    return "the address is in use or cannot be bound";
+  }
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return "the address cannot be bound";
+  const int one = 1;
+  setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));  // as gRPC binds
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<uint16_t>(port));
+  a.sin_addr = host;
+  const int result = bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof(a));
+  const int error = errno;
+  close(fd);
+  if (result == 0) return "the address cannot be bound";
+  if (error == EADDRINUSE) {
+    return "address already in use (another server listens on this port?)";
+  }
+  return std::strerror(error);
+}
+
 }  // namespace
 
 struct RiglessServer::Parts {
@@ -36,17 +72,27 @@ struct RiglessServer::Parts {
   std::unique_ptr<MeshCache> cache;
   metrics::Registry registry;
   std::unique_ptr<ServiceMetrics> metrics;
+  // Destroyed before the cache it prepares into and the metrics its observer reports to
+  // (its threads finish what is queued first); the scrapes that read it stop with the
+  // exposer, destroyed earlier still.
+  std::unique_ptr<PrepareQueue> prepare;
   std::unique_ptr<RetargetService> service;
   std::unique_ptr<grpc::Server> server;
   std::unique_ptr<metrics::Exposer> exposer;
   std::mutex shutdown_mutex;
   bool shut_down = false;
+  // The drain delay's wait, which EndDrainDelay cuts short.
+  std::mutex delay_mutex;
+  std::condition_variable delay_cv;
+  bool end_delay = false;
 };
 
 RiglessServer::RiglessServer(ServerOptions options)
     : options_(std::move(options)), parts_(std::make_unique<Parts>()) {}
 
-RiglessServer::~RiglessServer() { Shutdown(); }
+// No drain delay here: a server destroyed without a SIGTERM (tests, the CLI's in-process
+// server) has no proxy to wait for.
+RiglessServer::~RiglessServer() { Shutdown(std::chrono::milliseconds(0), options_.grace); }
 
 int RiglessServer::metrics_port() const {
   return parts_->exposer != nullptr ? parts_->exposer->port() : 0;
@@ -78,10 +124,14 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
   // The builder reports its stages through `parts`, whose metrics exist once serving starts
   // (Parts lives on the heap for the server's lifetime, so the pointer stays valid).
   Parts* parts = &p;
+  auto hook = o.prepare_hook;
   p.cache = std::make_unique<MeshCache>(
       o.cache,
-      [retargeter, limits, parts](const std::string& id, const std::string& bytes)
-          -> absl::StatusOr<std::shared_ptr<const PreparedMesh>> {
+      [retargeter, limits, parts, hook](
+          const std::string& id, const std::string& bytes,
+          const PrepareControl& control) -> absl::StatusOr<std::shared_ptr<const PreparedMesh>> {
+        if (hook) RETURN_IF_ERROR(hook(id, control));
+        RETURN_IF_ERROR(control.Check());
         const auto start = std::chrono::steady_clock::now();
         ASSIGN_OR_RETURN(Mesh mesh, DecodeDraco(bytes));
         const auto decoded = std::chrono::steady_clock::now();
@@ -93,7 +143,7 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
                            limits.max_faces));
         }
         absl::StatusOr<std::shared_ptr<const PreparedMesh>> prepared =
-            retargeter->PrepareMesh(std::move(mesh), name);
+            retargeter->PrepareMesh(std::move(mesh), name, control);
         if (parts->metrics != nullptr) {
           using Seconds = std::chrono::duration<double>;
           parts->metrics->Stage("decode", Seconds(decoded - start).count());
@@ -103,10 +153,17 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
         return prepared;
       });
 
+  p.prepare = std::make_unique<PrepareQueue>(
+      p.cache.get(), o.prepare,
+      [parts](PrepareResult result, double queue_seconds, double build_seconds) {
+        if (parts->metrics != nullptr)
+          parts->metrics->Prepare(result, queue_seconds, build_seconds);
+      });
+
   const std::string weights_sha = Sha256Hex(weights_bytes);
   p.metrics = std::make_unique<ServiceMetrics>(
       &p.registry, ModelLabels{kVersion, weights_sha, std::string(kWeightsFormatVersion)},
-      p.cache.get(), p.pool.get());
+      p.cache.get(), p.pool.get(), p.prepare.get());
 
   v1::ModelInfo info;
   info.set_server_version(kVersion);
@@ -123,7 +180,7 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
   l->set_max_concurrent_streams(static_cast<uint32_t>(o.service.max_concurrent_streams));
   info.set_replica(o.service.replica);
   p.service = std::make_unique<RetargetService>(p.retargeter.get(), p.cache.get(), p.pool.get(),
-                                                p.metrics.get(), o.service, info);
+                                                p.prepare.get(), p.metrics.get(), o.service, info);
 
   std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
   if (!o.tls_cert.empty() || !o.tls_key.empty()) {
@@ -148,6 +205,9 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(o.listen, credentials, &self->port_);
+  // gRPC binds with SO_REUSEPORT by default, so a second server started on a port in use
+  // would share it silently and take new connections from the first. Refuse instead.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(p.service.get());
   // Uploads are chunked at ≤ 1 MiB; frames of a 2M-vertex mesh in float32 reach 24 MB.
   // Bigger messages are refused by gRPC (RESOURCE_EXHAUSTED) before they are buffered.
@@ -168,14 +228,16 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
                                static_cast<int>(o.service.first_message_timeout.count()));
   }
   if (o.max_connection_age.count() > 0) {
+    // Only the age: GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS stays gRPC's default, unlimited,
+    // so an aged connection takes no new calls but its running streams finish (a bounded
+    // grace cut streams longer than age + grace, and clients without resume saw an error).
     builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS,
                                static_cast<int>(o.max_connection_age.count()));
-    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS,
-                               static_cast<int>(o.grace.count()));
   }
   p.server = builder.BuildAndStart();
   if (p.server == nullptr || self->port_ == 0) {
-    return absl::UnavailableError(absl::StrCat("cannot listen on '", o.listen, "'"));
+    return absl::UnavailableError(
+        absl::StrCat("cannot listen on '", o.listen, "': ", ListenFailure(o.listen)));
   }
   if (!o.metrics_listen.empty()) {
     absl::StatusOr<std::unique_ptr<metrics::Exposer>> exposer =
@@ -195,6 +257,8 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
        {"model", o.model},
        {"weights_sha256", weights_sha},
        {"threads", p.pool->threads()},
+       {"prepare_threads", o.prepare.threads},
+       {"drain_delay_seconds", static_cast<double>(o.drain_delay.count()) / 1000},
        {"simd", simd::ActiveKernels().isa},
        {"tls", !o.tls_cert.empty()},
        {"mtls", !o.tls_client_ca.empty()},
@@ -204,17 +268,29 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
   return self;
 }
 
-void RiglessServer::Shutdown(std::chrono::milliseconds grace) {
+void RiglessServer::Shutdown(std::chrono::milliseconds drain_delay,
+                             std::chrono::milliseconds grace) {
   Parts& p = *parts_;
   std::lock_guard<std::mutex> lock(p.shutdown_mutex);
   if (p.shut_down || p.server == nullptr) return;
   p.shut_down = true;
+  // NOT_SERVING first, while calls are still accepted: a proxy's health check takes this
+  // replica out of its rotation during the delay, so no new call is refused here because
+  // the proxy did not know yet (and hashing would send its retries here again).
   p.server->GetHealthCheckService()->SetServingStatus(false);
-  p.service->StartDraining();
   Log(LogLevel::kInfo, "draining",
       {{"streams_in_flight", p.service->streams_in_flight()},
        {"calls_in_flight", p.service->calls_in_flight()},
+       {"drain_delay_seconds", static_cast<double>(drain_delay.count()) / 1000},
        {"grace_seconds", static_cast<double>(grace.count()) / 1000}});
+  if (drain_delay.count() > 0) {
+    std::unique_lock<std::mutex> delay(p.delay_mutex);
+    p.delay_cv.wait_for(delay, drain_delay, [&p] { return p.end_delay; });
+  }
+  p.service->StartDraining();
+  Log(LogLevel::kInfo, "refusing_new_calls",
+      {{"streams_in_flight", p.service->streams_in_flight()},
+       {"calls_in_flight", p.service->calls_in_flight()}});
   // Wait for our own calls only: health Watch streams stay open forever and would
   // otherwise hold every drain for the whole grace period.
   const auto deadline = std::chrono::steady_clock::now() + grace;
@@ -227,6 +303,15 @@ void RiglessServer::Shutdown(std::chrono::milliseconds grace) {
   if (cancelled > 0) Log(LogLevel::kWarning, "drain_timeout", {{"calls_cancelled", cancelled}});
   p.exposer.reset();
   Log(LogLevel::kInfo, "stopped", {});
+}
+
+void RiglessServer::EndDrainDelay() {
+  Parts& p = *parts_;
+  {
+    std::lock_guard<std::mutex> lock(p.delay_mutex);
+    p.end_delay = true;
+  }
+  p.delay_cv.notify_all();
 }
 
 void RiglessServer::Wait() {

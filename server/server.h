@@ -1,5 +1,6 @@
-// A complete rigless server in one object: model, cache, worker pool, the Retarget
-// service, gRPC health and reflection, optional TLS/mTLS, and the Prometheus endpoint.
+// A complete rigless server in one object: model, cache, worker pool, preparation queue,
+// the Retarget service, gRPC health and reflection, optional TLS/mTLS, and the Prometheus
+// endpoint.
 // Used by rigless-server, `rigless serve`, `rigless retarget` without --server (an
 // in-process server) and the tests.
 #pragma once
@@ -7,12 +8,14 @@
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <string>
 
 #include "absl/status/statusor.h"
 #include "core/io/validate.h"
 #include "server/mesh_cache.h"
+#include "server/prepare_queue.h"
 #include "server/service.h"
 
 namespace rigless::server {
@@ -27,14 +30,25 @@ struct ServerOptions {
   // Worker threads (0 = one per CPU core) and queued tasks beyond them. Defaults 0 and 64.
   int threads = 0;
   int queue_capacity = 64;
+  // Mesh preparation (uploads, rebuilds of evicted meshes): its own threads, queue and
+  // deadline, apart from the worker threads (server/prepare_queue.h). Defaults 1, 16, 120 s.
+  PrepareQueueOptions prepare;
   MeshCacheOptions cache;
   MeshLimits mesh_limits;
   ServiceOptions service;
-  // SIGTERM: streams in flight may finish for this long before they are cancelled.
-  // Default 30 s (keep Kubernetes' terminationGracePeriodSeconds above it).
+  // SIGTERM: health turns NOT_SERVING at once, but new calls are still accepted for
+  // drain_delay, so that a proxy's health checks see NOT_SERVING and route new calls
+  // elsewhere before this replica refuses any (HAProxy: fall 2 × (inter 1 s + timeout
+  // check 1 s) = 4 s at worst in deploy/haproxy/haproxy.cfg; the default adds 2 s). Then
+  // new calls are refused (SHUTTING_DOWN) and the calls in flight get `grace` to finish
+  // before they are cancelled. Defaults 6 s and 30 s (keep Kubernetes'
+  // terminationGracePeriodSeconds above preStop + drain_delay + grace).
+  std::chrono::milliseconds drain_delay{6'000};
   std::chrono::milliseconds grace{30'000};
-  // Connections are closed (gracefully) after this age so clients rebalance across
-  // replicas after a scale-out; 0 = never. Default 300 s.
+  // Connections older than this get a GOAWAY (no new calls on them; clients reconnect, so
+  // direct clients rebalance after a scale-out); the calls running on them finish however
+  // long they take (gRPC's max-connection-age grace is left unlimited: streams are the
+  // product and may run for hours). 0 = never. Default 300 s.
   std::chrono::milliseconds max_connection_age{300'000};
   // HTTP/2 keepalive: the server pings a connection after this long without traffic and
   // closes it when no answer came within keepalive_timeout (a client that vanished without
@@ -49,6 +63,12 @@ struct ServerOptions {
   std::string tls_cert;
   std::string tls_key;
   std::string tls_client_ca;
+  // Tests only: called on a preparation thread at the start of every preparation, with
+  // the mesh id and the preparation's control; a test blocks in it (polling the control)
+  // to hold the preparation threads busy with a small mesh. A non-OK status ends that
+  // preparation with it. Unset in production.
+  std::function<absl::Status(const std::string& mesh_id, const PrepareControl& control)>
+      prepare_hook;
 };
 
 class RiglessServer {
@@ -66,10 +86,17 @@ class RiglessServer {
   RetargetService& service() { return *service_; }
   const RetargetService& service() const { return *service_; }
 
-  // Health NOT_SERVING, then waits up to `grace` for calls in flight (new calls are
-  // refused), cancels what is left, and stops. Idempotent; thread-safe.
-  void Shutdown(std::chrono::milliseconds grace);
-  void Shutdown() { Shutdown(options_.grace); }
+  // The drain: health NOT_SERVING; new calls still accepted for `drain_delay` (or until
+  // EndDrainDelay); then new calls are refused, calls in flight get up to `grace`, what is
+  // left is cancelled, and the server stops. Idempotent (a second call waits for the
+  // first to finish); thread-safe.
+  void Shutdown(std::chrono::milliseconds drain_delay, std::chrono::milliseconds grace);
+  // Without a drain delay: what tests and an in-process server (no proxy in front) use.
+  void Shutdown(std::chrono::milliseconds grace) { Shutdown(std::chrono::milliseconds(0), grace); }
+  // The configured drain (SIGTERM).
+  void Shutdown() { Shutdown(options_.drain_delay, options_.grace); }
+  // Cuts a running drain delay short (a second SIGTERM/SIGINT): refusing starts now.
+  void EndDrainDelay();
   // Blocks until Shutdown completed.
   void Wait();
 

@@ -4,6 +4,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <functional>
+#include <memory>
+#include <mutex>
 #include <optional>
 #include <vector>
 
@@ -40,13 +43,64 @@ grpc::Status LimitExceeded(const std::string& message, uint64_t limit) {
   return MakeError(grpc::StatusCode::RESOURCE_EXHAUSTED, message, std::move(detail));
 }
 
+// A frame queue that is full drains in a frame time or so: a short hint.
+constexpr uint64_t kQueueFullRetryMs = 100;
+// A replica at --max-streams frees a slot when one of its streams ends.
+constexpr uint64_t kStreamsFullRetryMs = 1000;
+
 grpc::Status QueueFull(uint64_t resume_index) {
   v1::ErrorDetail detail = Detail(kQueueFull);
   detail.set_last_frame_index(resume_index);
+  detail.set_retry_after_ms(kQueueFullRetryMs);
   return MakeError(grpc::StatusCode::RESOURCE_EXHAUSTED,
                    "every worker is busy and the queue is full; retry with backoff or on "
                    "another replica",
                    std::move(detail));
+}
+
+// The preparation queue refused a new mesh (PrepareQueue::Submit): the same reason as a
+// full frame queue, with the queue's own estimate of when to come back.
+grpc::Status PrepareQueueFull(const PrepareQueue& queue, const absl::Status& refusal) {
+  const std::chrono::milliseconds after = queue.retry_after();
+  v1::ErrorDetail detail = Detail(kQueueFull);
+  detail.set_limit(static_cast<uint64_t>(queue.options().queue_capacity));
+  detail.set_retry_after_ms(static_cast<uint64_t>(after.count()));
+  return MakeError(
+      grpc::StatusCode::RESOURCE_EXHAUSTED,
+      absl::StrCat(refusal.message(), "; retry in ", static_cast<double>(after.count()) / 1000,
+                   " s or on another replica"),
+      std::move(detail));
+}
+
+// An error of a preparation (PrepareQueue::Waiter::done) as the caller's answer.
+grpc::Status PrepareError(const absl::Status& status, const std::string& id,
+                          const PrepareQueue& queue) {
+  if (absl::IsNotFound(status)) return MeshNotFound({id});
+  if (absl::IsCancelled(status)) {
+    return grpc::Status(grpc::StatusCode::CANCELLED, std::string(status.message()));
+  }
+  if (absl::IsDeadlineExceeded(status)) {
+    v1::ErrorDetail detail = Detail(kLimitExceeded);
+    detail.set_limit(static_cast<uint64_t>(queue.options().timeout.count()));
+    return FromAbsl(status, std::move(detail));
+  }
+  return FromAbsl(status, Detail(kInvalidMesh));
+}
+
+// Logs a refused or failed call at warning, with what an operator needs to find the cause
+// and the caller: method, gRPC code, ErrorDetail reason, message, mesh (id prefixes) and
+// client (the peer address: behind a proxy, the proxy's).
+void LogFailure(std::string_view event, std::string_view method, const grpc::Status& status,
+                const grpc::CallbackServerContext* context, const std::string& mesh) {
+  v1::ErrorDetail detail;
+  const std::string reason = wire::ErrorDetailOf(status, &detail) ? detail.reason() : "";
+  Log(LogLevel::kWarning, event,
+      {{"method", std::string(method)},
+       {"code", std::string(StatusCodeName(status.error_code()))},
+       {"reason", reason},
+       {"message", status.error_message().substr(0, 300)},
+       {"mesh", mesh},
+       {"client", context != nullptr ? context->peer() : std::string()}});
 }
 
 std::string Seconds(std::chrono::milliseconds d) {
@@ -86,25 +140,78 @@ grpc::Status CheckMeshId(const std::string& id, const std::string& field) {
   return grpc::Status::OK;
 }
 
-// Prepared source and target of a transfer; NOT_FOUND names every id that is missing.
-grpc::Status LookUpPair(MeshCache& cache, const std::string& source_id,
-                        const std::string& target_id, PreparedHandle* source,
-                        PreparedHandle* target) {
-  if (grpc::Status s = CheckMeshId(source_id, "source_mesh_id"); !s.ok()) return s;
-  if (grpc::Status s = CheckMeshId(target_id, "target_mesh_id"); !s.ok()) return s;
-  std::vector<std::string> missing;
-  for (auto [id, handle] : {std::pair{&source_id, source}, std::pair{&target_id, target}}) {
-    absl::StatusOr<PreparedHandle> got = cache.Get(*id);
+// Prepared meshes, found without blocking the calling thread: meshes cached prepared are
+// pinned at once; meshes cached only as uploads (evicted, or being built) are prepared on
+// the preparation threads. `done` runs exactly once with the handles in the order of `ids`
+// (or an error): inline when nothing had to be built or a lookup failed at once (NOT_FOUND
+// names every missing id), otherwise on a preparation thread. `gone` says whether the
+// caller has been cancelled (the preparation stops when every caller has gone).
+using Acquired = std::function<void(const grpc::Status&, std::vector<PreparedHandle>)>;
+
+void AcquireMeshes(RetargetService& service, const std::vector<std::string>& ids,
+                   std::function<bool()> gone, Acquired done) {
+  struct Acquisition {
+    std::mutex mutex;
+    std::vector<PreparedHandle> handles;
+    int pending = 0;
+    grpc::Status error;
+    Acquired done;
+  };
+  auto a = std::make_shared<Acquisition>();
+  a->handles.resize(ids.size());
+  a->done = std::move(done);
+  std::vector<std::string> missing, to_build;
+  for (size_t i = 0; i < ids.size(); ++i) {
+    absl::StatusOr<PreparedHandle> got = service.cache().Peek(ids[i]);
     if (got.ok()) {
-      *handle = *std::move(got);
+      a->handles[i] = *std::move(got);
     } else if (absl::IsNotFound(got.status())) {
-      if (missing.empty() || missing.back() != *id) missing.push_back(*id);
-    } else {
-      return FromAbsl(got.status(), Detail(kInvalidMesh));
+      if (std::find(missing.begin(), missing.end(), ids[i]) == missing.end())
+        missing.push_back(ids[i]);
+    } else if (std::find(to_build.begin(), to_build.end(), ids[i]) == to_build.end()) {
+      to_build.push_back(ids[i]);
     }
   }
-  if (!missing.empty()) return MeshNotFound(missing);
-  return grpc::Status::OK;
+  if (!missing.empty()) return a->done(MeshNotFound(missing), {});
+  if (to_build.empty()) return a->done(grpc::Status::OK, std::move(a->handles));
+  a->pending = static_cast<int>(to_build.size());
+  PrepareQueue& queue = service.prepare();
+  for (const std::string& id : to_build) {
+    PrepareQueue::Waiter waiter;
+    waiter.gone = gone;
+    waiter.done = [a, ids, id, &queue](absl::StatusOr<PreparedHandle> result) {
+      bool last = false;
+      {
+        std::lock_guard<std::mutex> lock(a->mutex);
+        if (result.ok()) {
+          for (size_t i = 0; i < ids.size(); ++i) {
+            if (ids[i] == id) a->handles[i] = *result;
+          }
+        } else if (a->error.ok()) {
+          a->error = PrepareError(result.status(), id, queue);
+        }
+        last = --a->pending == 0;
+      }
+      if (!last) return;
+      if (!a->error.ok()) return a->done(a->error, {});
+      a->done(grpc::Status::OK, std::move(a->handles));
+    };
+    if (absl::Status refused = queue.Submit(id, std::nullopt, std::move(waiter)); !refused.ok()) {
+      bool last = false;
+      {
+        std::lock_guard<std::mutex> lock(a->mutex);
+        if (a->error.ok()) a->error = PrepareQueueFull(queue, refused);
+        last = --a->pending == 0;
+      }
+      if (last) a->done(a->error, {});
+    }
+  }
+}
+
+// Checks the ids of a transfer; then AcquireMeshes of source and target.
+grpc::Status CheckPair(const std::string& source_id, const std::string& target_id) {
+  if (grpc::Status s = CheckMeshId(source_id, "source_mesh_id"); !s.ok()) return s;
+  return CheckMeshId(target_id, "target_mesh_id");
 }
 
 grpc::Status ToTransferOptions(const v1::TransferOptions& in, int max_refine_iterations,
@@ -157,8 +264,9 @@ grpc::Status RunFrame(RetargetService& service, const PreparedMesh& source,
   if (!encoded.ok())
     return frame_error(absl::StrCat("frame ", index, ": ", encoded.status().message()));
   if (encoded->vertex_count != source.mesh.num_vertices()) {
+    // source.name is "mesh <id prefix>" (the cache's builder names it).
     return frame_error(absl::StrCat("frame ", index, " has ", encoded->vertex_count,
-                                    " vertices; source mesh ", source.name, " has ",
+                                    " vertices; source ", source.name, " has ",
                                     source.mesh.num_vertices()));
   }
   absl::StatusOr<Vertices> posed = decoder.Decode(*encoded);
@@ -242,10 +350,17 @@ grpc::Status MakeTargetEncoder(const PreparedMesh& target, const v1::TransferOpt
 }
 
 // Finishes a unary call and counts it.
+// Finishes a unary call, counts it and logs a failure.
 void FinishUnary(RetargetService& service, grpc::ServerUnaryReactor* reactor,
-                 std::string_view method, const grpc::Status& status, size_t response_bytes) {
-  service.metrics().Request(method, status.error_code());
-  if (status.ok()) service.metrics().Sent(response_bytes);
+                 const grpc::CallbackServerContext* context, std::string_view method,
+                 const grpc::Status& status, size_t response_bytes, Clock::time_point started,
+                 const std::string& mesh = {}) {
+  service.metrics().Request(method, status.error_code(), Since(started));
+  if (status.ok()) {
+    service.metrics().Sent(response_bytes);
+  } else {
+    LogFailure("call_failed", method, status, context, mesh);
+  }
   service.CallFinished();
   reactor->Finish(status);
 }
@@ -257,7 +372,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
  public:
   UploadReactor(RetargetService* service, grpc::CallbackServerContext* context,
                 v1::UploadMeshResponse* response)
-      : service_(*service), context_(context), response_(response) {
+      : service_(*service), context_(context), response_(response), opened_(Clock::now()) {
     watch_ = service_.watchdog().Add([context] { context->TryCancel(); });
     service_.CallStarted();
     if (grpc::Status auth = service_.Admit(context); !auth.ok()) {
@@ -325,6 +440,8 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
     ReadNextChunk();
   }
 
+  void OnCancel() override { cancelled_.store(true); }
+
   void OnDone() override {
     service_.watchdog().Remove(*watch_);
     service_.CallFinished();
@@ -371,45 +488,60 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
     Prepare(std::move(bytes_));
   }
 
-  // Decoding and preparation (~0.1-1 s) run on a worker, never on gRPC's threads.
+  // Decoding and preparation (0.1 s to minutes) run on the preparation threads, never on
+  // gRPC's threads nor the frame workers; a mesh already prepared is answered at once.
   void Prepare(std::optional<std::string> bytes) {
-    const Clock::time_point queued = Clock::now();
-    auto task = [this, queued, bytes = std::move(bytes)]() mutable {
-      service_.metrics().Queue(Since(queued));
-      const bool already = !bytes.has_value();
-      absl::StatusOr<PreparedHandle> prepared =
-          already ? service_.cache().Get(header_.mesh_id())
-                  : service_.cache().Insert(header_.mesh_id(), std::move(*bytes));
-      if (!prepared.ok()) {
-        if (absl::IsNotFound(prepared.status())) return Done(MeshNotFound({header_.mesh_id()}));
-        return Done(FromAbsl(prepared.status(), Detail(kInvalidMesh)));
-      }
-      const PreparedMesh& mesh = **prepared;
-      response_->set_mesh_id(header_.mesh_id());
-      response_->set_vertex_count(static_cast<uint32_t>(mesh.mesh.num_vertices()));
-      response_->set_face_count(static_cast<uint32_t>(mesh.mesh.num_faces()));
-      response_->set_degenerate_faces_dropped(static_cast<uint32_t>(mesh.degenerate_faces_dropped));
-      response_->set_proxy_vertex_count(static_cast<uint32_t>(mesh.proxy.mesh.num_vertices()));
-      response_->set_already_present(already);
-      Log(LogLevel::kInfo, "mesh_uploaded",
-          {{"mesh", ShortId(header_.mesh_id())},
-           {"name", header_.name().substr(0, 80)},
-           {"vertices", mesh.mesh.num_vertices()},
-           {"already_present", already}});
-      Done(grpc::Status::OK);
+    const bool already = !bytes.has_value();
+    if (already) {
+      absl::StatusOr<PreparedHandle> got = service_.cache().Peek(header_.mesh_id());
+      if (got.ok()) return Answer(**got, /*already=*/true);
+      if (absl::IsNotFound(got.status())) return Done(MeshNotFound({header_.mesh_id()}));
+    }
+    PrepareQueue& queue = service_.prepare();
+    PrepareQueue::Waiter waiter;
+    waiter.gone = [this] { return cancelled_.load(); };
+    waiter.done = [this, already, &queue](absl::StatusOr<PreparedHandle> prepared) {
+      if (!prepared.ok()) return Done(PrepareError(prepared.status(), header_.mesh_id(), queue));
+      Answer(**prepared, already);
     };
-    if (!service_.pool().TrySubmit(std::move(task))) Done(QueueFull(0));
+    if (absl::Status refused = queue.Submit(header_.mesh_id(), std::move(bytes), std::move(waiter));
+        !refused.ok()) {
+      Done(PrepareQueueFull(queue, refused));
+    }
+  }
+
+  void Answer(const PreparedMesh& mesh, bool already) {
+    response_->set_mesh_id(header_.mesh_id());
+    response_->set_vertex_count(static_cast<uint32_t>(mesh.mesh.num_vertices()));
+    response_->set_face_count(static_cast<uint32_t>(mesh.mesh.num_faces()));
+    response_->set_degenerate_faces_dropped(static_cast<uint32_t>(mesh.degenerate_faces_dropped));
+    response_->set_proxy_vertex_count(static_cast<uint32_t>(mesh.proxy.mesh.num_vertices()));
+    response_->set_already_present(already);
+    Log(LogLevel::kInfo, "mesh_uploaded",
+        {{"mesh", ShortId(header_.mesh_id())},
+         {"name", header_.name().substr(0, 80)},
+         {"vertices", mesh.mesh.num_vertices()},
+         {"already_present", already}});
+    Done(grpc::Status::OK);
   }
 
   void Done(const grpc::Status& status) {
-    service_.metrics().Request("UploadMesh", status.error_code());
-    if (status.ok()) service_.metrics().Sent(response_->ByteSizeLong());
+    service_.metrics().Request("UploadMesh", status.error_code(), Since(opened_));
+    if (status.ok()) {
+      service_.metrics().Sent(response_->ByteSizeLong());
+    } else {
+      // A refused upload names the mesh by id prefix and, when the client gave one, name.
+      LogFailure("upload_failed", "UploadMesh", status, context_,
+                 header_.mesh_id().empty() ? std::string() : Name());
+    }
     Finish(status);
   }
 
   RetargetService& service_;
   grpc::CallbackServerContext* context_;
   v1::UploadMeshResponse* response_;
+  const Clock::time_point opened_;
+  std::atomic<bool> cancelled_{false};
   v1::UploadMeshRequest request_;
   v1::UploadHeader header_;
   bool have_header_ = false;
@@ -434,9 +566,15 @@ class StreamReactor final
     }
     if (!service_.TryOpenStream()) {
       const int limit = service_.options().max_concurrent_streams;
-      Done(LimitExceeded(absl::StrCat("this replica already serves ", limit,
-                                      " streams (its limit); retry later or elsewhere"),
-                         static_cast<uint64_t>(limit)));
+      grpc::Status full =
+          LimitExceeded(absl::StrCat("this replica already serves ", limit,
+                                     " streams (its limit); retry later or elsewhere"),
+                        static_cast<uint64_t>(limit));
+      // Unlike a request over a limit, this one can succeed later: the hint says so.
+      v1::ErrorDetail detail;
+      wire::ErrorDetailOf(full, &detail);
+      detail.set_retry_after_ms(kStreamsFullRetryMs);
+      Done(MakeError(full.error_code(), full.error_message(), std::move(detail)));
       return;
     }
     holds_slot_ = true;
@@ -462,7 +600,7 @@ class StreamReactor final
       if (!request_.has_header()) {
         return Done(InvalidRequest("the first StreamTransfer message must be a header", "header"));
       }
-      return Submit([this] { return Start(request_.header()); });
+      return Begin(request_.header());
     }
     if (!request_.has_frame()) {
       return Done(
@@ -517,12 +655,29 @@ class StreamReactor final
       service_.CloseStream();
       service_.metrics().StreamsInFlight(-1);
     }
-    Log(LogLevel::kInfo, "stream_done",
-        {{"source", ShortId(header_.source_mesh_id())},
-         {"target", ShortId(header_.target_mesh_id())},
-         {"frames", static_cast<unsigned long long>(frames_)},
-         {"seconds", Since(opened_)},
-         {"code", std::string(StatusCodeName(final_code_))}});
+    if (final_status_.ok()) {
+      Log(LogLevel::kInfo, "stream_done",
+          {{"source", ShortId(header_.source_mesh_id())},
+           {"target", ShortId(header_.target_mesh_id())},
+           {"frames", static_cast<unsigned long long>(frames_)},
+           {"seconds", Since(opened_)},
+           {"code", "OK"}});
+    } else {
+      // A failed stream says why, with the same fields as every other failure.
+      v1::ErrorDetail detail;
+      const bool ours = wire::ErrorDetailOf(final_status_, &detail);
+      Log(LogLevel::kWarning, "stream_done",
+          {{"source", ShortId(header_.source_mesh_id())},
+           {"target", ShortId(header_.target_mesh_id())},
+           {"frames", static_cast<unsigned long long>(frames_)},
+           {"seconds", Since(opened_)},
+           {"code", std::string(StatusCodeName(final_status_.error_code()))},
+           {"reason", ours ? detail.reason() : std::string()},
+           {"message", final_status_.error_message().substr(0, 300)},
+           {"mesh", absl::StrCat(ShortId(header_.source_mesh_id()), " -> ",
+                                 ShortId(header_.target_mesh_id()))},
+           {"client", client_}});
+    }
     service_.CallFinished();
     delete this;
   }
@@ -542,34 +697,52 @@ class StreamReactor final
         frame_in_flight_ = false;
         service_.metrics().FramesInFlight(-1);
       }
-      service_.metrics().Sent(response_.ByteSizeLong());
-      const std::chrono::milliseconds idle = service_.options().idle_timeout;
-      ArmWait(
-          *watch_, idle,
-          absl::StrCat("the client to read its answers (--idle-timeout ", Seconds(idle), " s)"));
-      StartWrite(&response_);
+      WriteResponse();
     });
     if (!accepted) Done(QueueFull(next_index_));
   }
 
-  grpc::Status Start(const v1::StreamHeader& header) {
+  void WriteResponse() {
+    service_.metrics().Sent(response_.ByteSizeLong());
+    const std::chrono::milliseconds idle = service_.options().idle_timeout;
+    ArmWait(*watch_, idle,
+            absl::StrCat("the client to read its answers (--idle-timeout ", Seconds(idle), " s)"));
+    StartWrite(&response_);
+  }
+
+  // The header: checked here (on gRPC's thread: nothing in it blocks), the meshes looked
+  // up or prepared (AcquireMeshes), then Start and the StreamStarted answer.
+  void Begin(const v1::StreamHeader& header) {
     header_ = header;
     if (grpc::Status s = ToTransferOptions(header.options(),
                                            service_.options().max_refine_iterations, &options_);
         !s.ok()) {
-      return s;
+      return Done(s);
     }
     if (header.frame_count() > service_.options().max_frames_per_stream) {
-      return LimitExceeded(
+      return Done(LimitExceeded(
           absl::StrCat("header.frame_count is ", header.frame_count(),
                        "; a stream carries at most ", service_.options().max_frames_per_stream),
-          service_.options().max_frames_per_stream);
+          service_.options().max_frames_per_stream));
     }
-    if (grpc::Status s = LookUpPair(service_.cache(), header.source_mesh_id(),
-                                    header.target_mesh_id(), &source_, &target_);
-        !s.ok()) {
-      return s;
+    if (grpc::Status s = CheckPair(header.source_mesh_id(), header.target_mesh_id()); !s.ok()) {
+      return Done(s);
     }
+    AcquireMeshes(
+        service_, {header.source_mesh_id(), header.target_mesh_id()},
+        [this] { return cancelled_.load(); },
+        [this](const grpc::Status& status, std::vector<PreparedHandle> meshes) {
+          if (!status.ok()) return Done(status);
+          if (cancelled_.load()) return Done(grpc::Status::CANCELLED);
+          source_ = std::move(meshes[0]);
+          target_ = std::move(meshes[1]);
+          if (grpc::Status s = Start(header_); !s.ok()) return Done(s);
+          WriteResponse();
+        });
+  }
+
+  // Codecs and filter for the stream, once its meshes are here; fills StreamStarted.
+  grpc::Status Start(const v1::StreamHeader& header) {
     // The decoder follows the encoding each frame announces; box and bits come from here.
     absl::StatusOr<FrameCodecOptions> source_coding =
         wire::CodingFromProto(header.source_coding(), "header.source_coding");
@@ -621,8 +794,9 @@ class StreamReactor final
       frame_in_flight_ = false;
       service_.metrics().FramesInFlight(-1);
     }
-    final_code_ = status.error_code();
-    service_.metrics().Request("StreamTransfer", status.error_code());
+    final_status_ = status;
+    if (!status.ok()) client_ = context_->peer();
+    service_.metrics().Request("StreamTransfer", status.error_code(), Since(opened_));
     Finish(status);
   }
 
@@ -636,7 +810,8 @@ class StreamReactor final
   uint64_t next_index_ = 0;
   uint64_t frames_ = 0;
   double queue_seconds_ = 0;
-  grpc::StatusCode final_code_ = grpc::StatusCode::OK;
+  grpc::Status final_status_;
+  std::string client_;  // the peer, kept for the log of a failed stream
   v1::StreamHeader header_;
   v1::StreamTransferRequest request_;
   v1::StreamTransferResponse response_;
@@ -661,11 +836,12 @@ std::chrono::milliseconds WatchdogTick(const ServiceOptions& o) {
 }  // namespace
 
 RetargetService::RetargetService(const Retargeter* retargeter, MeshCache* cache, WorkerPool* pool,
-                                 ServiceMetrics* metrics, ServiceOptions options,
-                                 v1::ModelInfo model_info)
+                                 PrepareQueue* prepare, ServiceMetrics* metrics,
+                                 ServiceOptions options, v1::ModelInfo model_info)
     : retargeter_(retargeter),
       cache_(cache),
       pool_(pool),
+      prepare_(prepare),
       metrics_(metrics),
       options_(std::move(options)),
       model_info_(std::move(model_info)),
@@ -704,6 +880,7 @@ void RetargetService::CloseStream() { streams_.fetch_sub(1); }
 grpc::ServerUnaryReactor* RetargetService::HasMeshes(grpc::CallbackServerContext* context,
                                                      const v1::HasMeshesRequest* request,
                                                      v1::HasMeshesResponse* response) {
+  const Clock::time_point started = Clock::now();
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   CallStarted();
   metrics_->Received(request->ByteSizeLong());
@@ -721,7 +898,7 @@ grpc::ServerUnaryReactor* RetargetService::HasMeshes(grpc::CallbackServerContext
     metrics_->Lookup(present);
     if (!present) response->add_missing_mesh_ids(id);
   }
-  FinishUnary(*this, reactor, "HasMeshes", status, response->ByteSizeLong());
+  FinishUnary(*this, reactor, context, "HasMeshes", status, response->ByteSizeLong(), started);
   return reactor;
 }
 
@@ -733,64 +910,89 @@ grpc::ServerReadReactor<v1::UploadMeshRequest>* RetargetService::UploadMesh(
 grpc::ServerUnaryReactor* RetargetService::Transfer(grpc::CallbackServerContext* context,
                                                     const v1::TransferRequest* request,
                                                     v1::TransferResponse* response) {
+  const Clock::time_point started = Clock::now();
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   CallStarted();
   metrics_->Received(request->ByteSizeLong());
-  if (grpc::Status auth = Admit(context); !auth.ok()) {
-    FinishUnary(*this, reactor, "Transfer", auth, 0);
+  const std::string mesh =
+      absl::StrCat(ShortId(request->source_mesh_id()), " -> ", ShortId(request->target_mesh_id()));
+  auto finish = [this, reactor, context, response, started, mesh](const grpc::Status& status) {
+    FinishUnary(*this, reactor, context, "Transfer", status,
+                status.ok() ? response->ByteSizeLong() : 0, started, mesh);
+  };
+  // What needs no mesh is checked here, on gRPC's thread.
+  auto check = [&]() -> grpc::Status {
+    if (grpc::Status auth = Admit(context); !auth.ok()) return auth;
+    if (request->source_positions().encoding() == v1::POSITION_ENCODING_QUANTIZED_DELTA ||
+        request->source_positions().encoding() == v1::POSITION_ENCODING_QUANTIZED_LINEAR) {
+      return InvalidRequest("Transfer takes raw or quantised key frames, not deltas",
+                            "source_positions.encoding");
+    }
+    TransferOptions options;
+    if (grpc::Status s =
+            ToTransferOptions(request->options(), options_.max_refine_iterations, &options);
+        !s.ok()) {
+      return s;
+    }
+    return CheckPair(request->source_mesh_id(), request->target_mesh_id());
+  };
+  if (grpc::Status s = check(); !s.ok()) {
+    finish(s);
     return reactor;
   }
-  const Clock::time_point queued = Clock::now();
-  auto task = [this, reactor, request, response, queued] {
-    const double queue_seconds = Since(queued);
-    metrics_->Queue(queue_seconds);
-    auto run = [&]() -> grpc::Status {
-      if (request->source_positions().encoding() == v1::POSITION_ENCODING_QUANTIZED_DELTA ||
-          request->source_positions().encoding() == v1::POSITION_ENCODING_QUANTIZED_LINEAR) {
-        return InvalidRequest("Transfer takes raw or quantised key frames, not deltas",
-                              "source_positions.encoding");
-      }
-      TransferOptions options;
-      if (grpc::Status s =
-              ToTransferOptions(request->options(), options_.max_refine_iterations, &options);
-          !s.ok()) {
-        return s;
-      }
-      PreparedHandle source, target;
-      if (grpc::Status s = LookUpPair(*cache_, request->source_mesh_id(), request->target_mesh_id(),
-                                      &source, &target);
-          !s.ok()) {
-        return s;
-      }
-      std::optional<FrameDecoder> decoder;
-      const bool quantized =
-          request->source_positions().encoding() != v1::POSITION_ENCODING_RAW_FLOAT32;
-      absl::StatusOr<FrameCodecOptions> coding =
-          wire::CodingFromProto(request->source_coding(), "source_coding");
-      if (!coding.ok()) {
-        return InvalidRequest(std::string(coding.status().message()), "source_coding");
-      }
-      if (grpc::Status s = MakeSourceDecoder(request->source_box(), quantized, *coding, &decoder);
-          !s.ok()) {
-        return s;
-      }
-      std::optional<FrameEncoder> encoder;
-      if (grpc::Status s =
-              MakeTargetEncoder(*target, request->options(), /*allow_delta=*/false, &encoder,
-                                response->mutable_target_box(), response->mutable_target_coding());
-          !s.ok()) {
-        return s;
-      }
-      return RunFrame(*this, *source, *target, options, request->source_positions(), 0, *decoder,
-                      *encoder, queue_seconds, response->mutable_target_positions(),
-                      response->mutable_timings());
-    };
-    metrics_->FramesInFlight(1);
-    const grpc::Status status = run();
-    metrics_->FramesInFlight(-1);
-    FinishUnary(*this, reactor, "Transfer", status, response->ByteSizeLong());
-  };
-  if (!pool_->TrySubmit(std::move(task))) FinishUnary(*this, reactor, "Transfer", QueueFull(0), 0);
+  AcquireMeshes(
+      *this, {request->source_mesh_id(), request->target_mesh_id()},
+      [context] { return context->IsCancelled(); },
+      [this, request, response, finish](const grpc::Status& status,
+                                        std::vector<PreparedHandle> meshes) {
+        if (!status.ok()) return finish(status);
+        const Clock::time_point queued = Clock::now();
+        auto task = [this, request, response, finish, queued, source = std::move(meshes[0]),
+                     target = std::move(meshes[1])]() mutable {
+          const double queue_seconds = Since(queued);
+          metrics_->Queue(queue_seconds);
+          auto run = [&]() -> grpc::Status {
+            TransferOptions options;
+            if (grpc::Status s =
+                    ToTransferOptions(request->options(), options_.max_refine_iterations, &options);
+                !s.ok()) {
+              return s;
+            }
+            std::optional<FrameDecoder> decoder;
+            const bool quantized =
+                request->source_positions().encoding() != v1::POSITION_ENCODING_RAW_FLOAT32;
+            absl::StatusOr<FrameCodecOptions> coding =
+                wire::CodingFromProto(request->source_coding(), "source_coding");
+            if (!coding.ok()) {
+              return InvalidRequest(std::string(coding.status().message()), "source_coding");
+            }
+            if (grpc::Status s =
+                    MakeSourceDecoder(request->source_box(), quantized, *coding, &decoder);
+                !s.ok()) {
+              return s;
+            }
+            std::optional<FrameEncoder> encoder;
+            if (grpc::Status s = MakeTargetEncoder(*target, request->options(),
+                                                   /*allow_delta=*/false, &encoder,
+                                                   response->mutable_target_box(),
+                                                   response->mutable_target_coding());
+                !s.ok()) {
+              return s;
+            }
+            return RunFrame(*this, *source, *target, options, request->source_positions(), 0,
+                            *decoder, *encoder, queue_seconds, response->mutable_target_positions(),
+                            response->mutable_timings());
+          };
+          metrics_->FramesInFlight(1);
+          const grpc::Status result = run();
+          metrics_->FramesInFlight(-1);
+          // Unpinned before the answer: a client that saw it may find the meshes evictable.
+          source.reset();
+          target.reset();
+          finish(result);
+        };
+        if (!pool_->TrySubmit(std::move(task))) finish(QueueFull(0));
+      });
   return reactor;
 }
 
@@ -802,54 +1004,59 @@ RetargetService::StreamTransfer(grpc::CallbackServerContext* context) {
 grpc::ServerUnaryReactor* RetargetService::GetSkinning(grpc::CallbackServerContext* context,
                                                        const v1::GetSkinningRequest* request,
                                                        v1::GetSkinningResponse* response) {
+  const Clock::time_point started = Clock::now();
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   CallStarted();
   metrics_->Received(request->ByteSizeLong());
-  if (grpc::Status auth = Admit(context); !auth.ok()) {
-    FinishUnary(*this, reactor, "GetSkinning", auth, 0);
+  const std::string mesh = ShortId(request->mesh_id());
+  auto finish = [this, reactor, context, response, started, mesh](const grpc::Status& status) {
+    FinishUnary(*this, reactor, context, "GetSkinning", status,
+                status.ok() ? response->ByteSizeLong() : 0, started, mesh);
+  };
+  grpc::Status status = Admit(context);
+  if (status.ok()) status = CheckMeshId(request->mesh_id(), "mesh_id");
+  if (!status.ok()) {
+    finish(status);
     return reactor;
   }
-  auto task = [this, reactor, request, response] {
-    auto run = [&]() -> grpc::Status {
-      if (grpc::Status s = CheckMeshId(request->mesh_id(), "mesh_id"); !s.ok()) return s;
-      absl::StatusOr<PreparedHandle> mesh = cache_->Get(request->mesh_id());
-      if (!mesh.ok()) {
-        if (absl::IsNotFound(mesh.status())) return MeshNotFound({request->mesh_id()});
-        return FromAbsl(mesh.status(), Detail(kInvalidMesh));
-      }
-      const SparseWeights& w = (*mesh)->weights;
-      response->set_vertex_count(static_cast<uint32_t>(w.num_vertices()));
-      response->set_num_parts(static_cast<uint32_t>(w.num_parts));
-      response->set_top_k(static_cast<uint32_t>(w.influences()));
-      response->mutable_part_ids()->Reserve(static_cast<int>(w.parts.size()));
-      response->mutable_weights()->Reserve(static_cast<int>(w.weights.size()));
-      for (Eigen::Index i = 0; i < w.parts.rows(); ++i) {
-        for (Eigen::Index j = 0; j < w.parts.cols(); ++j) {
-          response->add_part_ids(static_cast<uint32_t>(w.parts(i, j)));
-          response->add_weights(w.weights(i, j));
-        }
-      }
-      for (int32_t part : (*mesh)->PartIds())
-        response->add_dominant_part(static_cast<uint32_t>(part));
-      return grpc::Status::OK;
-    };
-    const grpc::Status status = run();
-    FinishUnary(*this, reactor, "GetSkinning", status, response->ByteSizeLong());
-  };
-  if (!pool_->TrySubmit(std::move(task)))
-    FinishUnary(*this, reactor, "GetSkinning", QueueFull(0), 0);
+  AcquireMeshes(
+      *this, {request->mesh_id()}, [context] { return context->IsCancelled(); },
+      [this, response, finish](const grpc::Status& status, std::vector<PreparedHandle> meshes) {
+        if (!status.ok()) return finish(status);
+        // Copying the weights is O(vertices): a frame worker's job, not gRPC's thread's.
+        auto task = [response, finish, mesh = std::move(meshes[0])]() mutable {
+          const SparseWeights& w = mesh->weights;
+          response->set_vertex_count(static_cast<uint32_t>(w.num_vertices()));
+          response->set_num_parts(static_cast<uint32_t>(w.num_parts));
+          response->set_top_k(static_cast<uint32_t>(w.influences()));
+          response->mutable_part_ids()->Reserve(static_cast<int>(w.parts.size()));
+          response->mutable_weights()->Reserve(static_cast<int>(w.weights.size()));
+          for (Eigen::Index i = 0; i < w.parts.rows(); ++i) {
+            for (Eigen::Index j = 0; j < w.parts.cols(); ++j) {
+              response->add_part_ids(static_cast<uint32_t>(w.parts(i, j)));
+              response->add_weights(w.weights(i, j));
+            }
+          }
+          for (int32_t part : mesh->PartIds())
+            response->add_dominant_part(static_cast<uint32_t>(part));
+          mesh.reset();  // unpinned before the answer
+          finish(grpc::Status::OK);
+        };
+        if (!pool_->TrySubmit(std::move(task))) finish(QueueFull(0));
+      });
   return reactor;
 }
 
 grpc::ServerUnaryReactor* RetargetService::GetModelInfo(grpc::CallbackServerContext* context,
                                                         const v1::GetModelInfoRequest* request,
                                                         v1::ModelInfo* response) {
+  const Clock::time_point started = Clock::now();
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   CallStarted();
   metrics_->Received(request->ByteSizeLong());
   grpc::Status status = Admit(context);
   if (status.ok()) *response = model_info_;
-  FinishUnary(*this, reactor, "GetModelInfo", status, response->ByteSizeLong());
+  FinishUnary(*this, reactor, context, "GetModelInfo", status, response->ByteSizeLong(), started);
   return reactor;
 }
 

@@ -4,9 +4,13 @@
 // validation of request fields, cache lookups, then core's Retargeter on a worker thread,
 // then wire encoding. Frames of one stream run one at a time and in order (the handler
 // reads the next frame only after the previous answer was written, which is also the
-// stream's backpressure); different streams run in parallel on the WorkerPool. A full pool
-// answers RESOURCE_EXHAUSTED; a missing mesh NOT_FOUND naming it; every bad input
-// INVALID_ARGUMENT naming the field, frame or vertex — and the server keeps serving.
+// stream's backpressure); different streams run in parallel on the WorkerPool. Meshes are
+// prepared (uploads, and rebuilds of evicted meshes from their cached upload) on the
+// PrepareQueue's own threads, never on the frame workers nor on gRPC's threads. A full
+// pool or preparation queue answers RESOURCE_EXHAUSTED (QUEUE_FULL, with a retry hint); a
+// missing mesh NOT_FOUND naming it; every bad input INVALID_ARGUMENT naming the field,
+// frame or vertex — and the server keeps serving. Every refusal and failure is logged at
+// warning with its reason, code, mesh and client.
 #pragma once
 
 #include <grpcpp/grpcpp.h>
@@ -21,6 +25,7 @@
 #include "rigless/v1/rigless.grpc.pb.h"
 #include "server/call_watchdog.h"
 #include "server/mesh_cache.h"
+#include "server/prepare_queue.h"
 #include "server/service_metrics.h"
 #include "server/worker_pool.h"
 
@@ -55,7 +60,8 @@ class RetargetService final : public v1::Retarget::CallbackService {
  public:
   // Everything is borrowed and must outlive the service (RiglessServer owns them).
   RetargetService(const Retargeter* retargeter, MeshCache* cache, WorkerPool* pool,
-                  ServiceMetrics* metrics, ServiceOptions options, v1::ModelInfo model_info);
+                  PrepareQueue* prepare, ServiceMetrics* metrics, ServiceOptions options,
+                  v1::ModelInfo model_info);
 
   grpc::ServerUnaryReactor* HasMeshes(grpc::CallbackServerContext* context,
                                       const v1::HasMeshesRequest* request,
@@ -78,13 +84,15 @@ class RetargetService final : public v1::Retarget::CallbackService {
   // Calls of this service being served (not counting health checks).
   int calls_in_flight() const { return calls_.load(); }
   // From now on new calls get UNAVAILABLE (reason SHUTTING_DOWN; clients retry on another
-  // replica) while calls in flight continue. Used by RiglessServer::Shutdown.
+  // replica) while calls in flight continue. Used by RiglessServer::Shutdown once its drain
+  // delay is over.
   void StartDraining() { draining_.store(true); }
 
   // Internals shared with the reactors in service.cc.
   const Retargeter& retargeter() const { return *retargeter_; }
   MeshCache& cache() { return *cache_; }
   WorkerPool& pool() { return *pool_; }
+  PrepareQueue& prepare() { return *prepare_; }
   ServiceMetrics& metrics() { return *metrics_; }
   const ServiceOptions& options() const { return options_; }
   // Whether a new call may start: not draining, and the bearer token if one is configured.
@@ -100,6 +108,7 @@ class RetargetService final : public v1::Retarget::CallbackService {
   const Retargeter* retargeter_;
   MeshCache* cache_;
   WorkerPool* pool_;
+  PrepareQueue* prepare_;
   ServiceMetrics* metrics_;
   ServiceOptions options_;
   v1::ModelInfo model_info_;

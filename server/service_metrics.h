@@ -1,6 +1,9 @@
 // The service's Prometheus metrics (names per docs/ARCHITECTURE.md: `rigless_` prefix,
-// seconds, `_total` counters, no mesh ids in labels). Handlers call the methods below;
-// they only touch atomics, so they are cheap on the frame path. Thread-safe.
+// seconds, `_total` counters, no mesh ids in labels), and the process's own in the
+// standard `process_*` names of the Prometheus client libraries (resident memory, CPU
+// seconds, open file descriptors, start time; read from /proc at scrape time). Handlers
+// call the methods below; they only touch atomics, so they are cheap on the frame path.
+// Thread-safe.
 #pragma once
 
 #include <grpcpp/support/status.h>
@@ -10,6 +13,7 @@
 
 #include "server/mesh_cache.h"
 #include "server/metrics/registry.h"
+#include "server/prepare_queue.h"
 #include "server/worker_pool.h"
 
 namespace rigless::server {
@@ -22,12 +26,16 @@ struct ModelLabels {
 
 class ServiceMetrics {
  public:
-  // Registers every family in `registry`; `cache` and `pool` are read at scrape time and
-  // must outlive the registry's use.
+  // Registers every family in `registry`; `cache`, `pool` and `prepare` are read at scrape
+  // time and must outlive the registry's use.
   ServiceMetrics(metrics::Registry* registry, const ModelLabels& model, const MeshCache* cache,
-                 const WorkerPool* pool);
+                 const WorkerPool* pool, const PrepareQueue* prepare);
 
-  void Request(std::string_view method, grpc::StatusCode code);
+  // A finished call: its method, status and seconds from its start to its end (for a
+  // stream, the whole stream).
+  void Request(std::string_view method, grpc::StatusCode code, double seconds);
+  // A finished mesh preparation (PrepareQueue::Observer).
+  void Prepare(PrepareResult result, double queue_seconds, double build_seconds);
   void Frame() { frames_->Increment(); }
   // A HasMeshes lookup of one id: whether this replica had it (the affinity signal).
   void Lookup(bool present) { (present ? lookups_present_ : lookups_missing_)->Increment(); }
@@ -41,6 +49,9 @@ class ServiceMetrics {
 
  private:
   metrics::Family<metrics::Counter>* requests_;
+  metrics::Family<metrics::Histogram>* request_seconds_;
+  metrics::Histogram* prepare_seconds_;
+  metrics::Histogram* prepare_queue_seconds_;
   metrics::Family<metrics::Histogram>* stages_;
   metrics::Counter* frames_;
   metrics::Counter* lookups_present_;

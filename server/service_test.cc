@@ -9,16 +9,20 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <condition_variable>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <mutex>
 #include <sstream>
 #include <thread>
+#include <vector>
 
 #include "client/client.h"
 #include "core/codec/content_hash.h"
 #include "core/codec/draco_codec.h"
+#include "core/codec/frame_codec.h"
 #include "core/skinning/rotation.h"
 #include "rigless/v1/rigless.grpc.pb.h"
 #include "server/server.h"
@@ -395,9 +399,12 @@ TEST_F(BadInputTest, WrongVertexCountInAFrame) {
   const v1::ErrorDetail detail = DetailOf(s);
   EXPECT_EQ(detail.reason(), "INVALID_FRAME");
   EXPECT_EQ(detail.frame_index(), 1u);
-  EXPECT_NE(s.error_message().find("frame 1 has " + std::to_string(short_frame.rows())),
+  EXPECT_NE(s.error_message().find("frame 1 has " + std::to_string(short_frame.rows()) +
+                                   " vertices; source mesh " + f_.source.id.substr(0, 12) +
+                                   " has " + std::to_string(f_.source.mesh.num_vertices())),
             std::string::npos)
       << s.error_message();
+  EXPECT_EQ(s.error_message().find("mesh mesh"), std::string::npos) << s.error_message();
 }
 
 // The output coding: unset resolves to a step of 1e-4 of the target's height, reported in
@@ -477,6 +484,90 @@ TEST_F(BadInputTest, NonFiniteFrame) {
   grpc::Status s = RunStream({Header(), RawFrame(0, v)}, &back);
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_NE(s.error_message().find("vertex 17"), std::string::npos) << s.error_message();
+}
+
+// Frames are held to the bound of uploaded meshes (MeshLimits::max_abs_coordinate, 1e8):
+// a 1e31 coordinate used to be transferred (OK, a target vertex at 5e30) and 3e38 failed
+// with an internal-sounding message.
+TEST_F(BadInputTest, FrameCoordinateBeyondTheMeshBoundIsRefusedNamingFrameAndVertex) {
+  for (const float huge : {1e31f, 3e38f, -2e8f}) {
+    Vertices v = f_.source.mesh.vertices;
+    v(17, 1) = huge;
+    int back = 0;
+    grpc::Status s =
+        RunStream({Header(), RawFrame(0, f_.source.mesh.vertices), RawFrame(1, v)}, &back);
+    EXPECT_EQ(back, 1) << huge;
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << huge;
+    const v1::ErrorDetail detail = DetailOf(s);
+    EXPECT_EQ(detail.reason(), "INVALID_FRAME");
+    EXPECT_EQ(detail.frame_index(), 1u);
+    for (const char* part : {"frame 1", "vertex 17 has y coordinate", "max_abs_coordinate"}) {
+      EXPECT_NE(s.error_message().find(part), std::string::npos) << s.error_message();
+    }
+  }
+  // A quantised frame decodes inside its box, and a box may be as large as the client
+  // says: the bound applies to what it decodes to.
+  const QuantizationBox box{Eigen::Vector3f::Constant(-4e31f), Eigen::Vector3f::Constant(4e31f)};
+  FrameCodecOptions coding;
+  coding.bits = 16;
+  coding.delta = false;
+  FrameEncoder encoder = *FrameEncoder::Create(box, coding);
+  Vertices far = f_.source.mesh.vertices;
+  far(3, 0) = 1e31f;
+  v1::StreamTransferRequest header = Header();
+  wire::BoxToProto(box, header.mutable_header()->mutable_source_box());
+  wire::CodingToProto(coding, header.mutable_header()->mutable_source_coding());
+  v1::StreamTransferRequest frame;
+  frame.mutable_frame()->set_index(0);
+  wire::FrameToProto(*encoder.Encode(far), frame.mutable_frame()->mutable_positions());
+  ASSERT_NE(frame.frame().positions().encoding(), v1::POSITION_ENCODING_RAW_FLOAT32);
+  int back = 0;
+  grpc::Status s = RunStream({header, frame}, &back);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
+  EXPECT_NE(s.error_message().find("frame 0"), std::string::npos) << s.error_message();
+  EXPECT_NE(s.error_message().find("max_abs_coordinate"), std::string::npos) << s.error_message();
+}
+
+// Refusals and failures are logged at warning with reason, code, mesh and client.
+TEST_F(BadInputTest, RefusalsAreLoggedWithReasonCodeMeshAndClient) {
+  ::testing::internal::CaptureStderr();
+  v1::UploadMeshResponse response;
+  grpc::Status upload = Upload(Sha256Hex("something else"), f_.source.draco, &response);
+  Vertices v = f_.source.mesh.vertices;
+  v(2, 0) = std::numeric_limits<float>::infinity();
+  int back = 0;
+  grpc::Status stream = RunStream({Header(), RawFrame(0, v)}, &back);
+  // The stream's line is written when gRPC tears the call down, just after the client saw
+  // its status.
+  std::string log;
+  for (int i = 0; i < 200; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    if (server_->service().calls_in_flight() == 0) break;
+  }
+  log = ::testing::internal::GetCapturedStderr();
+  ASSERT_FALSE(upload.ok());
+  ASSERT_FALSE(stream.ok());
+  auto line_of = [&](const std::string& event) {
+    std::istringstream lines(log);
+    for (std::string line; std::getline(lines, line);) {
+      if (line.find("\"event\":\"" + event + "\"") != std::string::npos) return line;
+    }
+    return std::string();
+  };
+  const std::string refused = line_of("upload_failed");
+  ASSERT_FALSE(refused.empty()) << log;
+  for (const std::string part :
+       {"\"level\":\"warning\"", "\"code\":\"INVALID_ARGUMENT\"", "\"reason\":\"HASH_MISMATCH\"",
+        "'bad.obj'", "\"client\":\"ipv4:127.0.0.1:"}) {
+    EXPECT_NE(refused.find(part), std::string::npos) << part << " in " << refused;
+  }
+  const std::string failed = line_of("stream_done");
+  ASSERT_FALSE(failed.empty()) << log;
+  for (const std::string& part : std::vector<std::string>{
+           "\"level\":\"warning\"", "\"reason\":\"INVALID_FRAME\"", "vertex 2 has a non-finite x",
+           f_.source.id.substr(0, 12), "\"client\":\"ipv4:127.0.0.1:"}) {
+    EXPECT_NE(failed.find(part), std::string::npos) << part << " in " << failed;
+  }
 }
 
 TEST_F(BadInputTest, DuplicateAndOutOfOrderFrames) {
@@ -571,6 +662,23 @@ TEST(ServiceMetricsTest, ScrapedValuesMoveAsRequestsAreServed) {
   EXPECT_GT(MetricValue(after, "rigless_cache_bytes{kind=\"prepared\"}"), 0);
   EXPECT_EQ(MetricValue(after, "rigless_streams_in_flight"), 0);
   EXPECT_NE(after.find("rigless_model_info{"), std::string::npos);
+  // End-to-end latency per method, preparations, and buckets for slow preparations.
+  EXPECT_EQ(MetricValue(after, "rigless_request_seconds_count{method=\"StreamTransfer\"}"), 1);
+  EXPECT_EQ(MetricValue(after, "rigless_request_seconds_count{method=\"UploadMesh\"}"), 2);
+  EXPECT_EQ(MetricValue(after, "rigless_prepare_total{result=\"ok\"}"), 2);
+  EXPECT_EQ(MetricValue(after, "rigless_prepare_seconds_count"), 2);
+  EXPECT_EQ(MetricValue(after, "rigless_prepare_queue_length"), 0);
+  EXPECT_EQ(MetricValue(after, "rigless_stage_seconds_bucket{stage=\"prepare\",le=\"300\"}"), 2);
+  EXPECT_EQ(MetricValue(after, "rigless_prepare_seconds_bucket{le=\"600\"}"), 2);
+  // The process, in the standard names.
+  EXPECT_GT(MetricValue(after, "process_resident_memory_bytes"), 1 << 20);
+  EXPECT_GT(MetricValue(after, "process_cpu_seconds_total"), 0);
+  EXPECT_GT(MetricValue(after, "process_open_fds"), 3);
+  const double started = MetricValue(after, "process_start_time_seconds");
+  const double now =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  EXPECT_LE(started, now + 1);
+  EXPECT_GT(started, now - 24 * 3600) << "not this process's start";
 }
 
 TEST(ServiceShutdownTest, InFlightStreamDrainsBeforeExit) {
@@ -593,6 +701,132 @@ TEST(ServiceShutdownTest, InFlightStreamDrainsBeforeExit) {
   EXPECT_EQ(delivered.load(), 20);
 }
 
+// SIGTERM's drain: health says NOT_SERVING at once, but new calls are accepted for the
+// drain delay (a proxy needs a few seconds to notice and would send them here meanwhile);
+// only then are they refused.
+TEST(ServiceShutdownTest, NewCallsDuringTheDrainDelaySucceed) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  ClientOptions once;
+  once.max_attempts = 1;  // no retry can hide a refusal
+  auto client = Connect(*server, once);
+  Fixture f;
+  ASSERT_TRUE(client->EnsureMeshes({&f.source, &f.target}, f.target.id).ok());
+  const auto signalled = std::chrono::steady_clock::now();
+  std::thread drain(
+      [&] { server->Shutdown(std::chrono::milliseconds(1500), std::chrono::seconds(5)); });
+  auto health = [&] {
+    absl::StatusOr<std::string> h = client->Health(std::chrono::seconds(5));
+    return h.ok() ? *h : h.status().ToString();
+  };
+  for (int i = 0; i < 200 && health() != "NOT_SERVING"; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  EXPECT_EQ(health(), "NOT_SERVING");
+  for (const int at_ms : {100, 1000}) {
+    std::this_thread::sleep_until(signalled + std::chrono::milliseconds(at_ms));
+    absl::StatusOr<Vertices> result = client->Transfer(f.source, f.source.mesh.vertices, f.target);
+    EXPECT_TRUE(result.ok()) << at_ms << " ms into the drain: " << result.status();
+  }
+  std::this_thread::sleep_until(signalled + std::chrono::milliseconds(1700));
+  absl::StatusOr<v1::ModelInfo> refused = client->ModelInfo();
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kUnavailable) << refused.status();
+  drain.join();
+}
+
+TEST(ServiceShutdownTest, EndDrainDelayStartsRefusingAtOnce) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  const auto start = std::chrono::steady_clock::now();
+  std::thread drain([&] { server->Shutdown(std::chrono::seconds(600), std::chrono::seconds(5)); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  server->EndDrainDelay();
+  drain.join();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(60))
+      << "the 600 s drain delay was not cut short";
+}
+
+// --max-connection-age closes connections for rebalancing, but a stream running on an aged
+// connection finishes: with an age of 0.5 s (and --grace 0.5 s, which used to bound the
+// age's grace too) a 3 s stream from a client without resume gets every frame and OK.
+TEST(ServiceLongStreamTest, ConnectionAgeDoesNotCutARunningStream) {
+  ServerOptions options = TestOptions();
+  options.max_connection_age = std::chrono::milliseconds(500);
+  options.grace = std::chrono::milliseconds(500);
+  auto server = StartServer(options);
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  Fixture f;
+  ASSERT_TRUE(client->EnsureMeshes({&f.source, &f.target}, f.target.id).ok());
+  auto stub = v1::Retarget::NewStub(  // no resume, no retry
+      grpc::CreateChannel(server->address(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  auto call = stub->StreamTransfer(&context);
+  v1::StreamTransferRequest header;
+  header.mutable_header()->set_source_mesh_id(f.source.id);
+  header.mutable_header()->set_target_mesh_id(f.target.id);
+  ASSERT_TRUE(call->Write(header));
+  v1::StreamTransferResponse response;
+  ASSERT_TRUE(call->Read(&response));
+  const Vertices& v = f.source.mesh.vertices;
+  int answered = 0;
+  const int frames = 30;
+  for (int i = 0; i < frames; ++i) {
+    v1::StreamTransferRequest frame;
+    frame.mutable_frame()->set_index(i);
+    v1::EncodedPositions* p = frame.mutable_frame()->mutable_positions();
+    p->set_encoding(v1::POSITION_ENCODING_RAW_FLOAT32);
+    p->set_vertex_count(static_cast<uint32_t>(v.rows()));
+    p->set_data(std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(float)));
+    if (!call->Write(frame) || !call->Read(&response)) break;
+    ++answered;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  call->WritesDone();
+  const grpc::Status status = call->Finish();
+  EXPECT_EQ(answered, frames);
+  EXPECT_TRUE(status.ok()) << status.error_code() << ": " << status.error_message();
+}
+
+// gRPC binds with SO_REUSEPORT unless told not to: a second server on a port in use would
+// share it silently. It must fail to start instead, saying why.
+TEST(ServiceStartTest, SecondServerOnAPortInUseFailsToStart) {
+  auto first = StartServer();
+  ASSERT_NE(first, nullptr);
+  ServerOptions options = TestOptions();
+  options.listen = first->address();
+  absl::StatusOr<std::unique_ptr<RiglessServer>> second = RiglessServer::Start(options);
+  ASSERT_FALSE(second.ok()) << "a second server started on " << first->address();
+  EXPECT_NE(second.status().message().find("address already in use"), std::string::npos)
+      << second.status();
+  EXPECT_NE(second.status().message().find(first->address()), std::string::npos) << second.status();
+  EXPECT_TRUE(Connect(*first)->ModelInfo().ok());
+}
+
+// The client's retry budget spans a replica that is away for a few seconds (a restart, a
+// proxy that has not yet noticed a drain): with the default options a call made while
+// nothing listens succeeds once a server is back 3 s later.
+TEST(ClientRetryTest, DefaultRetriesSpanAFewSecondsWithoutAServer) {
+  ServerOptions options = TestOptions();
+  auto first = StartServer(options);
+  ASSERT_NE(first, nullptr);
+  options.listen = first->address();
+  ClientOptions defaults;
+  defaults.address = first->address();
+  auto client = *Client::Create(defaults);
+  Fixture f;
+  ASSERT_TRUE(client->Transfer(f.source, f.source.mesh.vertices, f.target).ok());
+  first->Shutdown(std::chrono::milliseconds(0));
+  std::unique_ptr<RiglessServer> second;
+  std::thread restart([&] {
+    std::this_thread::sleep_for(std::chrono::seconds(3));
+    second = StartServer(options);
+  });
+  absl::StatusOr<Vertices> result = client->Transfer(f.source, f.source.mesh.vertices, f.target);
+  restart.join();
+  EXPECT_TRUE(result.ok()) << result.status();
+}
+
 TEST(ServiceStartTest, CorruptModelFailsToStart) {
   const std::string path = ::testing::TempDir() + "/corrupt.safetensors";
   std::ofstream(path) << "not a safetensors file";
@@ -609,6 +843,113 @@ TEST(ServiceStartTest, CorruptModelFailsToStart) {
 namespace rigless::server {
 namespace {
 
+// Holds every worker of a pool busy until Release (or destruction): a test's controllable
+// stand-in for slow work, independent of how fast anything is computed.
+class PoolGate {
+ public:
+  explicit PoolGate(WorkerPool& pool) {
+    for (int i = 0; i < pool.threads(); ++i) {
+      EXPECT_TRUE(pool.TrySubmit([this] {
+        std::unique_lock<std::mutex> lock(mutex_);
+        ++held_;
+        changed_.notify_all();
+        changed_.wait(lock, [this] { return released_; });
+      }));
+    }
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] { return held_ == pool.threads(); });
+  }
+  ~PoolGate() { Release(); }
+  void Release() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    released_ = true;
+    changed_.notify_all();
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  int held_ = 0;
+  bool released_ = false;
+};
+
+// A prepare_hook that holds every preparation until Release, unless its control stops it
+// first (the call's client gone, the deadline); it records how each one ended.
+class PrepareGate {
+ public:
+  // `only`: hold only the preparation of this mesh id (empty: every one).
+  explicit PrepareGate(std::string only = {}) : only_(std::move(only)) {}
+
+  std::function<absl::Status(const std::string&, const PrepareControl&)> Hook() {
+    return [this](const std::string& id, const PrepareControl& control) -> absl::Status {
+      if (!only_.empty() && id != only_) return absl::OkStatus();
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        ++started_;
+        changed_.notify_all();
+      }
+      for (;;) {
+        if (absl::Status s = control.Check(); !s.ok()) {
+          std::lock_guard<std::mutex> lock(mutex_);
+          stopped_.push_back(s);
+          changed_.notify_all();
+          return s;
+        }
+        std::unique_lock<std::mutex> lock(mutex_);
+        if (released_) return absl::OkStatus();
+        changed_.wait_for(lock, std::chrono::milliseconds(5));
+      }
+    };
+  }
+  void Release() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    released_ = true;
+    changed_.notify_all();
+  }
+  void WaitStarted(int n) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] { return started_ >= n; });
+  }
+  absl::Status WaitStopped() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] { return !stopped_.empty(); });
+    return stopped_.front();
+  }
+
+ private:
+  const std::string only_;
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  int started_ = 0;
+  bool released_ = false;
+  std::vector<absl::Status> stopped_;
+};
+
+grpc::Status RawUpload(v1::Retarget::Stub& stub, const MeshRef& mesh,
+                       std::chrono::milliseconds deadline = std::chrono::seconds(60)) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + deadline);
+  v1::UploadMeshResponse response;
+  auto writer = stub.UploadMesh(&context, &response);
+  v1::UploadMeshRequest header;
+  header.mutable_header()->set_mesh_id(mesh.id);
+  header.mutable_header()->set_total_bytes(mesh.draco.size());
+  header.mutable_header()->set_name(mesh.name);
+  writer->Write(header);
+  v1::UploadMeshRequest chunk;
+  chunk.set_chunk(mesh.draco);
+  writer->Write(chunk);
+  writer->WritesDone();
+  return writer->Finish();
+}
+
+std::unique_ptr<v1::Retarget::Stub> RawStub(const RiglessServer& server) {
+  return v1::Retarget::NewStub(
+      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+}
+
+// The frame workers are held busy by a gate (not by a slow preparation: preparing runs on
+// its own threads, and a test about queue limits must not depend on how fast anything is).
 TEST(ServiceQueueTest, FullQueueAnswersResourceExhausted) {
   ServerOptions options = TestOptions();
   options.threads = 1;
@@ -618,30 +959,143 @@ TEST(ServiceQueueTest, FullQueueAnswersResourceExhausted) {
   auto client = Connect(*server);
   Fixture f;
   ASSERT_TRUE(client->EnsureMeshes({&f.source, &f.target}, f.target.id).ok());
-  // Occupy the only worker with the preparation of a large upload.
-  const MeshRef big =
-      *Client::PrepareMesh(testing::Icosphere(6, Eigen::Vector3f::Zero(), 1), "big");
-  std::thread upload([&] { ASSERT_TRUE(client->EnsureMeshes({&big}, big.id).ok()); });
-  for (int i = 0; i < 5000 && server->service().pool().busy() == 0; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
-  }
-  ASSERT_EQ(server->service().pool().busy(), 1);
-  auto stub = v1::Retarget::NewStub(
-      grpc::CreateChannel(server->address(), grpc::InsecureChannelCredentials()));
+  auto stub = RawStub(*server);
   v1::GetSkinningRequest request;
   request.set_mesh_id(f.target.id);
-  grpc::ClientContext context;
-  v1::GetSkinningResponse response;
-  grpc::Status s = stub->GetSkinning(&context, request, &response);
-  upload.join();
+  grpc::Status s;
+  {
+    PoolGate busy(server->service().pool());
+    grpc::ClientContext context;
+    v1::GetSkinningResponse response;
+    s = stub->GetSkinning(&context, request, &response);
+    // Preparation does not wait for the frame workers: a new mesh is accepted meanwhile.
+    const MeshRef other = *Client::PrepareMesh(testing::Jittered(f.source.mesh, 0.01f, 7), "other");
+    EXPECT_TRUE(RawUpload(*stub, other).ok());
+  }
   EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
   v1::ErrorDetail detail;
   ASSERT_TRUE(wire::ErrorDetailOf(s, &detail));
   EXPECT_EQ(detail.reason(), "QUEUE_FULL");
+  EXPECT_GT(detail.retry_after_ms(), 0u);
   // The client library backs off and retries: the same request through it succeeds.
   EXPECT_TRUE(client->Skinning(f.target).ok());
 }
 
+// One preparation held at a gate, a prepare queue of 0: a second new mesh is refused with a
+// retry hint, while frames of meshes already prepared keep flowing; once the gate opens the
+// client library's retry uploads it.
+TEST(ServicePrepareTest, FullPrepareQueueAnswersResourceExhaustedWithARetryHint) {
+  const MeshRef first = *Client::PrepareMesh(testing::StickFigure(3), "first");
+  const MeshRef second =
+      *Client::PrepareMesh(testing::Jittered(testing::StickFigure(3), 0.01f, 5), "second");
+  PrepareGate held(first.id);
+  ServerOptions options = TestOptions();
+  options.prepare.threads = 1;
+  options.prepare.queue_capacity = 0;
+  options.prepare_hook = held.Hook();
+  auto server = StartServer(options);
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  Fixture f;
+  ASSERT_TRUE(client->EnsureMeshes({&f.source, &f.target}, f.target.id).ok());
+  auto stub = RawStub(*server);
+  grpc::Status first_status;
+  std::thread first_upload([&] { first_status = RawUpload(*stub, first); });
+  held.WaitStarted(1);
+  grpc::Status refused = RawUpload(*stub, second);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
+  v1::ErrorDetail detail;
+  ASSERT_TRUE(wire::ErrorDetailOf(refused, &detail));
+  EXPECT_EQ(detail.reason(), "QUEUE_FULL");
+  EXPECT_GE(detail.retry_after_ms(), 100u);
+  EXPECT_NE(refused.error_message().find("--prepare-queue 0"), std::string::npos)
+      << refused.error_message();
+  // Frames do not wait for preparations.
+  EXPECT_TRUE(client->Transfer(f.source, f.source.mesh.vertices, f.target).ok());
+  std::thread release([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    held.Release();
+  });
+  // The client library honours the hint and retries until the queue has room.
+  EXPECT_TRUE(client->EnsureMeshes({&second}, second.id).ok());
+  release.join();
+  first_upload.join();
+  EXPECT_TRUE(first_status.ok()) << first_status.error_message();
+  const std::string metrics = Scrape(server->metrics_port());
+  EXPECT_GE(MetricValue(metrics, "rigless_prepare_total{result=\"rejected\"}"), 1);
+  EXPECT_EQ(MetricValue(metrics, "rigless_prepare_total{result=\"ok\"}"), 4);
+}
+
+// An upload whose client gives up while its mesh is being prepared: the preparation stops
+// (it is not finished for nobody) and is counted as cancelled; nothing is cached.
+TEST(ServicePrepareTest, PreparationStopsWhenItsCallerHasGone) {
+  PrepareGate gate;
+  ServerOptions options = TestOptions();
+  options.prepare_hook = gate.Hook();
+  auto server = StartServer(options);
+  ASSERT_NE(server, nullptr);
+  auto stub = RawStub(*server);
+  Fixture f;
+  grpc::Status s = RawUpload(*stub, f.source, std::chrono::milliseconds(300));
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+  const absl::Status stopped = gate.WaitStopped();
+  EXPECT_TRUE(absl::IsCancelled(stopped)) << stopped;
+  std::string metrics;
+  for (int i = 0; i < 200; ++i) {
+    metrics = Scrape(server->metrics_port());
+    if (MetricValue(metrics, "rigless_prepare_total{result=\"cancelled\"}") == 1) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(MetricValue(metrics, "rigless_prepare_total{result=\"cancelled\"}"), 1);
+  EXPECT_EQ(MetricValue(metrics, "rigless_prepare_total{result=\"ok\"}"), 0);
+  EXPECT_FALSE(server->cache().Contains(f.source.id));
+}
+
+// --prepare-timeout: a preparation that does not finish in time ends with DEADLINE_EXCEEDED
+// (LIMIT_EXCEEDED naming the limit), and the replica keeps serving.
+TEST(ServicePrepareTest, PreparationPastItsDeadlineIsRefused) {
+  PrepareGate gate;  // never released: only the deadline ends the preparation
+  ServerOptions options = TestOptions();
+  options.prepare.timeout = std::chrono::milliseconds(300);
+  options.prepare_hook = gate.Hook();
+  auto server = StartServer(options);
+  ASSERT_NE(server, nullptr);
+  auto stub = RawStub(*server);
+  Fixture f;
+  grpc::Status s = RawUpload(*stub, f.source);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+  v1::ErrorDetail detail;
+  ASSERT_TRUE(wire::ErrorDetailOf(s, &detail));
+  EXPECT_EQ(detail.reason(), "LIMIT_EXCEEDED");
+  EXPECT_EQ(detail.limit(), 300u);
+  EXPECT_NE(s.error_message().find("--prepare-timeout 0.3 s"), std::string::npos)
+      << s.error_message();
+}
+
+// Concurrent uploads of one mesh, and a stream needing that mesh rebuilt, share one
+// preparation.
+TEST(ServicePrepareTest, ConcurrentUploadsOfOneMeshPrepareItOnce) {
+  PrepareGate gate;
+  ServerOptions options = TestOptions();
+  options.prepare_hook = gate.Hook();
+  auto server = StartServer(options);
+  ASSERT_NE(server, nullptr);
+  Fixture f;
+  std::vector<std::thread> uploads;
+  std::vector<grpc::Status> results(3);
+  for (int i = 0; i < 3; ++i) {
+    uploads.emplace_back([&, i] { results[i] = RawUpload(*RawStub(*server), f.target); });
+  }
+  gate.WaitStarted(1);
+  for (int i = 0; i < 500 && server->service().calls_in_flight() < 3; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_EQ(server->service().calls_in_flight(), 3);
+  gate.Release();
+  for (std::thread& t : uploads) t.join();
+  for (const grpc::Status& r : results) EXPECT_TRUE(r.ok()) << r.error_message();
+  EXPECT_EQ(server->cache().stats().builds, 1u);
+}
 // A replica lost mid-stream and replaced by a fresh one (empty cache) on the same address:
 // the client resumes from the first unanswered frame, re-uploads on NOT_FOUND, and the
 // callback sees every frame exactly once, in order.

@@ -6,6 +6,9 @@ namespace rigless::server {
 
 WorkerPool::WorkerPool(int threads, int queue_capacity)
     : capacity_(static_cast<size_t>(std::max(queue_capacity, 0))) {
+  // Idle from the start, not from when each thread first runs: otherwise a pool with a
+  // queue of 0 refused work submitted right after construction, before its threads ran.
+  idle_ = std::max(threads, 1);
   for (int i = 0; i < std::max(threads, 1); ++i) workers_.emplace_back([this] { Run(); });
 }
 
@@ -48,7 +51,7 @@ int WorkerPool::idle() const {
 void WorkerPool::Run() {
   std::unique_lock<std::mutex> lock(mutex_);
   for (;;) {
-    ++idle_;
+    // This worker is counted in idle_ here (by the constructor, or after its last task).
     ready_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
     --idle_;
     if (queue_.empty()) return;  // stopping and drained
@@ -59,6 +62,7 @@ void WorkerPool::Run() {
     task();
     lock.lock();
     --busy_;
+    ++idle_;
   }
 }
 

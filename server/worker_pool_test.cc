@@ -40,11 +40,9 @@ TEST(WorkerPoolTest, IdleWorkersCountAsCapacity) {
   std::promise<void> release;
   std::shared_future<void> gate = release.get_future().share();
   WorkerPool pool(2, 0);
-  // Both workers must be waiting; under load they may take a while to get there.
-  for (int i = 0; i < 500 && pool.idle() < 2; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  ASSERT_EQ(pool.idle(), 2);
+  // Idle from construction on, whether or not the threads have run yet (they used to count
+  // only once waiting, so a pool with a queue of 0 refused its first tasks under load).
+  EXPECT_EQ(pool.idle(), 2);
   EXPECT_TRUE(pool.TrySubmit([gate] { gate.wait(); }));
   EXPECT_TRUE(pool.TrySubmit([gate] { gate.wait(); }));
   release.set_value();

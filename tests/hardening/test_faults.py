@@ -4,6 +4,7 @@
 |---|---|---|
 | a replica SIGKILLed mid-stream and restarted on the same port (no proxy) | the client resumes every broken stream on the new process (re-uploading the meshes it lost): every frame once, in order | test_replica_killed_and_restarted_on_the_same_port |
 | HAProxy SIGKILLed mid-stream and restarted on the same port | every stream resumes through the new proxy: every frame once, in order | test_proxy_restart_mid_stream_loses_nothing |
+| the same during `rigless retarget` (the CLI) whose meshes were already on the replica | the CLI's summary reports the resume and the meshes uploaded again (it used to say only "0 of 2 meshes uploaded") | test_cli_reports_the_meshes_a_resume_uploaded_again |
 | a client that disappears mid-stream (SIGKILL) | the server frees its stream slots, frames in flight and cache pins (metrics back to 0) and serves the next client | test_vanished_client_frees_its_slots_and_pins |
 | a corrupt or truncated model file at start-up | a clear error naming the file, exit 1, nothing ever listens (so health is never SERVING) | test_corrupt_model_fails_start_up_and_never_listens |
 
@@ -21,6 +22,7 @@ outlasts a restart.
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import time
@@ -83,6 +85,47 @@ def test_replica_killed_and_restarted_on_the_same_port(tmp_path: Path) -> None:
         if run is not None and run.process.running():
             run.process.kill()
         cl.stop_all([replica.process])
+
+
+def test_cli_reports_the_meshes_a_resume_uploaded_again(tmp_path: Path) -> None:
+    require_cluster_tools(need_haproxy=False)
+    replica = cl.start_replica(tmp_path, "solo", threads=1)
+    restarted = None
+    command = [str(cl.rigless_binary()), "retarget", "--server", replica.address,
+               "--source", "/usr/share/assimp/models/X/BCN_Epileptic.X", "--clip", "Epileptisch",
+               "--target", "/usr/share/assimp/models/X/Testwuson.X", "--frames", str(FRAMES)]
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RIGLESS_")}
+    try:
+        # The first run leaves both meshes on the replica: the second one uploads none...
+        first = subprocess.run([*command, "--out", str(tmp_path / "first.glb")], env=env,
+                               capture_output=True, text=True, timeout=LOAD_TIMEOUT)
+        assert first.returncode == 0, first.stdout + first.stderr
+        log = tmp_path / "second.log"
+        with open(log, "w") as out:
+            second = subprocess.Popen([*command, "--out", str(tmp_path / "second.glb")], env=env,
+                                      stdout=out, stderr=subprocess.STDOUT)
+        try:
+            cl.wait_for("the second run's frames", lambda: served([replica]) >= FRAMES + 50, 60,
+                        0.02, lambda: log.read_text())
+            # ...until its replica is replaced by a fresh process mid-stream.
+            replica.process.kill()
+            restarted = cl.wait_for(
+                "the replica to restart on its ports",
+                lambda: cl._try_start(tmp_path, "solo", replica.port, replica.metrics_port, 1),
+                30, 0.1)
+            code = second.wait(timeout=LOAD_TIMEOUT)
+        finally:
+            if second.poll() is None:
+                second.kill()
+        output = log.read_text()
+        print(output)
+        assert code == 0, output
+        assert "0 of 2 meshes uploaded" in output, output
+        summary = next(line for line in output.splitlines() if line.startswith("retargeted"))
+        assert "meshes uploaded again" in summary and "resume" in summary, (
+            f"the summary does not say that the resume uploaded the meshes again: {summary}")
+    finally:
+        cl.stop_all([p.process for p in (replica, restarted) if p is not None])
 
 
 def test_proxy_restart_mid_stream_loses_nothing(tmp_path: Path) -> None:

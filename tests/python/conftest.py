@@ -190,6 +190,9 @@ def start_server(binary: Path, folder: Path, extra_flags: dict[str, object]) -> 
         "model": MODEL,
         "threads": 2,
         "grace": GRACE_SECONDS,
+        # No proxy in front of these servers: a short drain delay keeps stops quick while
+        # still going through it.
+        "drain-delay": 0.5,
         **extra_flags,
     }
     command = [str(binary), *(f"--{name}={value}" for name, value in flags.items())]

@@ -802,4 +802,4 @@ def test_sigterm_turns_health_off_then_exits_0(own_server: ServerProcess) -> Non
     finally:
         channel.close()
     events = [e.get("event") for e in own_server.events()]
-    assert events[-3:] == ["signal", "draining", "stopped"], own_server.log_text()
+    assert events[-4:] == ["signal", "draining", "refusing_new_calls", "stopped"], own_server.log_text()

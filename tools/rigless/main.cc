@@ -419,6 +419,17 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
       &stats));
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
   const double vertices = static_cast<double>(results.size()) * target.num_vertices();
+  // The upload line above was written before the stream; a resume on a replica without the
+  // meshes uploads them again, and the summary says so.
+  std::string resumed;
+  if (stats.resumes > 0) {
+    resumed = absl::StrCat(" (", stats.resumes, stats.resumes == 1 ? " resume" : " resumes");
+    if (stats.reuploads > 0) {
+      absl::StrAppend(&resumed, "; ", stats.reuploads, stats.reuploads == 1 ? " mesh" : " meshes",
+                      " uploaded again");
+    }
+    absl::StrAppend(&resumed, ")");
+  }
   std::printf(
       "retargeted %zu frames of %s onto %s in %.2f s (%.1f ms/frame, %.1f frames/s); wire: "
       "%.2f bytes/vertex/frame down, %.2f up%s\n",
@@ -426,7 +437,7 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
       seconds, 1e3 * seconds / results.size(), results.size() / seconds,
       stats.bytes_received / vertices,
       stats.bytes_sent / (static_cast<double>(results.size()) * source.rest.num_vertices()),
-      stats.resumes > 0 ? absl::StrCat(" (", stats.resumes, " resumes)").c_str() : "");
+      resumed.c_str());
 
   const std::string out = args.Get("out");
   if (Lower(fs::path(out).extension().string()) == ".glb") {
