@@ -129,7 +129,7 @@ def documented_metrics() -> dict[str, str]:
     metrics: dict[str, str] = {}
     for line in section.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) < 2 or not cells[0].startswith("`rigless_"):
+        if len(cells) < 2 or not cells[0].startswith(("`rigless_", "`process_")):
             continue
         names = re.findall(r"`([a-z_:][a-z0-9_:]*)`", cells[0])
         first = names[0]
@@ -147,7 +147,8 @@ def code_metrics() -> dict[str, str]:
     text = (REPO / "server" / "service_metrics.cc").read_text()
     kinds = {"Counter": "counter", "CallbackCounter": "counter", "Gauge": "gauge",
              "CallbackGauge": "gauge", "Histogram": "histogram"}
-    return {name: kinds[kind] for kind, name in re.findall(r'Add(\w+)\(\s*"(rigless_[a-z0-9_]+)"', text)}
+    return {name: kinds[kind] for kind, name in
+            re.findall(r'Add(\w+)\(\s*"((?:rigless|process)_[a-z0-9_]+)"', text)}
 
 
 @pytest.fixture(scope="module")
@@ -367,6 +368,19 @@ def server_flag_envs() -> set[str]:
     return {"RIGLESS_" + n.upper().replace("-", "_") for n in names}
 
 
+def server_default(flag: str) -> str:
+    """A flag's default: from `rigless-server --help` when it is built, else from the
+    ServerOptions default server/server.h states in a comment ("Defaults 6 s and 30 s")."""
+    server = build_dir() / "server" / "rigless-server"
+    if server.is_file():
+        text = subprocess.run([str(server), "--help"], capture_output=True, text=True, check=True).stdout
+        m = re.search(rf"--{re.escape(flag)}=VALUE.*\n\s*env \S+, default '([^']*)'", text)
+        assert m, f"rigless-server --help does not list --{flag}"
+        return m.group(1)
+    fallback = {"drain-delay": "6"}
+    return fallback[flag]
+
+
 def prestop_sleep(c: dict[str, Any]) -> int:
     command = c["lifecycle"]["preStop"]["exec"]["command"]
     sleeps = [int(s) for s in re.findall(r"\bsleep (\d+)", " ".join(command))]
@@ -391,10 +405,12 @@ def check_server(objects: list[dict[str, Any]]) -> None:
     assert not unknown, f"not rigless-server variables (rigless-server --help): {sorted(unknown)}"
     assert env["RIGLESS_REPLICA"] == {"fieldRef": {"fieldPath": "metadata.name"}}
     grace = int(env["RIGLESS_GRACE"])
+    drain_delay = float(env.get("RIGLESS_DRAIN_DELAY", server_default("drain-delay")))
     sleep = prestop_sleep(server)
     period = spec["terminationGracePeriodSeconds"]
-    assert period > sleep + grace, (
-        f"terminationGracePeriodSeconds {period} must exceed preStop {sleep} s + RIGLESS_GRACE {grace} s"
+    assert period > sleep + drain_delay + grace, (
+        f"terminationGracePeriodSeconds {period} must exceed preStop {sleep} s + "
+        f"RIGLESS_DRAIN_DELAY {drain_delay} s + RIGLESS_GRACE {grace} s"
     )
     # resources: threads = what the CPU limit gives, caches inside the memory limit
     limits, requests = server["resources"]["limits"], server["resources"]["requests"]
@@ -667,6 +683,40 @@ def test_haproxy_config_directives() -> None:
     assert not undocumented, f"haproxy.cfg uses variables its header does not document: {sorted(undocumented)}"
     for server in re.findall(r"^\s*server (\S+) ", config, re.MULTILINE):
         assert re.fullmatch(r"replica\d", server), server
+
+
+def test_haproxy_header_comment_states_its_load_bound() -> None:
+    """The file's header says how far above the average a replica may go: the factor it
+    names must be hash-balance-factor's (it said 1.5x while the setting was 400, i.e. 4x)."""
+    text = HAPROXY_CFG.read_text()
+    header = text.split("\nglobal", 1)[0]
+    stated = re.search(r"more than ([0-9.]+)x the average", " ".join(header.replace("#", " ").split()))
+    assert stated, "haproxy.cfg's header no longer states the load bound ('more than Nx the average')"
+    factor = re.search(r"^\s*hash-balance-factor\s+(\d+)", text, re.MULTILINE)
+    assert factor, "haproxy.cfg has no hash-balance-factor"
+    assert float(stated.group(1)) == int(factor.group(1)) / 100, (
+        f"the header says {stated.group(1)}x, hash-balance-factor {factor.group(1)} means "
+        f"{int(factor.group(1)) / 100:g}x")
+
+
+def haproxy_seconds(value: str) -> float:
+    m = re.fullmatch(r"(\d+(?:\.\d+)?)(ms|s|m)?", value)
+    assert m, value
+    return float(m.group(1)) * {"ms": 0.001, "s": 1, "m": 60, None: 0.001}[m.group(2)]
+
+
+def test_drain_delay_outlasts_the_proxy_health_checks() -> None:
+    """A replica must keep accepting calls until HAProxy has stopped sending them: its
+    default --drain-delay must exceed the longest time the shipped checks take to mark it
+    DOWN, fall × (inter + timeout check) (a NOT_SERVING answer fails by timing out)."""
+    text = HAPROXY_CFG.read_text()
+    inter = re.search(r'RIGLESS_PROXY_CHECK_INTER-([0-9a-z.]+)\}', text).group(1)
+    fall = int(re.search(r"^\s*default-server .*\bfall (\d+)", text, re.MULTILINE).group(1))
+    timeout_check = re.search(r"^\s*timeout check (\S+)", text, re.MULTILINE).group(1)
+    worst = fall * (haproxy_seconds(inter) + haproxy_seconds(timeout_check))
+    delay = float(server_default("drain-delay"))
+    assert delay > worst, (f"--drain-delay {delay} s does not outlast HAProxy's worst detection "
+                           f"time {worst} s (fall {fall} x (inter {inter} + timeout check {timeout_check}))")
 
 
 def hpack_literal(block: bytes, offset: int) -> tuple[str | int, str, int]:

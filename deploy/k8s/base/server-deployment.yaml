@@ -7,11 +7,12 @@
 #      Service, so the proxies' DNS stops returning it;
 #   2. preStop sleeps 10 s while that propagates (new calls may still arrive meanwhile);
 #   3. the kubelet sends SIGTERM: the server turns its gRPC health NOT_SERVING (the proxies'
-#      health check takes it out of rotation within ~2 s), refuses new calls and gives the
+#      health check takes it out of rotation within 4 s) but keeps accepting new calls for
+#      RIGLESS_DRAIN_DELAY (6 s, longer than that), then refuses new calls and gives the
 #      calls in flight RIGLESS_GRACE seconds to finish, then exits 0;
 #   4. SIGKILL only after terminationGracePeriodSeconds, counted from step 1, so it must
-#      exceed preStop (10) + RIGLESS_GRACE (30): 60 leaves a margin
-#      (tests/deploy/test_deploy_configs.py checks the inequality).
+#      exceed preStop (10) + RIGLESS_DRAIN_DELAY (6) + RIGLESS_GRACE (30): 60 leaves a
+#      margin (tests/deploy/test_deploy_configs.py checks the inequality).
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -80,11 +81,16 @@ spec:
               value: "1024"
             - name: RIGLESS_CACHE_UPLOAD_MIB
               value: "128"
-            # Seconds calls in flight get after SIGTERM (see the termination order above).
+            # Seconds new calls are still accepted after SIGTERM while the proxies' health
+            # checks take the pod out, then seconds calls in flight get (see the
+            # termination order above).
+            - name: RIGLESS_DRAIN_DELAY
+              value: "6"
             - name: RIGLESS_GRACE
               value: "30"
-            # Connections are closed gracefully after this long, so clients that talk to
-            # replicas directly (not through the proxy) rebalance after a scale-out.
+            # Connections take no new calls after this long (running streams finish on
+            # them), so clients that talk to replicas directly (not through the proxy)
+            # rebalance after a scale-out.
             - name: RIGLESS_MAX_CONNECTION_AGE
               value: "300"
             - name: RIGLESS_LOG_LEVEL
