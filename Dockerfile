@@ -53,8 +53,9 @@ USER 10001:10001
 EXPOSE 50051 9090
 HEALTHCHECK --interval=10s --timeout=3s --start-period=30s --retries=3 \
   CMD ["rigless", "health", "--server", "127.0.0.1:50051"]
-# SIGTERM: health turns NOT_SERVING, calls in flight get --grace seconds (default 30), then
-# the server exits 0. Give `docker stop` more than that: docker stop -t 40.
+# SIGTERM: health turns NOT_SERVING, new calls are still accepted for --drain-delay seconds
+# (default 6), then calls in flight get --grace seconds (default 30), then the server exits
+# 0. Give `docker stop` more than both: docker stop -t 40.
 STOPSIGNAL SIGTERM
 ENTRYPOINT ["rigless-server", "--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:9090", "--model", "/usr/share/rigless/models/default/model.safetensors"]
 CMD []

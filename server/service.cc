@@ -349,7 +349,6 @@ grpc::Status MakeTargetEncoder(const PreparedMesh& target, const v1::TransferOpt
   return grpc::Status::OK;
 }
 
-// Finishes a unary call and counts it.
 // Finishes a unary call, counts it and logs a failure.
 void FinishUnary(RetargetService& service, grpc::ServerUnaryReactor* reactor,
                  const grpc::CallbackServerContext* context, std::string_view method,
@@ -711,7 +710,8 @@ class StreamReactor final
   }
 
   // The header: checked here (on gRPC's thread: nothing in it blocks), the meshes looked
-  // up or prepared (AcquireMeshes), then Start and the StreamStarted answer.
+  // up or prepared (AcquireMeshes), then Start (O(vertices) for the target's box) on a
+  // worker and the StreamStarted answer.
   void Begin(const v1::StreamHeader& header) {
     header_ = header;
     if (grpc::Status s = ToTransferOptions(header.options(),
@@ -736,8 +736,7 @@ class StreamReactor final
           if (cancelled_.load()) return Done(grpc::Status::CANCELLED);
           source_ = std::move(meshes[0]);
           target_ = std::move(meshes[1]);
-          if (grpc::Status s = Start(header_); !s.ok()) return Done(s);
-          WriteResponse();
+          Submit([this] { return Start(header_); });
         });
   }
 
