@@ -11,6 +11,19 @@ namespace rigless::server {
 
 using BuildResult = absl::StatusOr<std::shared_ptr<const PreparedMesh>>;
 
+namespace {
+
+// A copy of `status` with a reference count of its own. Handing one error to callers on
+// other threads as copies shares its heap representation, whose last release happens in
+// Debian's abseil library, which is not built with ThreadSanitizer: TSan then reports the
+// release racing the other threads' copies (docs/hardening.md). A copy per caller costs a
+// message copy on an error path and keeps the service's TSan runs meaningful.
+absl::Status Unshared(const absl::Status& status) {
+  return status.ok() ? status : absl::Status(status.code(), status.message());
+}
+
+}  // namespace
+
 struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
   struct Entry {
     std::string upload;  // empty once evicted
@@ -140,7 +153,7 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
           // this caller (unless this caller is stopping too).
           const bool stopped =
               absl::IsCancelled(result.status()) || absl::IsDeadlineExceeded(result.status());
-          if (!stopped) return result.status();
+          if (!stopped) return Unshared(result.status());
           lock.unlock();
           absl::Status mine = control.Check();
           lock.lock();

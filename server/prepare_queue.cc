@@ -16,6 +16,14 @@ double Since(Clock::time_point start) {
 
 std::string ShortId(const std::string& id) { return id.substr(0, 12); }
 
+// One caller's copy of a job's result. An error gets a status of its own: sharing one
+// status between callers on several threads shares its heap representation, released in
+// Debian's abseil library, which ThreadSanitizer cannot see into (docs/hardening.md).
+absl::StatusOr<PreparedHandle> ForOneCaller(const absl::StatusOr<PreparedHandle>& result) {
+  if (result.ok()) return result;
+  return absl::Status(result.status().code(), result.status().message());
+}
+
 }  // namespace
 
 struct PrepareQueue::Job {
@@ -208,7 +216,7 @@ void PrepareQueue::Finish(const std::shared_ptr<Job>& job,
       mean_build_seconds_ = 0.8 * mean_build_seconds_ + 0.2 * build_seconds;
     }
   }
-  for (const std::shared_ptr<Waiter>& w : waiters) w->done(result);
+  for (const std::shared_ptr<Waiter>& w : waiters) w->done(ForOneCaller(result));
 }
 
 }  // namespace rigless::server
