@@ -4,11 +4,15 @@
 //   rigless_frame_bench --weights W [--source-faces 1500,5000] [--target-vertices 10000,100000]
 //                       [--frames 15] [--gemm] [--wire] [--dump DIR]
 //                       [--source-mesh F [--clip NAME]] [--target-mesh F]
+//                       [--prepare-runs N] [--prepare-only]
 //
 // Meshes are procedural (tests/testing/test_meshes.h): the source is StickFigure(4)
 // (~50k faces) run on a proxy of the requested face budget; targets are tori of about
 // the requested vertex count (PrepareMesh gives them their own proxy). Medians,
 // min and max of --frames timed frames after one warm-up; everything on one thread.
+// Prepare rows: every mesh is prepared --prepare-runs times (default 1), each stage
+// timed by PrepareMesh itself (PrepareTimings); the row has the median, min and max
+// of each stage over the runs. --prepare-only: prepare rows only, no frames.
 // --clip NAME (with a character --source-mesh): the frames are that clip at 30 fps
 // instead of the procedural bend. --wire prints, per direction (upload = source frames,
 // download = the transferred target frames), bytes/vertex/frame and max error/height for
@@ -75,6 +79,51 @@ std::string Json(const Stats& s, double scale = 1e3) {
   return buf;
 }
 
+// The "prepare" row of `runs` PrepareMesh calls of one mesh (stages in ms, median
+// [min, max] over the runs); the first call's result is returned in `kept`.
+// `budget` is the --source-faces entry (0 = the model's own).
+std::string PrepareRow(const rigless::Retargeter& retargeter, int budget, const rigless::Mesh& mesh,
+                       const char* role, int runs,
+                       std::shared_ptr<const rigless::PreparedMesh>& kept) {
+  std::vector<double> total, validate, proxy, features, predictor, rest_encode, weights, fitting;
+  for (int r = 0; r < runs; ++r) {
+    rigless::PrepareTimings pt;
+    const auto t0 = Clock::now();
+    auto prepared = retargeter.PrepareMesh(mesh, role, &pt);
+    total.push_back(Since(t0));
+    if (!prepared.ok()) {
+      std::fprintf(stderr, "error: %s\n", prepared.status().ToString().c_str());
+      std::exit(1);
+    }
+    if (r == 0) kept = *std::move(prepared);
+    validate.push_back(pt.validate);
+    proxy.push_back(pt.proxy);
+    features.push_back(pt.features);
+    predictor.push_back(pt.predictor);
+    rest_encode.push_back(pt.rest_encode);
+    weights.push_back(pt.weights);
+    fitting.push_back(pt.fitting);
+  }
+  const rigless::Proxy& p = kept->proxy;
+  char head[512];
+  std::snprintf(head, sizeof head,
+                "{\"kind\": \"prepare\", \"mesh\": \"%s\", \"source_faces_budget\": %d, "
+                "\"vertices\": %d, \"faces\": %d, \"proxy_vertices\": %d, \"proxy_faces\": %d, "
+                "\"runs\": %d, \"total_ms\": %.2f, \"proxy_ms\": %.2f, \"predictor_ms\": %.2f, "
+                "\"rest_encode_ms\": %.2f, ",
+                role, budget, mesh.num_vertices(), mesh.num_faces(), p.mesh.num_vertices(),
+                p.mesh.num_faces(), runs, Summarise(total).median * 1e3,
+                Summarise(proxy).median * 1e3, Summarise(predictor).median * 1e3,
+                Summarise(rest_encode).median * 1e3);
+  return std::string(head) + "\"ms\": {\"total\": " + Json(Summarise(total)) +
+         ", \"validate\": " + Json(Summarise(validate)) + ", \"proxy\": " + Json(Summarise(proxy)) +
+         ", \"features\": " + Json(Summarise(features)) +
+         ", \"predictor\": " + Json(Summarise(predictor)) +
+         ", \"rest_encode\": " + Json(Summarise(rest_encode)) +
+         ", \"weights\": " + Json(Summarise(weights)) +
+         ", \"fitting\": " + Json(Summarise(fitting)) + "}}";
+}
+
 std::vector<int> ParseList(const std::string& s) {
   std::vector<int> out;
   size_t pos = 0;
@@ -119,8 +168,8 @@ int main(int argc, char** argv) {
   std::string weights;
   std::vector<int> source_faces = {1500, 5000};
   std::vector<int> target_vertices = {10000, 100000};
-  int frames = 15;
-  bool gemm = false, wire = false;
+  int frames = 15, prepare_runs = 1;
+  bool gemm = false, wire = false, prepare_only = false;
   std::string dump, source_path, target_path, clip_name;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -151,11 +200,15 @@ int main(int argc, char** argv) {
       target_path = next();
     else if (a == "--clip")
       clip_name = next();
+    else if (a == "--prepare-runs")
+      prepare_runs = std::max(1, std::atoi(next().c_str()));
+    else if (a == "--prepare-only")
+      prepare_only = true;
     else {
       std::fprintf(stderr,
                    "usage: %s --weights W [--source-faces A,B] [--target-vertices A,B] "
                    "[--frames N] [--gemm] [--wire] [--dump DIR] [--source-mesh F] "
-                   "[--clip NAME] [--target-mesh F]\n",
+                   "[--clip NAME] [--target-mesh F] [--prepare-runs N] [--prepare-only]\n",
                    argv[0]);
       return 2;
     }
@@ -232,34 +285,12 @@ int main(int argc, char** argv) {
     ro.proxy_max_faces = sf;
     auto retargeter = rigless::Retargeter::Create(net, ro);
     if (!retargeter.ok()) Die(retargeter.status());
-    auto t0 = Clock::now();
-    auto source = (*retargeter)->PrepareMesh(source_mesh, "source");
-    const double prepare_source = Since(t0);
-    if (!source.ok()) Die(source.status());
-    const rigless::PreparedMesh& src = **source;
-    // Prepare breakdown: predictor and rest encoding re-timed on the proxy.
-    rigless::Workspace ws;
-    t0 = Clock::now();
-    auto w = net->PredictSkinning(src.proxy_rest.features, src.proxy_rest.graph, &ws);
-    const double predictor = Since(t0);
-    t0 = Clock::now();
-    auto z = net->Encode(src.proxy_rest.features, src.proxy_rest.graph, src.proxy_pooling, &ws);
-    const double rest_encode = Since(t0);
-    t0 = Clock::now();
-    rigless::ProxyOptions po;
-    po.max_faces = sf > 0 ? sf : net->config().proxy_face_budget;
-    auto proxy = rigless::BuildProxy(source_mesh, po);
-    const double proxy_s = Since(t0);
-    if (!w.ok() || !z.ok() || !proxy.ok()) Die(absl::InternalError("prepare breakdown failed"));
-    const int proxy_v = src.proxy.mesh.num_vertices(), proxy_f = src.proxy.mesh.num_faces();
-    std::printf(
-        "{\"kind\": \"prepare\", \"mesh\": \"source\", \"source_faces_budget\": %d, "
-        "\"vertices\": %d, \"faces\": %d, \"proxy_vertices\": %d, \"proxy_faces\": %d, "
-        "\"total_ms\": %.2f, \"proxy_ms\": %.2f, \"predictor_ms\": %.2f, "
-        "\"rest_encode_ms\": %.2f}\n",
-        sf, source_mesh.num_vertices(), source_mesh.num_faces(), proxy_v, proxy_f,
-        prepare_source * 1e3, proxy_s * 1e3, predictor * 1e3, rest_encode * 1e3);
+    std::shared_ptr<const rigless::PreparedMesh> source;
+    std::printf("%s\n",
+                PrepareRow(**retargeter, sf, source_mesh, "source", prepare_runs, source).c_str());
     std::fflush(stdout);
+    const rigless::PreparedMesh& src = *source;
+    const int proxy_v = src.proxy.mesh.num_vertices(), proxy_f = src.proxy.mesh.num_faces();
     if (!dump.empty()) {
       std::filesystem::create_directories(dump);
       rigless::Mesh posed = src.proxy.mesh;
@@ -273,29 +304,23 @@ int main(int argc, char** argv) {
 
     for (int tv : target_vertices) {
       const rigless::Mesh target_mesh = tv < 0 ? target_file : TargetOfSize(tv);
-      t0 = Clock::now();
-      auto target = (*retargeter)->PrepareMesh(target_mesh, "target");
-      const double prepare_target = Since(t0);
-      if (!target.ok()) Die(target.status());
+      std::shared_ptr<const rigless::PreparedMesh> target;
       std::printf(
-          "{\"kind\": \"prepare\", \"mesh\": \"target\", \"source_faces_budget\": %d, "
-          "\"vertices\": %d, \"faces\": %d, \"proxy_vertices\": %d, \"proxy_faces\": %d, "
-          "\"total_ms\": %.2f}\n",
-          sf, target_mesh.num_vertices(), target_mesh.num_faces(),
-          (*target)->proxy.mesh.num_vertices(), (*target)->proxy.mesh.num_faces(),
-          prepare_target * 1e3);
+          "%s\n",
+          PrepareRow(**retargeter, sf, target_mesh, "target", prepare_runs, target).c_str());
       std::fflush(stdout);
+      if (prepare_only) continue;
       if (!dump.empty() && tv == target_vertices.front()) {
         (void)rigless::WriteMesh(dump + "/target_proxy_" + std::to_string(sf) + ".obj",
-                                 (*target)->proxy.mesh);
+                                 target->proxy.mesh);
       }
       std::vector<double> feat, enc, kab, dec, lbs, total;
       std::vector<rigless::Vertices> outputs;
       for (int f = 0; f <= frames; ++f) {
         const rigless::Vertices posed = frame_of(f);
         rigless::TransferTimings tt;
-        t0 = Clock::now();
-        auto out = (*retargeter)->Transfer(src, posed, **target, {}, &tt);
+        auto t0 = Clock::now();
+        auto out = (*retargeter)->Transfer(src, posed, *target, {}, &tt);
         const double wall = Since(t0);
         if (!out.ok()) Die(out.status());
         if (wire) outputs.push_back(*std::move(out));
@@ -358,7 +383,7 @@ int main(int argc, char** argv) {
           double key_bpv = 0, max_err = 0;
           int linear_frames = 0;
           for (size_t f = 0; f < d.frames.size(); ++f) {
-            t0 = Clock::now();
+            auto t0 = Clock::now();
             auto ef = encoder->Encode(d.frames[f]);
             const double te = Since(t0);
             if (!ef.ok()) Die(ef.status());
@@ -403,7 +428,7 @@ int main(int argc, char** argv) {
   }
 
   // Draco upload of the rest meshes vs raw float32 + int32 faces.
-  for (int tv : target_vertices) {
+  for (int tv : prepare_only ? std::vector<int>{} : target_vertices) {
     const rigless::Mesh m = tv < 0 ? target_file : TargetOfSize(tv);
     for (const rigless::Mesh* mesh : {static_cast<const rigless::Mesh*>(&source_mesh), &m}) {
       auto start = Clock::now();

@@ -74,7 +74,17 @@ absl::StatusOr<std::unique_ptr<Retargeter>> Retargeter::Create(
 }
 
 absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
-    Mesh mesh, std::string_view name) const {
+    Mesh mesh, std::string_view name, PrepareTimings* timings) const {
+  PrepareTimings local_timings;
+  PrepareTimings& t = timings != nullptr ? *timings : local_timings;
+  t = {};
+  Clock::time_point start = Clock::now();
+  // Ends the current stage: its time into `stage`, and the next one starts.
+  const auto lap = [&start](double& stage) {
+    const Clock::time_point now = Clock::now();
+    stage = std::chrono::duration<double>(now - start).count();
+    start = now;
+  };
   auto prepared = std::make_shared<PreparedMesh>();
   prepared->name = std::string(name);
   absl::StatusOr<ValidationReport> report = ValidateMesh(name, mesh, options_.limits);
@@ -85,8 +95,10 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   absl::StatusOr<Normalization> normalization = ComputeNormalization(mesh.vertices);
   if (!normalization.ok()) return Named(name, normalization.status());
   prepared->normalization = *normalization;
+  lap(t.validate);
 
   absl::StatusOr<Proxy> proxy = BuildProxy(mesh, ProxyOptions{.max_faces = proxy_max_faces_});
+  lap(t.proxy);
   if (!proxy.ok()) return Named(name, proxy.status());
   prepared->proxy = *std::move(proxy);
 
@@ -95,6 +107,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
       MakeNetworkMesh(proxy_normalized, prepared->proxy.mesh.faces);
   if (!network_mesh.ok()) return Named(name, network_mesh.status());
   prepared->proxy_rest = *std::move(network_mesh);
+  lap(t.features);
 
   Workspace workspace;
   const NetworkMesh& rest = prepared->proxy_rest;
@@ -107,23 +120,26 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   absl::StatusOr<PartCentres> centres = ComputePartCentres(rest.vertices, prepared->proxy_weights);
   if (!centres.ok()) return Named(name, centres.status());
   prepared->centres = *std::move(centres);
+  lap(t.predictor);
 
   absl::StatusOr<PartCodes> codes =
       network_->Encode(rest.features, rest.graph, prepared->proxy_pooling, &workspace);
+  lap(t.rest_encode);
   if (!codes.ok()) return Named(name, codes.status());
   prepared->rest_codes = *std::move(codes);
-
-  absl::StatusOr<PartRigidFitter> fitter =
-      PartRigidFitter::Create(rest.vertices, prepared->proxy_weights);
-  if (!fitter.ok()) return Named(name, fitter.status());
-  prepared->fitter = std::make_unique<PartRigidFitter>(*std::move(fitter));
 
   // Weights of every original vertex, barycentric from the proxy; the network
   // never sees the full mesh, only LBS does.
   const DenseWeights full_weights = TransferToOriginal(prepared->proxy, prepared->proxy_weights);
   absl::StatusOr<SparseWeights> sparse = TopK(full_weights, options_.lbs_top_k);
+  lap(t.weights);
   if (!sparse.ok()) return Named(name, sparse.status());
   prepared->weights = *std::move(sparse);
+
+  absl::StatusOr<PartRigidFitter> fitter =
+      PartRigidFitter::Create(rest.vertices, prepared->proxy_weights);
+  if (!fitter.ok()) return Named(name, fitter.status());
+  prepared->fitter = std::make_unique<PartRigidFitter>(*std::move(fitter));
 
   // Proxy vertices sit on original vertices (Proxy::source_vertex), so their
   // rows of the full mesh's LBS weights are the proxy's LBS weights: the
@@ -146,6 +162,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
 
   prepared->normalized_vertices = Normalize(mesh.vertices, *normalization);
   prepared->mesh = std::move(mesh);
+  lap(t.fitting);
   return std::shared_ptr<const PreparedMesh>(std::move(prepared));
 }
 

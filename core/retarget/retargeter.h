@@ -91,6 +91,18 @@ struct TransferTimings {
   double lbs = 0;       // full-resolution target
 };
 
+// Wall-clock seconds of the stages of one PrepareMesh (for metrics and
+// benchmarks); they add up to the whole call up to a few copies.
+struct PrepareTimings {
+  double validate = 0;     // ValidateMesh and the normalisation of the rest mesh
+  double proxy = 0;        // BuildProxy
+  double features = 0;     // the normalised proxy's features and graph
+  double predictor = 0;    // W on the proxy, its pooling H, the part centres
+  double rest_encode = 0;  // Z̄
+  double weights = 0;      // W carried to every original vertex, top-k for LBS
+  double fitting = 0;      // the rigid fitter, the refinement problem, normalised vertices
+};
+
 class Retargeter {
  public:
   // Errors: InvalidArgument for an option out of range (names the field).
@@ -99,9 +111,10 @@ class Retargeter {
 
   // Errors: InvalidArgument naming `name` for a mesh that fails validation
   // (empty, non-finite, bad face index, over a limit, zero height), and the
-  // errors of proxy building and the network. Thread-safe.
-  absl::StatusOr<std::shared_ptr<const PreparedMesh>> PrepareMesh(Mesh mesh,
-                                                                  std::string_view name) const;
+  // errors of proxy building and the network. Thread-safe. `timings`, when
+  // given, receives the stages' times (on error, those of the stages that ran).
+  absl::StatusOr<std::shared_ptr<const PreparedMesh>> PrepareMesh(
+      Mesh mesh, std::string_view name, PrepareTimings* timings = nullptr) const;
 
   // Reposes `target` like `source_posed`, a frame of `source` (N_source×3, same
   // vertex order as source.mesh, its units). Returns N_target×3 in the target's
