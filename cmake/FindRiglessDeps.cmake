@@ -1,6 +1,7 @@
 # Third-party libraries of rigless_core, all from Debian 12 packages (scripts/install-deps).
 find_package(draco REQUIRED CONFIG)
 find_package(OpenMesh REQUIRED CONFIG)
+find_package(meshoptimizer REQUIRED CONFIG)
 find_package(assimp REQUIRED CONFIG)
 find_package(nlohmann_json 3 REQUIRED CONFIG)
 # libcrypto (SHA-256 content ids) and zlib (deflated frames): libssl-dev, zlib1g-dev.

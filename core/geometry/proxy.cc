@@ -1,5 +1,7 @@
 #include "core/geometry/proxy.h"
 
+#include <meshoptimizer.h>
+
 #include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
 #include <OpenMesh/Tools/Decimater/DecimaterT.hh>
 #include <OpenMesh/Tools/Decimater/ModNormalFlippingT.hh>
@@ -8,6 +10,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <numeric>
 #include <span>
 #include <vector>
@@ -20,6 +23,13 @@ namespace rigless {
 namespace {
 
 using OmMesh = OpenMesh::TriMesh_ArrayKernelT<>;
+
+// A component with more than kCoarseFactor times its budget of faces is first
+// brought down to that many by meshopt_simplify, whose cost is linear in the
+// faces it is given; OpenMesh's decimater, whose proxies the shipped model was
+// trained on, then finishes from there (docs/proxy.md: a proxy made by
+// meshopt_simplify alone raised the evaluation's edge error by 2.7 %).
+constexpr size_t kCoarseFactor = 2;
 
 absl::Status ValidateInput(const Mesh& mesh, const ProxyOptions& options) {
   if (options.max_faces < 1) {
@@ -53,19 +63,6 @@ absl::Status ValidateInput(const Mesh& mesh, const ProxyOptions& options) {
   return absl::OkStatus();
 }
 
-// Would OpenMesh's add_face refuse (a, b, c)? Checked beforehand, with the same
-// rules add_face applies first, so that refusals stay silent (add_face prints
-// to stderr) and are counted. add_face's result is still checked afterwards.
-bool CanAddFace(const OmMesh& om, const OmMesh::VertexHandle (&v)[3]) {
-  if (v[0] == v[1] || v[1] == v[2] || v[2] == v[0]) return false;
-  for (int c = 0; c < 3; ++c) {
-    if (!om.is_isolated(v[c]) && !om.is_boundary(v[c])) return false;  // complex vertex
-    const OmMesh::HalfedgeHandle h = om.find_halfedge(v[c], v[(c + 1) % 3]);
-    if (h.is_valid() && !om.is_boundary(h)) return false;  // complex edge
-  }
-  return true;
-}
-
 struct DisjointSets {
   explicit DisjointSets(int n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
   int Find(int x) {
@@ -79,6 +76,52 @@ struct DisjointSets {
   }
   std::vector<int> parent;
 };
+
+// Connected components of a set of faces, numbered by their first face, with
+// the faces of each in input order: component p owns faces[start[p]..start[p+1])
+// (one array for all of them, so that a mesh of many small parts costs no more
+// than one part of the same size).
+struct Components {
+  std::vector<int32_t> start;
+  std::vector<int32_t> faces;
+  std::vector<int32_t> of_vertex;  // per original vertex; -1 = used by none of the faces
+  int size() const { return static_cast<int>(start.size()) - 1; }
+  std::span<const int32_t> FacesOf(int p) const {
+    return {faces.data() + start[p], static_cast<size_t>(start[p + 1] - start[p])};
+  }
+};
+
+Components FindComponents(const Mesh& mesh, const std::vector<int32_t>& faces) {
+  const int n = mesh.num_vertices();
+  DisjointSets sets(n);
+  for (int32_t f : faces) {
+    sets.Union(mesh.faces(f, 0), mesh.faces(f, 1));
+    sets.Union(mesh.faces(f, 1), mesh.faces(f, 2));
+  }
+  Components out;
+  std::vector<int32_t> component_of_root(n, -1);
+  std::vector<int32_t> face_component(faces.size());
+  std::vector<int32_t> count;
+  for (size_t k = 0; k < faces.size(); ++k) {
+    const int root = sets.Find(mesh.faces(faces[k], 0));
+    if (component_of_root[root] < 0) {
+      component_of_root[root] = static_cast<int32_t>(count.size());
+      count.push_back(0);
+    }
+    face_component[k] = component_of_root[root];
+    ++count[face_component[k]];
+  }
+  out.start.assign(count.size() + 1, 0);
+  for (size_t p = 0; p < count.size(); ++p) out.start[p + 1] = out.start[p] + count[p];
+  out.faces.resize(faces.size());
+  std::vector<int32_t> fill(out.start.begin(), out.start.end() - 1);
+  for (size_t k = 0; k < faces.size(); ++k) out.faces[fill[face_component[k]]++] = faces[k];
+  out.of_vertex.assign(n, -1);
+  for (size_t k = 0; k < faces.size(); ++k) {
+    for (int c = 0; c < 3; ++c) out.of_vertex[mesh.faces(faces[k], c)] = face_component[k];
+  }
+  return out;
+}
 
 // Budgets per component: the floor first, the rest of max_faces shared in
 // proportion to the faces above the floor.
@@ -98,77 +141,196 @@ std::vector<int> Budgets(const std::vector<int>& faces, const ProxyOptions& opti
   return budget;
 }
 
-// Decimates the component made of `faces` to `budget` faces and appends the
-// result to `out_mesh`. Returns, per appended vertex, the original vertex it is.
+// One component with its own vertex numbering: local vertex i is original
+// vertex to_original[i], numbered in order of first use by the component's
+// faces. meshopt_simplify allocates and clears arrays per vertex it is given,
+// so it must see the component's vertices only, not the whole mesh's.
+struct LocalMesh {
+  std::vector<int32_t> to_original;
+  std::vector<float> positions;   // 3 per local vertex
+  std::vector<uint32_t> indices;  // 3 per face, in input order
+};
+
 // `scratch` (one entry per original vertex, all -1) is returned all -1.
-std::vector<int32_t> DecimateComponent(const Mesh& mesh, const std::vector<int32_t>& faces,
-                                       int budget, const ProxyOptions& options, Mesh& out_mesh,
-                                       std::vector<int32_t>& scratch, int& refused) {
+void Compact(const Mesh& mesh, std::span<const int32_t> faces, std::vector<int32_t>& scratch,
+             LocalMesh& local) {
+  local.to_original.clear();
+  local.indices.resize(3 * faces.size());
+  for (size_t k = 0; k < faces.size(); ++k) {
+    for (int c = 0; c < 3; ++c) {
+      const int32_t o = mesh.faces(faces[k], c);
+      if (scratch[o] < 0) {
+        scratch[o] = static_cast<int32_t>(local.to_original.size());
+        local.to_original.push_back(o);
+      }
+      local.indices[3 * k + c] = static_cast<uint32_t>(scratch[o]);
+    }
+  }
+  local.positions.resize(3 * local.to_original.size());
+  for (size_t i = 0; i < local.to_original.size(); ++i) {
+    const int32_t o = local.to_original[i];
+    for (int a = 0; a < 3; ++a) local.positions[3 * i + a] = mesh.vertices(o, a);
+    scratch[o] = -1;
+  }
+}
+
+// meshopt_simplify checks no link condition, so a collapse can fold two faces
+// onto the same three vertices: a flap (opposite orientations, back to back)
+// or a duplicate. Both would make OpenMesh refuse the faces around them.
+// Removes each flap pair and every duplicate after the first; what is left
+// keeps its order. (Like the faces a collapse removes, these are not counted
+// as left out: they are not faces of the input.)
+void RemoveFoldedFaces(std::vector<uint32_t>& faces) {
+  const size_t count = faces.size() / 3;
+  // Per face: its corners sorted (the key) and whether that is a cyclic
+  // rotation of its own order (+1) or of the opposite one (-1).
+  struct Key {
+    uint32_t v[3];
+    int orientation;
+    uint32_t face;
+  };
+  std::vector<Key> keys(count);
+  for (size_t f = 0; f < count; ++f) {
+    Key& k = keys[f];
+    std::copy(&faces[3 * f], &faces[3 * f] + 3, k.v);
+    // Sorting three values by swaps: each swap flips the orientation.
+    k.orientation = 1;
+    for (int pass = 0; pass < 2; ++pass) {
+      for (int i = 0; i + 1 < 3 - pass; ++i) {
+        if (k.v[i] > k.v[i + 1]) {
+          std::swap(k.v[i], k.v[i + 1]);
+          k.orientation = -k.orientation;
+        }
+      }
+    }
+    k.face = static_cast<uint32_t>(f);
+  }
+  std::sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) {
+    return std::lexicographical_compare(a.v, a.v + 3, b.v, b.v + 3) ||
+           (std::equal(a.v, a.v + 3, b.v) && a.face < b.face);
+  });
+  std::vector<char> keep(count, 0);
+  for (size_t begin = 0, end; begin < count; begin = end) {
+    int sum = 0;
+    for (end = begin; end < count && std::equal(keys[begin].v, keys[begin].v + 3, keys[end].v);
+         ++end) {
+      sum += keys[end].orientation;
+    }
+    // Opposite faces cancel in pairs; of what remains, one face (the first
+    // with the surviving orientation) stays.
+    if (sum == 0) continue;
+    for (size_t i = begin; i < end; ++i) {
+      if (keys[i].orientation == (sum > 0 ? 1 : -1)) {
+        keep[keys[i].face] = 1;
+        break;
+      }
+    }
+  }
+  size_t out = 0;
+  for (size_t f = 0; f < count; ++f) {
+    if (!keep[f]) continue;
+    std::copy(&faces[3 * f], &faces[3 * f] + 3, &faces[3 * out]);
+    ++out;
+  }
+  faces.resize(3 * out);
+}
+
+// The component brought down to about `target` faces, never fewer than
+// `at_least`, by meshopt_simplify: edge collapses onto one of the edge's end
+// vertices (survivors keep their positions), ordered by quadric error, none that
+// flips a face; it needs no manifold input. It can stop a face or two under its
+// target, so a result under `at_least` is redone with a larger target. Folded
+// faces are removed from the result.
+std::vector<uint32_t> Coarsen(const LocalMesh& local, size_t target, size_t at_least) {
+  const size_t faces = local.indices.size() / 3;
+  std::vector<uint32_t> out(local.indices.size());
+  while (target < faces) {
+    // No error bound: the face count alone decides where to stop.
+    const size_t count = meshopt_simplify(
+        out.data(), local.indices.data(), local.indices.size(), local.positions.data(),
+        local.to_original.size(), 3 * sizeof(float), 3 * target, std::numeric_limits<float>::max(),
+        /*options=*/0, /*result_error=*/nullptr);
+    out.resize(count);
+    RemoveFoldedFaces(out);
+    if (out.size() / 3 >= at_least) return out;
+    target += at_least - out.size() / 3;
+    out.resize(local.indices.size());
+  }
+  return local.indices;
+}
+
+// Would OpenMesh's add_face refuse (a, b, c)? Checked beforehand, with the same
+// rules add_face applies first, so that refusals stay silent (add_face prints
+// to stderr) and are counted. add_face's result is still checked afterwards.
+bool CanAddFace(const OmMesh& om, const OmMesh::VertexHandle (&v)[3]) {
+  if (v[0] == v[1] || v[1] == v[2] || v[2] == v[0]) return false;
+  for (int c = 0; c < 3; ++c) {
+    if (!om.is_isolated(v[c]) && !om.is_boundary(v[c])) return false;  // complex vertex
+    const OmMesh::HalfedgeHandle h = om.find_halfedge(v[c], v[(c + 1) % 3]);
+    if (h.is_valid() && !om.is_boundary(h)) return false;  // complex edge
+  }
+  return true;
+}
+
+// `faces` (3 local indices each) as an OpenMesh halfedge mesh, decimated to
+// `budget` faces when it has more: quadric priority with the normal-flipping
+// guard; halfedge collapses keep survivors at their positions. Faces the
+// halfedge mesh cannot hold (a third face on an edge, a face that would join
+// two fans at a vertex whose one-ring is closed) are left out and counted in
+// `refused`. Returns the faces of the result, in local indices.
+std::vector<uint32_t> Decimate(const LocalMesh& local, const std::vector<uint32_t>& faces,
+                               int budget, const ProxyOptions& options, int& refused) {
   OmMesh om;
-  OpenMesh::VPropHandleT<int32_t> original;
-  om.add_property(original);
+  OpenMesh::VPropHandleT<uint32_t> local_index;
+  om.add_property(local_index);
   om.request_vertex_status();
   om.request_edge_status();
   om.request_face_status();
   om.request_face_normals();
-  // scratch: original vertex → local OpenMesh vertex (-1 = not added yet).
-  std::vector<int32_t> added;
-  for (int32_t f : faces) {
+  std::vector<int32_t> handle(local.to_original.size(), -1);  // local vertex → OpenMesh's
+  for (size_t k = 0; k < faces.size(); k += 3) {
     OmMesh::VertexHandle v[3];
     for (int c = 0; c < 3; ++c) {
-      const int32_t o = mesh.faces(f, c);
-      if (scratch[o] < 0) {
-        const OmMesh::VertexHandle vh = om.add_vertex(
-            OmMesh::Point(mesh.vertices(o, 0), mesh.vertices(o, 1), mesh.vertices(o, 2)));
-        om.property(original, vh) = o;
-        scratch[o] = vh.idx();
-        added.push_back(o);
+      const uint32_t i = faces[k + c];
+      if (handle[i] < 0) {
+        const float* p = &local.positions[3 * i];
+        const OmMesh::VertexHandle vh = om.add_vertex(OmMesh::Point(p[0], p[1], p[2]));
+        om.property(local_index, vh) = i;
+        handle[i] = vh.idx();
       }
-      v[c] = OmMesh::VertexHandle(scratch[o]);
+      v[c] = OmMesh::VertexHandle(handle[i]);
     }
-    // Accepted in the whole mesh, so accepted here too, but check anyway.
     if (!CanAddFace(om, v) || !om.add_face(v[0], v[1], v[2]).is_valid()) ++refused;
   }
-  for (int32_t o : added) scratch[o] = -1;
-  om.update_face_normals();
-
-  OpenMesh::Decimater::DecimaterT<OmMesh> decimater(om);
-  OpenMesh::Decimater::ModQuadricT<OmMesh>::Handle quadric;
-  OpenMesh::Decimater::ModNormalFlippingT<OmMesh>::Handle flipping;
-  decimater.add(quadric);
-  decimater.module(quadric).unset_max_err();
-  decimater.add(flipping);
-  decimater.module(flipping).set_max_normal_deviation(options.max_normal_deviation_degrees);
-  decimater.initialize();
-  decimater.decimate_to_faces(0, static_cast<size_t>(budget));
-  om.garbage_collection();
-
-  const int v0 = out_mesh.num_vertices(), f0 = out_mesh.num_faces();
-  out_mesh.vertices.conservativeResize(v0 + static_cast<int>(om.n_vertices()), 3);
-  std::vector<int32_t> to_original(om.n_vertices());
-  for (const OmMesh::VertexHandle vh : om.vertices()) {
-    const OmMesh::Point& p = om.point(vh);
-    out_mesh.vertices.row(v0 + vh.idx()) << p[0], p[1], p[2];
-    to_original[vh.idx()] = om.property(original, vh);
+  if (om.n_faces() > static_cast<size_t>(budget)) {
+    om.update_face_normals();
+    OpenMesh::Decimater::DecimaterT<OmMesh> decimater(om);
+    OpenMesh::Decimater::ModQuadricT<OmMesh>::Handle quadric;
+    OpenMesh::Decimater::ModNormalFlippingT<OmMesh>::Handle flipping;
+    decimater.add(quadric);
+    decimater.module(quadric).unset_max_err();
+    decimater.add(flipping);
+    decimater.module(flipping).set_max_normal_deviation(options.max_normal_deviation_degrees);
+    decimater.initialize();
+    decimater.decimate_to_faces(0, static_cast<size_t>(budget));
+    om.garbage_collection();
   }
-  out_mesh.faces.conservativeResize(f0 + static_cast<int>(om.n_faces()), 3);
+  std::vector<uint32_t> out;
+  out.reserve(3 * om.n_faces());
   for (const OmMesh::FaceHandle fh : om.faces()) {
-    int c = 0;
-    for (const OmMesh::VertexHandle vh : om.fv_range(fh)) {
-      out_mesh.faces(f0 + fh.idx(), c++) = v0 + vh.idx();
-    }
+    for (const OmMesh::VertexHandle vh : om.fv_range(fh))
+      out.push_back(om.property(local_index, vh));
   }
-  return to_original;
+  return out;
 }
 
-// Exact mapping for original vertices that are corners of proxy faces
-// first_face.. (whose vertices are first_vertex + i for original to_original[i]):
-// the first such face using the vertex, weight 1 on that corner.
-void MapCorners(const Faces& proxy_faces, int first_face, int first_vertex,
-                const std::vector<int32_t>& to_original, Proxy& proxy, std::vector<char>& mapped) {
-  for (int f = first_face; f < proxy_faces.rows(); ++f) {
+// Exact mapping for original vertices that are corners of proxy faces: the
+// first face using the vertex, weight 1 on that corner.
+void MapCorners(Proxy& proxy, std::vector<char>& mapped) {
+  const Faces& faces = proxy.mesh.faces;
+  for (int f = 0; f < faces.rows(); ++f) {
     for (int c = 0; c < 3; ++c) {
-      const int32_t o = to_original[proxy_faces(f, c) - first_vertex];
+      const int32_t o = proxy.source_vertex[faces(f, c)];
       if (mapped[o]) continue;
       mapped[o] = 1;
       proxy.triangle[o] = f;
@@ -197,10 +359,9 @@ absl::StatusOr<Proxy> BuildProxy(const Mesh& mesh, const ProxyOptions& options) 
   if (mesh.num_faces() <= options.max_faces) {
     proxy.mesh = mesh;
     proxy.identity = true;
-    std::vector<int32_t> to_original(n);
-    std::iota(to_original.begin(), to_original.end(), 0);
-    MapCorners(proxy.mesh.faces, 0, 0, to_original, proxy, mapped);
-    proxy.source_vertex = to_original;
+    proxy.source_vertex.resize(n);
+    std::iota(proxy.source_vertex.begin(), proxy.source_vertex.end(), 0);
+    MapCorners(proxy, mapped);
     DisjointSets sets(n);
     for (int f = 0; f < mesh.num_faces(); ++f) {
       sets.Union(mesh.faces(f, 0), mesh.faces(f, 1));
@@ -216,123 +377,98 @@ absl::StatusOr<Proxy> BuildProxy(const Mesh& mesh, const ProxyOptions& options) 
     return proxy;
   }
 
-  // Pass 1: which faces OpenMesh's halfedge structure accepts, in input order.
-  std::vector<int32_t> accepted;
-  accepted.reserve(mesh.num_faces());
-  {
-    OmMesh om;
-    om.reserve(n, 3 * mesh.num_faces() / 2, mesh.num_faces());
-    for (int v = 0; v < n; ++v) om.add_vertex(OmMesh::Point(0, 0, 0));
-    for (int f = 0; f < mesh.num_faces(); ++f) {
-      const OmMesh::VertexHandle v[3] = {OmMesh::VertexHandle(mesh.faces(f, 0)),
-                                         OmMesh::VertexHandle(mesh.faces(f, 1)),
-                                         OmMesh::VertexHandle(mesh.faces(f, 2))};
-      if (CanAddFace(om, v) && om.add_face(v[0], v[1], v[2]).is_valid()) {
-        accepted.push_back(f);
-      } else {
-        ++proxy.refused_faces;
-      }
-    }
+  // Faces that repeat a vertex index have no area and no normal: left out
+  // before anything else sees them.
+  std::vector<int32_t> kept;
+  kept.reserve(mesh.num_faces());
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    const int32_t a = mesh.faces(f, 0), b = mesh.faces(f, 1), c = mesh.faces(f, 2);
+    if (a != b && b != c && c != a) kept.push_back(f);
   }
-  if (accepted.empty()) {
+  proxy.refused_faces = mesh.num_faces() - static_cast<int>(kept.size());
+  if (kept.empty()) {
     return absl::InvalidArgumentError(absl::StrFormat(
-        "cannot build a proxy: none of the mesh's %d faces forms a valid halfedge mesh "
-        "(all are degenerate or non-manifold)",
-        mesh.num_faces()));
+        "cannot build a proxy: all of the mesh's %d faces repeat a vertex", mesh.num_faces()));
   }
 
-  // Components of the accepted faces, numbered by their first face.
-  DisjointSets sets(n);
-  for (int32_t f : accepted) {
-    sets.Union(mesh.faces(f, 0), mesh.faces(f, 1));
-    sets.Union(mesh.faces(f, 1), mesh.faces(f, 2));
-  }
-  std::vector<int32_t> component_of_root(n, -1);
-  std::vector<std::vector<int32_t>> component_faces;
-  for (int32_t f : accepted) {
-    const int root = sets.Find(mesh.faces(f, 0));
-    if (component_of_root[root] < 0) {
-      component_of_root[root] = static_cast<int32_t>(component_faces.size());
-      component_faces.emplace_back();
-    }
-    component_faces[component_of_root[root]].push_back(f);
-  }
-  const int num_components = static_cast<int>(component_faces.size());
+  const Components components = FindComponents(mesh, kept);
+  const int num_components = components.size();
   proxy.num_components = num_components;
   std::vector<int> face_counts(num_components);
-  for (int p = 0; p < num_components; ++p) face_counts[p] = component_faces[p].size();
+  for (int p = 0; p < num_components; ++p) {
+    face_counts[p] = components.start[p + 1] - components.start[p];
+  }
   const std::vector<int> budgets = Budgets(face_counts, options);
 
-  // Pass 2: each component decimated to its budget (or copied when within it).
+  // Each component compacted, coarsened when far over its budget, decimated
+  // to it, then renumbered: its surviving vertices in order of first use.
   std::vector<int32_t> scratch(n, -1);
+  std::vector<int32_t> proxy_faces;  // 3 per face, proxy vertex indices
   std::vector<int> first_face(num_components + 1, 0);
+  LocalMesh local;
+  std::vector<int32_t> proxy_of_local;
   for (int p = 0; p < num_components; ++p) {
-    first_face[p] = proxy.mesh.num_faces();
-    if (face_counts[p] <= budgets[p]) {
-      // Kept as is: original vertices, faces in input order, exact mapping.
-      std::vector<int32_t> to_original;
-      const int v0 = proxy.mesh.num_vertices(), f0 = proxy.mesh.num_faces();
-      proxy.mesh.faces.conservativeResize(f0 + face_counts[p], 3);
-      for (int k = 0; k < face_counts[p]; ++k) {
-        for (int c = 0; c < 3; ++c) {
-          const int32_t o = mesh.faces(component_faces[p][k], c);
-          if (scratch[o] < 0) {
-            scratch[o] = v0 + static_cast<int32_t>(to_original.size());
-            to_original.push_back(o);
-          }
-          proxy.mesh.faces(f0 + k, c) = scratch[o];
-        }
-      }
-      proxy.mesh.vertices.conservativeResize(v0 + static_cast<int>(to_original.size()), 3);
-      for (size_t k = 0; k < to_original.size(); ++k) {
-        proxy.mesh.vertices.row(v0 + k) = mesh.vertices.row(to_original[k]);
-        scratch[to_original[k]] = -1;
-      }
-      MapCorners(proxy.mesh.faces, f0, v0, to_original, proxy, mapped);
-      proxy.source_vertex.insert(proxy.source_vertex.end(), to_original.begin(), to_original.end());
-    } else {
-      const int v0 = proxy.mesh.num_vertices(), f0 = proxy.mesh.num_faces();
-      const std::vector<int32_t> to_original = DecimateComponent(
-          mesh, component_faces[p], budgets[p], options, proxy.mesh, scratch, proxy.refused_faces);
-      MapCorners(proxy.mesh.faces, f0, v0, to_original, proxy, mapped);
-      proxy.source_vertex.insert(proxy.source_vertex.end(), to_original.begin(), to_original.end());
+    first_face[p] = static_cast<int>(proxy_faces.size() / 3);
+    Compact(mesh, components.FacesOf(p), scratch, local);
+    const size_t budget = static_cast<size_t>(budgets[p]);
+    const bool coarsen = static_cast<size_t>(face_counts[p]) > kCoarseFactor * budget;
+    const std::vector<uint32_t> coarse =
+        coarsen ? Coarsen(local, kCoarseFactor * budget, budget) : std::vector<uint32_t>();
+    const std::vector<uint32_t> faces =
+        Decimate(local, coarsen ? coarse : local.indices, budgets[p], options, proxy.refused_faces);
+    proxy_of_local.assign(local.to_original.size(), -1);
+    for (uint32_t i : faces) proxy_of_local[i] = 0;
+    for (size_t i = 0; i < proxy_of_local.size(); ++i) {
+      if (proxy_of_local[i] < 0) continue;
+      proxy_of_local[i] = static_cast<int32_t>(proxy.source_vertex.size());
+      proxy.source_vertex.push_back(local.to_original[i]);
     }
+    for (uint32_t i : faces) proxy_faces.push_back(proxy_of_local[i]);
   }
-  first_face[num_components] = proxy.mesh.num_faces();
+  first_face[num_components] = static_cast<int>(proxy_faces.size() / 3);
 
-  // Vertices collapsed away: nearest proxy triangle of their component.
-  std::vector<int32_t> vertex_component(n, -1);
-  for (int p = 0; p < num_components; ++p) {
-    for (int32_t f : component_faces[p]) {
-      for (int c = 0; c < 3; ++c) vertex_component[mesh.faces(f, c)] = p;
-    }
+  const int proxy_n = static_cast<int>(proxy.source_vertex.size());
+  proxy.mesh.vertices.resize(proxy_n, 3);
+  for (int i = 0; i < proxy_n; ++i) {
+    proxy.mesh.vertices.row(i) = mesh.vertices.row(proxy.source_vertex[i]);
   }
-  std::vector<std::vector<int32_t>> pending(num_components);
-  std::vector<int32_t> unattached;
+  proxy.mesh.faces = Eigen::Map<const Faces>(proxy_faces.data(), first_face[num_components], 3);
+  MapCorners(proxy, mapped);
+
+  // Vertices collapsed away, or only on faces left out: the nearest proxy
+  // triangle of their component (so that near-touching parts do not borrow
+  // each other's values). Grouped per component by a counting sort, so each
+  // component's grid is built once; bucket 0 holds the vertices no kept face
+  // uses, which map to the nearest proxy triangle overall.
+  std::vector<int32_t> bucket_start(num_components + 2, 0);
   for (int v = 0; v < n; ++v) {
-    if (mapped[v]) continue;
-    if (vertex_component[v] >= 0) {
-      pending[vertex_component[v]].push_back(v);
-    } else {
-      unattached.push_back(v);
+    if (!mapped[v]) ++bucket_start[components.of_vertex[v] + 2];
+  }
+  for (int b = 0; b <= num_components; ++b) bucket_start[b + 1] += bucket_start[b];
+  std::vector<int32_t> pending(bucket_start[num_components + 1]);
+  {
+    std::vector<int32_t> fill(bucket_start.begin(), bucket_start.end() - 1);
+    for (int v = 0; v < n; ++v) {
+      if (!mapped[v]) pending[fill[components.of_vertex[v] + 1]++] = v;
     }
   }
+  std::vector<int32_t> triangles;
   for (int p = 0; p < num_components; ++p) {
-    if (pending[p].empty()) continue;
-    std::vector<int32_t> triangles(first_face[p + 1] - first_face[p]);
+    const int begin = bucket_start[p + 1], end = bucket_start[p + 2];
+    if (begin == end) continue;
+    triangles.resize(first_face[p + 1] - first_face[p]);
     std::iota(triangles.begin(), triangles.end(), first_face[p]);
     const TriangleGrid grid(proxy.mesh.vertices, proxy.mesh.faces, triangles);
-    for (int32_t v : pending[p]) MapByNearest(mesh, v, grid, proxy);
+    for (int k = begin; k < end; ++k) MapByNearest(mesh, pending[k], grid, proxy);
   }
-  if (!unattached.empty()) {
+  if (bucket_start[1] > 0) {
     const TriangleGrid grid(proxy.mesh.vertices, proxy.mesh.faces, {});
-    for (int32_t v : unattached) MapByNearest(mesh, v, grid, proxy);
+    for (int k = 0; k < bucket_start[1]; ++k) MapByNearest(mesh, pending[k], grid, proxy);
   }
   return proxy;
 }
-
-Eigen::MatrixXf TransferToOriginal(const Proxy& proxy,
-                                   const Eigen::Ref<const Eigen::MatrixXf>& proxy_values) {
+RowMatrixXf TransferToOriginal(const Proxy& proxy,
+                               const Eigen::Ref<const RowMatrixXf>& proxy_values) {
   if (proxy_values.rows() != proxy.mesh.num_vertices()) {
     std::fprintf(stderr,
                  "TransferToOriginal: proxy_values has %ld rows, the proxy has %d vertices\n",
@@ -340,24 +476,13 @@ Eigen::MatrixXf TransferToOriginal(const Proxy& proxy,
     std::abort();
   }
   if (proxy.identity) return proxy_values;
-  // Output column by column (MatrixXf is column-major): three gathers and a
-  // blend per entry, with the mapping read once per column block.
   const int n = static_cast<int>(proxy.triangle.size());
-  const Eigen::Index channels = proxy_values.cols();
-  Eigen::MatrixXf out(n, channels);
-  std::vector<int32_t> corners(3 * static_cast<size_t>(n));
+  RowMatrixXf out(n, proxy_values.cols());
   for (int i = 0; i < n; ++i) {
-    for (int c = 0; c < 3; ++c) corners[3 * i + c] = proxy.mesh.faces(proxy.triangle[i], c);
-  }
-  const float* bary = proxy.barycentric.data();  // row-major N×3
-  for (Eigen::Index k = 0; k < channels; ++k) {
-    const float* in = proxy_values.col(k).data();
-    float* dst = out.col(k).data();
-    for (int i = 0; i < n; ++i) {
-      const int32_t* v = &corners[3 * i];
-      const float* b = &bary[3 * i];
-      dst[i] = b[0] * in[v[0]] + b[1] * in[v[1]] + b[2] * in[v[2]];
-    }
+    const auto corners = proxy.mesh.faces.row(proxy.triangle[i]);
+    out.row(i) = proxy.barycentric(i, 0) * proxy_values.row(corners(0)) +
+                 proxy.barycentric(i, 1) * proxy_values.row(corners(1)) +
+                 proxy.barycentric(i, 2) * proxy_values.row(corners(2));
   }
   return out;
 }

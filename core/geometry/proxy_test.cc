@@ -3,7 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <chrono>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -18,6 +18,7 @@ namespace {
 using Eigen::Vector3f;
 using testing::Concat;
 using testing::Icosphere;
+using testing::Jittered;
 using testing::Torus;
 
 // Every original vertex has a valid triangle and barycentric weights on the simplex.
@@ -159,27 +160,94 @@ TEST(ProxyTest, SmoothFieldSurvivesTheRoundTrip) {
   EXPECT_LT(err.maxCoeff(), 0.06);
 }
 
-TEST(ProxyTest, NonManifoldFacesAreLeftOutButTheirVerticesMapped) {
+TEST(ProxyTest, FacesLeftOutButTheirVerticesMapped) {
   Mesh sphere = Icosphere(3, {0, 0, 0}, 1);
   Mesh extra;
-  // A fin: a third face on edge (0, 1) of the sphere, and a bowtie pair of
-  // triangles far away that touch at one vertex, plus a duplicate face.
-  extra.vertices.resize(6, 3);
-  extra.vertices << 0, 0, 3, 4, 1, 0, 4, -1, 0, 6, 1, 0, 6, -1, 0, 5, 0, 0;
+  // A fin: a third face on edge (0, 1) of the sphere; a bowtie pair of
+  // triangles far away that touch at one vertex; a duplicate face; two faces
+  // that repeat a vertex, one of them the only face of a vertex below the sphere.
+  extra.vertices.resize(7, 3);
+  extra.vertices << 0, 0, 3, 4, 1, 0, 4, -1, 0, 6, 1, 0, 6, -1, 0, 5, 0, 0, 0, -3, 0;
   const int n = sphere.num_vertices();
   Mesh mesh = Concat({sphere, extra});
   const int sphere_faces = sphere.num_faces();
-  mesh.faces.conservativeResize(sphere_faces + 4, 3);
+  mesh.faces.conservativeResize(sphere_faces + 6, 3);
   mesh.faces.row(sphere_faces) << sphere.faces(0, 0), sphere.faces(0, 1), n + 0;  // fin
   mesh.faces.row(sphere_faces + 1) << n + 5, n + 1, n + 2;                        // bowtie left
   mesh.faces.row(sphere_faces + 2) << n + 5, n + 3, n + 4;                        // bowtie right
   mesh.faces.row(sphere_faces + 3) = sphere.faces.row(7);                         // duplicate
-  absl::StatusOr<Proxy> proxy = BuildProxy(mesh, {.max_faces = 200});
+  mesh.faces.row(sphere_faces + 4) << n + 6, n + 6, sphere.faces(3, 0);           // repeats
+  mesh.faces.row(sphere_faces + 5) << sphere.faces(5, 1), 0, sphere.faces(5, 1);  // repeats
+  const ProxyOptions options{.max_faces = 200};
+  absl::StatusOr<Proxy> proxy = BuildProxy(mesh, options);
   ASSERT_TRUE(proxy.ok()) << proxy.status();
-  EXPECT_GE(proxy->refused_faces, 2);  // the fin and the duplicate at least
+  // At least the two that repeat a vertex and the fin (OpenMesh's halfedge mesh
+  // refuses it; the duplicate goes either that way or with the folded faces of
+  // stage 1).
+  EXPECT_GE(proxy->refused_faces, 3);
+  // The sphere with its fin, and the bowtie (one component through its shared vertex).
+  EXPECT_EQ(proxy->num_components, 2);
+  EXPECT_LE(proxy->mesh.num_faces(), options.max_faces + 2 * 8);
   ExpectValidMapping(mesh, *proxy);
-  // The fin's tip is mapped (to the sphere, its nearest proxy surface).
-  EXPECT_GE(proxy->triangle[n], 0);
+  // No proxy face repeats a vertex, and no two share their three vertices.
+  std::set<std::array<int32_t, 3>> corners;
+  for (int f = 0; f < proxy->mesh.num_faces(); ++f) {
+    std::array<int32_t, 3> c = {proxy->mesh.faces(f, 0), proxy->mesh.faces(f, 1),
+                                proxy->mesh.faces(f, 2)};
+    ASSERT_TRUE(c[0] != c[1] && c[1] != c[2] && c[2] != c[0]) << "face " << f;
+    std::sort(c.begin(), c.end());
+    ASSERT_TRUE(corners.insert(c).second) << "face " << f << " repeats another";
+  }
+  // The fin's tip maps to its component, the sphere: a triangle near the tip.
+  const int tip = proxy->triangle[n];
+  EXPECT_GT(proxy->mesh.vertices(proxy->mesh.faces(tip, 0), 2), 0.6f);
+  // The vertex only a face that repeats a vertex uses maps to the nearest proxy
+  // surface, the sphere's bottom.
+  const int bottom = proxy->triangle[n + 6];
+  EXPECT_LT(proxy->mesh.vertices(proxy->mesh.faces(bottom, 0), 1), -0.8f);
+  // The bowtie is small (2 faces, within its floor): kept whole.
+  int bowtie_faces = 0;
+  for (int f = 0; f < proxy->mesh.num_faces(); ++f) {
+    bowtie_faces += proxy->mesh.vertices(proxy->mesh.faces(f, 0), 0) > 3;
+  }
+  EXPECT_EQ(bowtie_faces, 2);
+}
+
+TEST(ProxyTest, FloorHoldsWhenTheBudgetIsTiny) {
+  // 30 spheres of 320 faces, a budget of 100 faces: every component gets only
+  // its floor, and the simplifier must still leave each at least that many.
+  std::vector<Mesh> parts;
+  for (int i = 0; i < 30; ++i) parts.push_back(Icosphere(2, {3.0f * i, 0, 0}, 1));
+  const Mesh mesh = Concat(parts);
+  for (int floor : {1, 4, 8}) {
+    const ProxyOptions options{.max_faces = 100, .min_faces_per_component = floor};
+    absl::StatusOr<Proxy> proxy = BuildProxy(mesh, options);
+    ASSERT_TRUE(proxy.ok()) << proxy.status();
+    EXPECT_EQ(proxy->num_components, 30);
+    ExpectValidMapping(mesh, *proxy);
+    std::vector<int> faces_of_part(30, 0);
+    for (int f = 0; f < proxy->mesh.num_faces(); ++f) {
+      const float x = proxy->mesh.vertices(proxy->mesh.faces(f, 0), 0);
+      ++faces_of_part[static_cast<int>(std::lround(x / 3))];
+    }
+    for (int i = 0; i < 30; ++i) {
+      EXPECT_GE(faces_of_part[i], floor) << "sphere " << i << ", floor " << floor;
+    }
+  }
+}
+
+TEST(ProxyTest, Deterministic) {
+  const Mesh mesh =
+      Jittered(Concat({Icosphere(4, {0, 0, 0}, 1), Torus(60, 30, 1, 0.3f, {0, 0, 3})}), 0.01f, 7);
+  const ProxyOptions options{.max_faces = 700};
+  absl::StatusOr<Proxy> a = BuildProxy(mesh, options);
+  absl::StatusOr<Proxy> b = BuildProxy(mesh, options);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_TRUE(a->mesh.vertices == b->mesh.vertices);
+  EXPECT_TRUE(a->mesh.faces == b->mesh.faces);
+  EXPECT_EQ(a->source_vertex, b->source_vertex);
+  EXPECT_EQ(a->triangle, b->triangle);
+  EXPECT_TRUE(a->barycentric == b->barycentric);
 }
 
 TEST(ProxyTest, RejectsBadInput) {
@@ -206,31 +274,39 @@ TEST(ProxyDeathTest, TransferChecksRowCount) {
   EXPECT_DEATH(TransferToOriginal(proxy, Eigen::MatrixXf::Zero(3, 2)), "proxy has 42 vertices");
 }
 
-TEST(ProxyTest, LargeMultiComponentMeshInSeconds) {
-  // ~200k vertices in five components: three spheres and two tori.
+TEST(ProxyTest, LargeMultiComponentMesh) {
+  // ~200k vertices in five components: three spheres and two tori. (Its speed
+  // is measured by bench/run's prepare rows, not here.)
   const Mesh mesh =
       Concat({Icosphere(6, {0, 0, 0}, 1), Icosphere(6, {3, 0, 0}, 1), Icosphere(6, {0, 3, 0}, 0.5f),
               Torus(200, 200, 1, 0.3f, {0, 0, 3}), Torus(200, 200, 0.5f, 0.1f, {3, 3, 3})});
   ASSERT_GE(mesh.num_vertices(), 200000);
-  const auto start = std::chrono::steady_clock::now();
   absl::StatusOr<Proxy> proxy = BuildProxy(mesh, {.max_faces = 5000});
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   ASSERT_TRUE(proxy.ok()) << proxy.status();
-  const Eigen::MatrixXf weights = RandomWeights(proxy->mesh.num_vertices(), 40, 3);
-  const auto t1 = std::chrono::steady_clock::now();
-  const Eigen::MatrixXf full = TransferToOriginal(*proxy, weights);
-  const double transfer =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-  std::printf(
-      "BuildProxy: %d vertices, %d faces -> %d vertices, %d faces in %.3f s; "
-      "TransferToOriginal of 40 channels in %.4f s\n",
-      mesh.num_vertices(), mesh.num_faces(), proxy->mesh.num_vertices(), proxy->mesh.num_faces(),
-      seconds, transfer);
+  std::printf("BuildProxy: %d vertices, %d faces -> %d vertices, %d faces\n", mesh.num_vertices(),
+              mesh.num_faces(), proxy->mesh.num_vertices(), proxy->mesh.num_faces());
   EXPECT_EQ(proxy->num_components, 5);
+  EXPECT_EQ(proxy->refused_faces, 0);
   EXPECT_LE(proxy->mesh.num_faces(), 5000 + 5 * 8);
+  EXPECT_GE(proxy->mesh.num_faces(), 4900);
   ExpectValidMapping(mesh, *proxy);
+  const Eigen::MatrixXf weights = RandomWeights(proxy->mesh.num_vertices(), 40, 3);
+  const Eigen::MatrixXf full = TransferToOriginal(*proxy, weights);
+  EXPECT_GE(full.minCoeff(), 0);
   EXPECT_LE((full.rowwise().sum().array() - 1).abs().maxCoeff(), 1e-5);
+  // Collapsed vertices lie close to the proxy surface they map to: a torus of
+  // tube radius 0.1 decimated to ~1000 faces stays within a few hundredths.
+  float worst = 0;
+  for (int v = 0; v < mesh.num_vertices(); ++v) {
+    Eigen::Vector3f on_proxy = Eigen::Vector3f::Zero();
+    for (int c = 0; c < 3; ++c) {
+      on_proxy += proxy->barycentric(v, c) *
+                  proxy->mesh.vertices.row(proxy->mesh.faces(proxy->triangle[v], c)).transpose();
+    }
+    worst = std::max(worst, (on_proxy - mesh.vertices.row(v).transpose()).norm());
+  }
+  std::printf("largest distance from a vertex to its proxy point: %.4f\n", worst);
+  EXPECT_LT(worst, 0.05f);
 }
 
 }  // namespace
