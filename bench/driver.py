@@ -2,7 +2,9 @@
 and `rigless load` against a local rigless-server, then writes JSON, plots and BENCHMARKS.md.
 Run through bench/run (it builds first); flags: --quick, --skip-grpc, --skip-torch, --wire-only
 (only the frame codec's bytes and errors: procedural frames and the real clip, printed, nothing
-written to BENCHMARKS.md)."""
+written to BENCHMARKS.md), --prepare-only (only the prepare series: the source and 10k, 100k and
+1M-vertex targets, stage by stage, median of several runs; printed and written to
+out/bench/prepare.json, not to BENCHMARKS.md)."""
 from __future__ import annotations
 
 import argparse
@@ -180,6 +182,19 @@ def wire_rows(frames: str) -> list[dict]:
     return rows
 
 
+def prepare_rows(runs: int) -> list[dict]:
+    """PrepareMesh of the source and of 10k, 100k and 1M-vertex targets at proxy budgets 1500
+    (the small model's own) and 5000, `runs` times each: per stage median, min and max
+    (PrepareTimings), small model, one thread."""
+    rows = []
+    for r in run_json_lines([FRAME_BENCH, "--weights", SMALL, "--source-faces", "1500,5000",
+                             "--target-vertices", "10000,100000,1000000", "--prepare-only",
+                             "--prepare-runs", str(runs)]):
+        r.update(model="small", series="prepare")
+        rows.append(r)
+    return rows
+
+
 def print_wire(rows: list[dict]) -> None:
     print(f"{'motion':12} {'direction':9} {'vertices':>8} {'coding':26} {'B/v/f mean':>10} "
           f"{'median':>7} {'err/height':>10} {'linear':>7} {'enc ms':>7} {'dec ms':>7}")
@@ -197,8 +212,20 @@ def main() -> None:
     ap.add_argument("--skip-grpc", action="store_true")
     ap.add_argument("--skip-torch", action="store_true")
     ap.add_argument("--wire-only", action="store_true")
+    ap.add_argument("--prepare-only", action="store_true")
     a = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
+    if a.prepare_only:
+        res = {"machine": machine(), "started": datetime.datetime.utcnow().isoformat() + "Z",
+               "quick": a.quick, "rows": prepare_rows(3 if a.quick else 5)}
+        res["finished"] = datetime.datetime.utcnow().isoformat() + "Z"
+        res["machine"]["loadavg_end"] = loadavg()
+        (OUT / "prepare.json").write_text(json.dumps(res, indent=1))
+        sys.path.insert(0, str(REPO / "bench"))
+        import report  # noqa: E402
+
+        print("\n".join(report.prepare_table(res)))
+        return
     if a.wire_only:
         rows = wire_rows("5" if a.quick else "30")
         (OUT / "wire.json").write_text(json.dumps(rows, indent=1))
@@ -243,6 +270,7 @@ def main() -> None:
                                   "--target-vertices", tgt_sweep, "--frames", frames]):
         r.update(model="small", series="target_sweep")
         rows.append(r)
+    rows.extend(prepare_rows(3 if a.quick else 5))
     rows.extend(wire_rows("30"))
     x = X_MODELS
     if (x / "BCN_Epileptic.X").exists():

@@ -25,6 +25,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -55,6 +56,13 @@ using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
+// CPU seconds of the calling thread: on a loaded machine, what one core spent,
+// where the wall clock also counts the time other processes had the core.
+double ThreadCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 
 struct Stats {
   double median = 0, min = 0, max = 0, q1 = 0, q3 = 0;
@@ -80,16 +88,20 @@ std::string Json(const Stats& s, double scale = 1e3) {
 }
 
 // The "prepare" row of `runs` PrepareMesh calls of one mesh (stages in ms, median
-// [min, max] over the runs); the first call's result is returned in `kept`.
+// [min, max] over the runs, and the thread CPU time of the whole call as
+// "total_cpu"); the first call's result is returned in `kept`.
 // `budget` is the --source-faces entry (0 = the model's own).
 std::string PrepareRow(const rigless::Retargeter& retargeter, int budget, const rigless::Mesh& mesh,
                        const char* role, int runs,
                        std::shared_ptr<const rigless::PreparedMesh>& kept) {
-  std::vector<double> total, validate, proxy, features, predictor, rest_encode, weights, fitting;
+  std::vector<double> total, cpu, validate, proxy, features, predictor, rest_encode, weights,
+      fitting;
   for (int r = 0; r < runs; ++r) {
     rigless::PrepareTimings pt;
     const auto t0 = Clock::now();
+    const double c0 = ThreadCpuSeconds();
     auto prepared = retargeter.PrepareMesh(mesh, role, &pt);
+    cpu.push_back(ThreadCpuSeconds() - c0);
     total.push_back(Since(t0));
     if (!prepared.ok()) {
       std::fprintf(stderr, "error: %s\n", prepared.status().ToString().c_str());
@@ -116,6 +128,7 @@ std::string PrepareRow(const rigless::Retargeter& retargeter, int budget, const 
                 Summarise(proxy).median * 1e3, Summarise(predictor).median * 1e3,
                 Summarise(rest_encode).median * 1e3);
   return std::string(head) + "\"ms\": {\"total\": " + Json(Summarise(total)) +
+         ", \"total_cpu\": " + Json(Summarise(cpu)) +
          ", \"validate\": " + Json(Summarise(validate)) + ", \"proxy\": " + Json(Summarise(proxy)) +
          ", \"features\": " + Json(Summarise(features)) +
          ", \"predictor\": " + Json(Summarise(predictor)) +

@@ -22,6 +22,41 @@ def _ms(s) -> str:
     return f"{s['median']:.2f} [{s['min']:.2f}–{s['max']:.2f}]"
 
 
+def prepare_table(res) -> list[str]:
+    """The prepare table: the prepare series first (several runs: total as median [min–max],
+    stages as medians), then one-run rows of the other series not already listed."""
+
+    def ms(v) -> str:
+        return "–" if v is None else f"{v:.0f}" if v >= 100 else f"{v:.1f}"
+
+    L = ["| model | mesh | vertices / faces | proxy (v / f) | runs | total ms | total CPU ms | proxy ms | "
+         "predictor ms | rest encoding ms | weights to every vertex ms | load |",
+         "|---|---|---|---|---:|---|---:|---:|---:|---:|---:|---|"]
+    seen = set()
+    # sorted() is stable: the prepare series first, the rest in run order.
+    for r in sorted(_rows(res, "prepare"), key=lambda r: r.get("series") != "prepare"):
+        if r.get("series") not in ("prepare", "main", "target_sweep", "load_pair"):
+            continue
+        key = (r["model"], r["mesh"], r["vertices"], r["proxy_faces"])
+        if key in seen:
+            continue
+        seen.add(key)
+        st = r.get("ms", {})
+        t = st.get("total")
+        total = f"{ms(t['median'])} [{ms(t['min'])}–{ms(t['max'])}]" if t and r.get("runs", 1) > 1 \
+            else ms(r["total_ms"])
+
+        def stage(name: str, old_key: str | None = None):
+            return ms(st[name]["median"] if name in st else r.get(old_key) if old_key else None)
+
+        L.append(f"| {r['model']} | {r['mesh']} | {r['vertices']} / {r['faces']} | {r['proxy_vertices']} / "
+                 f"{r['proxy_faces']} | {r.get('runs', 1)} | {total} | {stage('total_cpu')} | "
+                 f"{stage('proxy', 'proxy_ms')} | "
+                 f"{stage('predictor', 'predictor_ms')} | {stage('rest_encode', 'rest_encode_ms')} | "
+                 f"{stage('weights')} | {_la(r)} |")
+    return L
+
+
 def plots(res, images: Path) -> list[str]:
     import matplotlib
 
@@ -208,21 +243,16 @@ def render(res, repo: Path) -> str:
             f"{r['direction']} {r['vertices']} v: encode {_ms(r['encode_ms'])}, decode {_ms(r['decode_ms'])}"
             for r in wire if r["bits"] == 16) + ".\n")
     L.append("### Prepare (once per rest mesh)\n")
-    L.append("| model | mesh | vertices / faces | proxy (v / f) | total ms | proxy ms | predictor ms | rest encoding ms | load |")
-    L.append("|---|---|---|---|---:|---:|---:|---:|---|")
-    seen = set()
-    for r in _rows(res, "prepare"):
-        if r.get("series") not in ("main", "target_sweep", "load_pair"):
-            continue
-        key = (r["model"], r["mesh"], r["vertices"], r["proxy_faces"])
-        if key in seen:
-            continue
-        seen.add(key)
-        L.append(f"| {r['model']} | {r['mesh']} | {r['vertices']} / {r['faces']} | {r['proxy_vertices']} / "
-                 f"{r['proxy_faces']} | {r['total_ms']:.0f} | {r.get('proxy_ms', float('nan')):.0f} | "
-                 f"{r.get('predictor_ms', float('nan')):.1f} | {r.get('rest_encode_ms', float('nan')):.1f} | {_la(r)} |")
-    L.append("\n(Target rows: total only; PrepareMesh does not expose its stages. Source rows re-time "
-             "BuildProxy, the predictor and the rest encoding separately.)\n")
+    L.extend(prepare_table(res))
+    L.append("\nStages from PrepareMesh's own PrepareTimings (core/retarget/retargeter.h): proxy = "
+             "BuildProxy; predictor = W on the proxy, its pooling and the part centres; rest encoding "
+             "= Z̄; weights to every vertex = TransferToOriginal and top-k; total CPU = the thread's CPU "
+             "time of the whole call (the stable number on a loaded machine: wall-clock times also "
+             "count the time other processes had the core). The total also has "
+             "validation, the proxy's features and graph, the fitter and the refinement problem. "
+             "Rows with runs > 1 are the prepare series (`bench/run --prepare-only` runs only it): "
+             "total as median [min–max], stages as medians; the others are the one PrepareMesh of a "
+             "frame series.\n")
 
     L.append("## 2. Scaling\n")
     L.append("![scaling](bench/images/scaling.png)\n")
