@@ -25,11 +25,13 @@ namespace {
 using OmMesh = OpenMesh::TriMesh_ArrayKernelT<>;
 
 // A component with more than kCoarseFactor times its budget of faces is first
-// brought down to that many by meshopt_simplify, whose cost is linear in the
-// faces it is given; OpenMesh's decimater, whose proxies the shipped model was
-// trained on, then finishes from there (docs/proxy.md: a proxy made by
-// meshopt_simplify alone raised the evaluation's edge error by 2.7 %).
-constexpr size_t kCoarseFactor = 2;
+// brought down to that many by meshopt_simplify, whose cost is about linear in
+// the faces it is given; OpenMesh's decimater, whose proxies the shipped model
+// was trained on, then finishes from there. docs/proxy.md has the evaluation:
+// meshopt_simplify alone raised the edge error by 2.7 %; with 3 every group's
+// MVE and edge error stay within 0.5 % of OpenMesh alone (with 2, within 2 %),
+// for ~10 % more proxy time than 2 at 100k vertices.
+constexpr size_t kCoarseFactor = 3;
 
 absl::Status ValidateInput(const Mesh& mesh, const ProxyOptions& options) {
   if (options.max_faces < 1) {

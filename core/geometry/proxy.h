@@ -8,18 +8,18 @@
 // proportional to the component's face count and a floor per component, so
 // that no component vanishes (an eye or a button keeps at least a few faces).
 // It has two stages, both edge collapses onto an existing vertex:
-//   1. a component with more than twice its budget of faces is first brought
-//      down to twice its budget by meshoptimizer's meshopt_simplify (quadric
+//   1. a component with more than three times its budget of faces is first
+//      brought down to that by meshoptimizer's meshopt_simplify (quadric
 //      error, no collapse that flips a face; passes over what is left, each
-//      removing a share of it, so about linear in the faces). It
-//      checks no link condition, so pairs of faces it folds onto the same
-//      three vertices are removed from its result;
+//      removing a share of it, so about linear in the faces). It checks no
+//      link condition, so faces it folds onto the same three vertices are
+//      removed from its result;
 //   2. OpenMesh's quadric decimater (with its normal-flipping guard) takes it
 //      from there to the budget. The shipped model was trained on proxies of
 //      this decimater, and its last steps decide what the network sees
 //      (docs/proxy.md: meshopt_simplify alone to the budget raised the
-//      evaluation's edge error by 2.7 %); it runs on at most twice the budget,
-//      so its cost does not grow with the mesh.
+//      evaluation's edge error by 2.7 %). It runs on at most three times the
+//      budget, so its cost does not grow with the mesh.
 //
 // Faces that repeat a vertex index are left out first. Faces OpenMesh's
 // halfedge mesh cannot hold (a third face on an edge, a face that would join
@@ -101,9 +101,9 @@ struct Proxy {
 //                     repeat a vertex.
 // Cost: for a mesh within budget, a copy and one pass over the faces. Otherwise
 // about linear in the mesh size: stage 1's passes over each component (each
-// removes a share of what is left), stage 2 on at most twice the budget (so
-// bounded by the budget), and a grid query per collapsed vertex. docs/proxy.md
-// has timings (one core: 100k vertices in about 0.25 s, 1M in about 3 s).
+// removes a share of what is left), stage 2 on at most three times the budget
+// (bounded by the budget, not the mesh), and a grid query per collapsed vertex.
+// docs/proxy.md has timings (one core: 100k vertices ~0.3 s, 1M ~4 s).
 // Thread safety: no shared state; concurrent calls are fine.
 absl::StatusOr<Proxy> BuildProxy(const Mesh& mesh, const ProxyOptions& options = {});
 
