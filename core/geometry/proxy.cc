@@ -28,9 +28,9 @@ using OmMesh = OpenMesh::TriMesh_ArrayKernelT<>;
 // brought down to that many by meshopt_simplify, whose cost is about linear in
 // the faces it is given; OpenMesh's decimater, whose proxies the shipped model
 // was trained on, then finishes from there. docs/proxy.md has the evaluation:
-// meshopt_simplify alone raised the edge error by 2.7 %; with 3 every group's
-// MVE and edge error stay within 0.5 % of OpenMesh alone (with 2, within 2 %),
-// for ~10 % more proxy time than 2 at 100k vertices.
+// meshopt_simplify alone raised the edge error by 2.7 %; with 3 no group's
+// MVE or edge error is worse than with OpenMesh alone by more than 0.4 % (with
+// 2, by up to 2 %), for ~10 % more proxy time than 2 at 100k vertices.
 constexpr size_t kCoarseFactor = 3;
 
 absl::Status ValidateInput(const Mesh& mesh, const ProxyOptions& options) {
