@@ -23,8 +23,9 @@ def _ms(s) -> str:
 
 
 def prepare_table(res) -> list[str]:
-    """The prepare table: the prepare series first (several runs: total as median [min–max],
-    stages as medians), then one-run rows of the other series not already listed."""
+    """The prepare table and its note: the prepare series first (several runs: total as
+    median [min–max], stages as medians), then one-run rows of the other series not already
+    listed."""
 
     def ms(v) -> str:
         return "–" if v is None else f"{v:.0f}" if v >= 100 else f"{v:.1f}"
@@ -54,6 +55,15 @@ def prepare_table(res) -> list[str]:
                  f"{stage('proxy', 'proxy_ms')} | "
                  f"{stage('predictor', 'predictor_ms')} | {stage('rest_encode', 'rest_encode_ms')} | "
                  f"{stage('weights')} | {_la(r)} |")
+    L.append("\nStages from PrepareMesh's own PrepareTimings (core/retarget/retargeter.h): proxy = "
+             "BuildProxy; predictor = W on the proxy, its pooling and the part centres; rest encoding "
+             "= Z̄; weights to every vertex = TransferToOriginal and top-k; total CPU = the thread's CPU "
+             "time of the whole call (less sensitive to the load than the wall clock, which also "
+             "counts the time other processes had the core). The total also has "
+             "validation, the proxy's features and graph, the fitter and the refinement problem. "
+             "Rows with runs > 1 are the prepare series (`bench/run --prepare-only` runs only it): "
+             "total as median [min–max], stages as medians; the others are the one PrepareMesh of a "
+             "frame series.\n")
     return L
 
 
@@ -244,15 +254,6 @@ def render(res, repo: Path) -> str:
             for r in wire if r["bits"] == 16) + ".\n")
     L.append("### Prepare (once per rest mesh)\n")
     L.extend(prepare_table(res))
-    L.append("\nStages from PrepareMesh's own PrepareTimings (core/retarget/retargeter.h): proxy = "
-             "BuildProxy; predictor = W on the proxy, its pooling and the part centres; rest encoding "
-             "= Z̄; weights to every vertex = TransferToOriginal and top-k; total CPU = the thread's CPU "
-             "time of the whole call (the stable number on a loaded machine: wall-clock times also "
-             "count the time other processes had the core). The total also has "
-             "validation, the proxy's features and graph, the fitter and the refinement problem. "
-             "Rows with runs > 1 are the prepare series (`bench/run --prepare-only` runs only it): "
-             "total as median [min–max], stages as medians; the others are the one PrepareMesh of a "
-             "frame series.\n")
 
     L.append("## 2. Scaling\n")
     L.append("![scaling](bench/images/scaling.png)\n")
