@@ -74,7 +74,18 @@ absl::StatusOr<std::unique_ptr<Retargeter>> Retargeter::Create(
 }
 
 absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
-    Mesh mesh, std::string_view name, const PrepareControl& control) const {
+    Mesh mesh, std::string_view name, const PrepareControl& control,
+    PrepareTimings* timings) const {
+  PrepareTimings local_timings;
+  PrepareTimings& t = timings != nullptr ? *timings : local_timings;
+  t = {};
+  Clock::time_point start = Clock::now();
+  // Ends the current stage: its time into `stage`, and the next one starts.
+  const auto lap = [&start](double& stage) {
+    const Clock::time_point now = Clock::now();
+    stage = std::chrono::duration<double>(now - start).count();
+    start = now;
+  };
   RETURN_IF_ERROR(control.Check());
   auto prepared = std::make_shared<PreparedMesh>();
   prepared->name = std::string(name);
@@ -87,9 +98,11 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   absl::StatusOr<Normalization> normalization = ComputeNormalization(mesh.vertices);
   if (!normalization.ok()) return Named(name, normalization.status());
   prepared->normalization = *normalization;
+  lap(t.validate);
 
   RETURN_IF_ERROR(control.Check());
   absl::StatusOr<Proxy> proxy = BuildProxy(mesh, ProxyOptions{.max_faces = proxy_max_faces_});
+  lap(t.proxy);
   if (!proxy.ok()) return Named(name, proxy.status());
   prepared->proxy = *std::move(proxy);
 
@@ -99,6 +112,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
       MakeNetworkMesh(proxy_normalized, prepared->proxy.mesh.faces);
   if (!network_mesh.ok()) return Named(name, network_mesh.status());
   prepared->proxy_rest = *std::move(network_mesh);
+  lap(t.features);
 
   RETURN_IF_ERROR(control.Check());
   Workspace workspace;
@@ -114,12 +128,23 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   if (!centres.ok()) return Named(name, centres.status());
   prepared->centres = *std::move(centres);
   prepared->present_parts = PresentParts(prepared->proxy_weights);
+  lap(t.predictor);
 
   RETURN_IF_ERROR(control.Check());
   absl::StatusOr<PartCodes> codes =
       network_->Encode(rest.features, rest.graph, prepared->proxy_pooling, &workspace);
+  lap(t.rest_encode);
   if (!codes.ok()) return Named(name, codes.status());
   prepared->rest_codes = *std::move(codes);
+
+  RETURN_IF_ERROR(control.Check());
+  // Weights of every original vertex, barycentric from the proxy; the network
+  // never sees the full mesh, only LBS does.
+  const DenseWeights full_weights = TransferToOriginal(prepared->proxy, prepared->proxy_weights);
+  absl::StatusOr<SparseWeights> sparse = TopK(full_weights, options_.lbs_top_k);
+  lap(t.weights);
+  if (!sparse.ok()) return Named(name, sparse.status());
+  prepared->weights = *std::move(sparse);
 
   RETURN_IF_ERROR(control.Check());
   absl::StatusOr<PartRigidFitter> fitter =
@@ -127,15 +152,6 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   if (!fitter.ok()) return Named(name, fitter.status());
   prepared->fitter = std::make_unique<PartRigidFitter>(*std::move(fitter));
 
-  RETURN_IF_ERROR(control.Check());
-  // Weights of every original vertex, barycentric from the proxy; the network
-  // never sees the full mesh, only LBS does.
-  const DenseWeights full_weights = TransferToOriginal(prepared->proxy, prepared->proxy_weights);
-  absl::StatusOr<SparseWeights> sparse = TopK(full_weights, options_.lbs_top_k);
-  if (!sparse.ok()) return Named(name, sparse.status());
-  prepared->weights = *std::move(sparse);
-
-  RETURN_IF_ERROR(control.Check());
   // Proxy vertices sit on original vertices (Proxy::source_vertex), so their
   // rows of the full mesh's LBS weights are the proxy's LBS weights: the
   // refinement optimises the same blend that poses the output.
@@ -157,6 +173,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
 
   prepared->normalized_vertices = Normalize(mesh.vertices, *normalization);
   prepared->mesh = std::move(mesh);
+  lap(t.fitting);
   return std::shared_ptr<const PreparedMesh>(std::move(prepared));
 }
 
