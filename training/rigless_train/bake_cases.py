@@ -18,6 +18,7 @@ licences: write it outside the repository's tracked files (out/ is ignored).
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import sys
 from pathlib import Path
@@ -32,9 +33,19 @@ from rigless_train.slot_sheet import character_slot_table, write_obj
 FAMILY_GROUP = {"humanoid": "humanoid", "animal": "quadruped", "other": "quadruped"}
 
 
-def _stem(key: str) -> str:
+# Asset folder -> the prefix ../shared/eval/dev gives its meshes ("kaykit__Knight.obj").
+DEV_PREFIX = {"gltf-samples": "gltf", "kaykit-adventurers": "kaykit",
+              "assimp-rigged-misc": "misc", "kenney-mini-characters": "kenney",
+              "minetest-character": "minetest", "ogre-ninja": "ogre", "zeroad-units": "zeroad",
+              "quaternius-animals": "quaternius", "quaternius-creatures": "quaternius"}
+
+
+def dev_stem(key: str) -> str:
+    """The mesh file stem eval/dev uses for an asset key: cases baked here use the same names,
+    so evaluations that tell characters apart by file stem (nn-parts leaves the query's own
+    character out of its library) see one character under one name."""
     folder, file = key.split("/", 1)
-    return f"{folder.split('-')[0]}__{Path(file).stem}"
+    return f"{DEV_PREFIX.get(folder, folder.split('-')[0])}__{Path(file).stem}"
 
 
 class Baker:
@@ -50,7 +61,7 @@ class Baker:
 
     def _rest(self, i: int, rig, tag: str) -> tuple[str, str]:
         p = self.ds.entries[i].prepared
-        name = _stem(p.key) + (f"__{tag}" if tag else "")
+        name = dev_stem(p.key) + (f"__{tag}" if tag else "")
         mesh, parts = f"meshes/{name}.obj", f"parts/{name}.txt"
         if name not in self.written:
             write_obj(self.out / mesh, rig.full_rest, p.faces)
@@ -178,7 +189,8 @@ class Baker:
                 folder = self.out / "frames" / case.replace("/", "__")
                 files = {}
                 for side, i, p in (("source", s, ps), ("target", t, pt)):
-                    rest, _ = self._rest(i, p.rig, "")
+                    rest, parts = self._rest(i, p.rig, "")
+                    files[f"{side}_parts"] = parts
                     sub = folder / side
                     sub.mkdir(parents=True, exist_ok=True)
                     for f in range(frames):
@@ -217,10 +229,43 @@ class Baker:
         return path
 
 
+def write_library_without_holdout(path: Path) -> int:
+    """A copy of ../shared/eval/dev's manifest without the cases of held-out characters (paths
+    made absolute): the nn-parts library for held-out evaluation, which must not contain the
+    characters it is evaluated on. Returns the number of cases kept."""
+    from rigless_train.data import shared_dir
+    from rigless_train.holdout import patterns
+
+    dev = shared_dir() / "eval" / "dev"
+    # Held-out rest mesh stems: dev names them <prefix>__<file stem>; a glob on the asset key
+    # becomes a glob on the stem.
+    held = []
+    for pattern in patterns():
+        folder, file = pattern.split("/", 1)
+        held.append(f"{DEV_PREFIX.get(folder, folder)}__{Path(file).stem if '.' in file else file}")
+    kept = []
+    for line in open(dev / "manifest.jsonl", encoding="utf-8"):
+        case = json.loads(line)
+        stems = [Path(case[k]).stem.split("__v")[0] for k in ("source_rest", "target_rest")]
+        if any(fnmatch.fnmatch(stem, h) for stem in stems for h in held):
+            continue
+        for k in list(case):
+            if k.endswith(("_rest", "_posed", "_parts")):
+                case[k] = str(dev / case[k])
+        kept.append(json.dumps(case))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(kept) + "\n")
+    return len(kept)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--include", nargs="+", required=True, help="asset key glob patterns")
-    parser.add_argument("--out", required=True)
+    parser.add_argument("--include", nargs="+", default=[], help="asset key glob patterns")
+    parser.add_argument("--library-without-holdout", metavar="MANIFEST",
+                        help="only write eval/dev's manifest without the held-out characters")
+    parser.add_argument("--holdout", action="store_true",
+                        help="the held-out characters of training/configs/holdout.json")
+    parser.add_argument("--out")
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--per-pair", type=int, default=2)
     parser.add_argument("--per-character", type=int, default=4)
@@ -230,6 +275,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fps", type=float, default=30.0)
     parser.add_argument("--max-frames", type=int, default=60)
     args = parser.parse_args(argv)
+    if args.library_without_holdout:
+        n = write_library_without_holdout(Path(args.library_without_holdout))
+        print(f"bake_cases: {n} eval/dev cases without held-out characters -> "
+              f"{args.library_without_holdout}")
+        return 0
+    if args.holdout:
+        from rigless_train.holdout import patterns
+
+        args.include += patterns()
+    if not args.include or not args.out:
+        parser.error("give --out DIR and --include PATTERN ... or --holdout")
     fps, frames = (args.fps, args.max_frames) if args.sequences else (15.0, 40)
     ds = AssetDataset(include=args.include, spread_samples=0, unpaired=False, verbose=False,
                       clip_fps=fps, max_clip_frames=frames)

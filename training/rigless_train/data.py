@@ -84,6 +84,7 @@ class AssetDataset:
         mocap_dir: Optional[str] = None,
         mocap_fps: float = 30.0,
         mocap_align_rest: bool = True,
+        holdout: bool = False,
     ) -> None:
         t0 = time.perf_counter()
         native.load()
@@ -100,7 +101,11 @@ class AssetDataset:
             raise ValueError(f"unknown pair kind(s) {unknown}; known: {sorted(DEFAULT_PAIR_KINDS)}")
         self.augment_probability, self.pose_sigma = augment_probability, pose_sigma
         self.spread_samples, self.unpaired = spread_samples, unpaired
-        exclude = DEFAULT_EXCLUDE if exclude is None else exclude
+        exclude = dict(DEFAULT_EXCLUDE if exclude is None else exclude)
+        if holdout:  # leave out the held-out characters (rigless_train.holdout)
+            from rigless_train.holdout import exclusions
+
+            exclude.update(exclusions())
         cache = Path(cache_dir) if cache_dir else Path.home() / ".cache" / "rigless"
         self.skipped: list[dict[str, str]] = []
         self.entries: list[_Entry] = []

@@ -53,14 +53,11 @@ def dev_purity(prepared, labels: np.ndarray, dev: Path) -> Optional[dict[str, An
     position (nearest vertex, ~1e-5 of the height apart)."""
     from scipy.spatial import cKDTree
 
-    folder, file = prepared.key.split("/", 1)
-    stem = Path(file).stem
-    prefix = {"gltf-samples": "gltf", "kaykit-adventurers": "kaykit", "assimp-rigged-misc": "misc",
-              "kenney-mini-characters": "kenney", "minetest-character": "minetest",
-              "ogre-ninja": "ogre", "zeroad-units": "zeroad", "quaternius-animals": "quaternius",
-              "quaternius-creatures": "quaternius"}.get(folder)
-    obj, parts = dev / "meshes" / f"{prefix}__{stem}.obj", dev / "parts" / f"{prefix}__{stem}.txt"
-    if prefix is None or not obj.exists() or not parts.exists():
+    from rigless_train.bake_cases import dev_stem
+
+    stem = dev_stem(prepared.key)
+    obj, parts = dev / "meshes" / f"{stem}.obj", dev / "parts" / f"{stem}.txt"
+    if not obj.exists() or not parts.exists():
         return None
     vertices = np.array([line.split()[1:4] for line in open(obj) if line.startswith("v ")], float)
     truth = np.loadtxt(parts, dtype=int)

@@ -53,6 +53,8 @@ class PredictorConfig:
     # Held-out characters for validation: glob patterns on asset keys; they are also excluded
     # from `data` (a run cannot validate on what it trains on).
     validation_include: list[str] = field(default_factory=list)
+    # Hold out (and validate on) the characters of training/configs/holdout.json.
+    holdout: bool = False
     validation_samples: int = 64
     out_dir: str = "runs/parts"
     iterations: int = 6000
@@ -136,8 +138,13 @@ class PredictorTrainer:
         data = dict(cfg.data)
         exclude = dict(data.pop("exclude", {}) or {})
         self.validation: Optional[PartsDataset] = None
-        if cfg.validation_include:
-            self.validation = PartsDataset(**{**data, "include": cfg.validation_include,
+        include = list(cfg.validation_include)
+        if cfg.holdout:
+            from rigless_train.holdout import patterns
+
+            include += patterns()
+        if include:
+            self.validation = PartsDataset(**{**data, "include": include,
                                               "exclude": exclude, "verbose": False})
             for c in self.validation.characters:
                 exclude[c.entry.prepared.key] = "held out for validation"
