@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
 #include "core/preprocess/features.h"
+#include "core/retarget/attached_pieces.h"
 
 namespace rigless {
 namespace {
@@ -140,7 +141,9 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   RETURN_IF_ERROR(control.Check());
   // Weights of every original vertex, barycentric from the proxy; the network
   // never sees the full mesh, only LBS does.
-  const DenseWeights full_weights = TransferToOriginal(prepared->proxy, prepared->proxy_weights);
+  DenseWeights full_weights = TransferToOriginal(prepared->proxy, prepared->proxy_weights);
+  // Loose pieces (eyes, buttons, held props) move with the body surface they sit on.
+  prepared->loose_piece_vertices = AttachLoosePieces(mesh, &full_weights);
   absl::StatusOr<SparseWeights> sparse = TopK(full_weights, options_.lbs_top_k);
   lap(t.weights);
   if (!sparse.ok()) return Named(name, sparse.status());

@@ -5,8 +5,9 @@
 //
 // PrepareMesh validates the mesh, normalises it (bbox centre, Y height), builds
 // the network's proxy when the mesh exceeds the model's face budget, predicts
-// skinning weights W on the proxy, transfers them to every original vertex (top-k
-// for LBS), and encodes the rest mesh (part codes Z̄). Transfer runs only what
+// skinning weights W on the proxy, transfers them to every original vertex (loose
+// pieces take their body surface's weights: attached_pieces.h; top-k for LBS), and
+// encodes the rest mesh (part codes Z̄). Transfer runs only what
 // depends on the frame: the posed source proxy is gathered from the full frame,
 // its part codes Zˢ and analytic part transforms Tˢ are computed, the decoder
 // predicts the target's part transforms T̂, and LBS poses the full-resolution
@@ -51,16 +52,17 @@ struct PreparedMesh {
   std::string name;  // for error messages ("source rest mesh", a hash, ...)
   Mesh mesh;         // validated rest mesh, original order, asset units
   int degenerate_faces_dropped = 0;
-  Normalization normalization;              // of the rest mesh
-  Proxy proxy;                              // network-sized stand-in (identity when within budget)
-  NetworkMesh proxy_rest;                   // normalised proxy, its features and graph
-  DenseWeights proxy_weights;               // W on the proxy (N_proxy×K)
-  DenseWeights proxy_pooling;               // H on the proxy (column-normalised W)
-  PartCentres centres;                      // C (K×3), normalised frame, from the proxy
-  std::vector<bool> present_parts;          // K: parts this mesh has, as a source (PresentParts)
-  PartCodes rest_codes;                     // Z̄ (K×P)
-  SparseWeights weights;                    // top-k W on every ORIGINAL vertex, for LBS
-  Vertices normalized_vertices;             // mesh.vertices in the normalised frame (LBS input)
+  Normalization normalization;      // of the rest mesh
+  Proxy proxy;                      // network-sized stand-in (identity when within budget)
+  NetworkMesh proxy_rest;           // normalised proxy, its features and graph
+  DenseWeights proxy_weights;       // W on the proxy (N_proxy×K)
+  DenseWeights proxy_pooling;       // H on the proxy (column-normalised W)
+  PartCentres centres;              // C (K×3), normalised frame, from the proxy
+  std::vector<bool> present_parts;  // K: parts this mesh has, as a source (PresentParts)
+  PartCodes rest_codes;             // Z̄ (K×P)
+  SparseWeights weights;            // top-k W on every ORIGINAL vertex, for LBS
+  int loose_piece_vertices = 0;     // vertices given their body surface's W (attached_pieces.h)
+  Vertices normalized_vertices;     // mesh.vertices in the normalised frame (LBS input)
   std::unique_ptr<PartRigidFitter> fitter;  // Tˢ of frames of this mesh as a source
   // Edge-length refinement of T̂ on the proxy, for frames of this mesh as a target.
   std::unique_ptr<const RefineProblem> refine_problem;
