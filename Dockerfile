@@ -9,7 +9,10 @@
 # Every rigless-server flag also reads a RIGLESS_* environment variable (rigless-server
 # --help); the flags below win over the environment, and flags given to `docker run` after
 # the image name come later on the command line and win over these. See docs/deploy.md.
-# tests/deploy/test_dockerfile.py checks this file statically (CI cannot build images).
+# tests/deploy/test_dockerfile.py checks this file statically in CI; scripts/test-container
+# (a release check, run by hand) builds it with podman from a debootstrapped base, without a
+# registry, and runs it behind HAProxy (docs/deploy.md, "The image, built and run"):
+#   podman build --isolation=chroot --format docker -t rigless:0.1.0 .   (docker keeps HEALTHCHECK)
 
 # ---- build stage -------------------------------------------------------------------------
 FROM debian:12 AS build
