@@ -1,5 +1,4 @@
-"""Static checks of the Dockerfile (CI builds no image; scripts/test-container, a release check
-run by hand, builds and runs it: docs/deploy.md).
+"""Static checks of the Dockerfile (CI has no Docker engine, so the image is never built here).
 
 - the build stage (FROM debian:12) runs scripts/install-deps and the CMake release preset,
   building the targets rigless-server and rigless, and copies every source folder the
