@@ -323,6 +323,37 @@ std::optional<std::string> UniqueNodeNamesInJson(std::string_view text) {
   return doc.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
+// A binary glTF's container is checked before assimp sees it: assimp allocates a chunk's
+// declared length before comparing it with the file (fuzz/character_fuzzer: a JSON chunk
+// "4294913436 bytes long" in a 213 kB file asked for 4 GB). OK for bytes that are not GLB.
+absl::Status CheckGlbContainer(std::string_view bytes, const std::string& file) {
+  if (bytes.size() < 4 || ReadU32(bytes, 0) != kGlbMagic) return absl::OkStatus();
+  if (bytes.size() < 12) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": binary glTF ends inside its 12-byte header"));
+  }
+  const uint64_t total = ReadU32(bytes, 8);
+  if (total > bytes.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(file, ": binary glTF header says ", total,
+                                                   " bytes, the file has ", bytes.size()));
+  }
+  for (uint64_t at = 12, chunk = 0; at < total; ++chunk) {
+    if (total - at < 8) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": binary glTF chunk ", chunk, " at byte ", at,
+                       " ends inside its 8-byte header (length ", total, ")"));
+    }
+    const uint64_t length = ReadU32(bytes, at);
+    if (length > total - at - 8) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          file, ": binary glTF chunk ", chunk, " at byte ", at, " says ", length,
+          " bytes, past the end of the ", total, "-byte file"));
+    }
+    at += 8 + length;
+  }
+  return absl::OkStatus();
+}
+
 // `bytes` of a .gltf (JSON) or .glb (binary container) file with unique node names, or
 // nullopt when nothing needs renaming or the bytes are neither (assimp reports those).
 std::optional<std::string> WithUniqueGltfNodeNames(std::string_view bytes) {
@@ -516,6 +547,41 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
     skeleton.node_rotation[j] =
         Eigen::Quaternionf(rotation.w, rotation.x, rotation.y, rotation.z).normalized();
     skeleton.node_scale[j] = Eigen::Vector3f(scaling.x, scaling.y, scaling.z);
+  }
+
+  // Size before allocation: a node may instance a mesh that other nodes instance too, so a
+  // small file can expand to far more vertices than it stores (found by
+  // fuzz/character_fuzzer: an out-of-memory, not an error). Count what the loop below would
+  // append and refuse past the limits, naming them.
+  int64_t scene_vertices = 0, scene_faces = 0;
+  for (int n = 0; n < num_nodes; ++n) {
+    for (unsigned k = 0; k < table.nodes[n]->mNumMeshes; ++k) {
+      const aiMesh* mesh = scene->mMeshes[table.nodes[n]->mMeshes[k]];
+      scene_vertices += mesh->mNumVertices;
+      scene_faces += mesh->mNumFaces;
+    }
+  }
+  if (scene_vertices > options.limits.max_vertices) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        file, ": the scene's meshes have ", scene_vertices, " vertices (instances counted), above",
+        " the limit of ", options.limits.max_vertices, " (CharacterLoadOptions::limits)"));
+  }
+  if (scene_faces > options.limits.max_faces) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        file, ": the scene's meshes have ", scene_faces, " faces (instances counted), above",
+        " the limit of ", options.limits.max_faces, " (CharacterLoadOptions::limits)"));
+  }
+  if (num_joints > options.max_joints) {
+    return absl::InvalidArgumentError(absl::StrCat(file, ": the skeleton has ", num_joints,
+                                                   " joints, above the limit of ",
+                                                   options.max_joints,
+                                                   " (CharacterLoadOptions::max_joints)"));
+  }
+  if (scene_vertices * num_joints > options.max_weight_entries) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        file, ": ", scene_vertices, " vertices x ", num_joints, " joints = ",
+        scene_vertices * num_joints, " skinning weights, above the limit of ",
+        options.max_weight_entries, " (CharacterLoadOptions::max_weight_entries)"));
   }
 
   // Meshes, in node order.
@@ -795,9 +861,12 @@ absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
   Assimp::Importer importer;
   ConfigureImporter(importer);
   const std::string extension = absl::AsciiStrToLower(path.extension().string());
-  if (IsGltfExtension(extension)) {
+  char magic[4] = {};
+  std::ifstream(path, std::ios::binary).read(magic, sizeof(magic));
+  if (IsGltfExtension(extension) || ReadU32(std::string_view(magic, 4), 0) == kGlbMagic) {
     std::ifstream in(path, std::ios::binary);
     const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    RETURN_IF_ERROR(CheckGlbContainer(bytes, file));
     if (std::optional<std::string> unique = WithUniqueGltfNodeNames(bytes)) {
       importer.SetIOHandler(new OneFileFromMemory(file, *std::move(unique)));  // importer owns it
     }
@@ -826,6 +895,7 @@ absl::StatusOr<Character> LoadCharacterFromMemory(std::string_view bytes,
   // assimp picks the reader by the hint (the extension without its dot), then by content;
   // glTF without a hint is recognised by its content here too.
   const std::string hint = ext.empty() ? std::string() : ext.substr(1);
+  RETURN_IF_ERROR(CheckGlbContainer(bytes, file));
   std::optional<std::string> unique;
   if (IsGltfExtension(ext) || ext.empty()) unique = WithUniqueGltfNodeNames(bytes);
   if (unique.has_value()) bytes = *unique;

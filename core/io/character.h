@@ -34,6 +34,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <string_view>
@@ -41,6 +42,7 @@
 
 #include "absl/status/statusor.h"
 #include "core/geometry/mesh.h"
+#include "core/io/validate.h"
 
 namespace rigless {
 
@@ -190,6 +192,15 @@ struct CharacterLoadOptions {
   bool merge_seam_vertices = true;
   float seam_position_tolerance = 2e-7f;
   float seam_weight_tolerance = 1e-4f;
+  // Most vertices and faces of all meshes together, every instance of a mesh counted (a node
+  // that instances a mesh adds its vertices again). Defaults: MeshLimits' (2M, 4M).
+  MeshLimits limits;
+  // Most joints. Default 4096: the largest rig in the shared assets has 61; film rigs with
+  // face bones reach a few hundred.
+  int max_joints = 4096;
+  // Most entries of the dense vertices x joints weight matrix (Character::weights, 4 bytes
+  // each). Default 2^28 (1 GiB): a 1M-vertex character with 268 joints.
+  int64_t max_weight_entries = int64_t{1} << 28;
 };
 
 // Loads the character in `path`.
@@ -206,8 +217,9 @@ struct CharacterLoadOptions {
 //   INVALID_ARGUMENT  assimp cannot read it (its message is included), the scene
 //                     has no triangles, no mesh is skinned, a bone names a node
 //                     that is missing or (outside glTF, whose files refer to nodes
-//                     by index and so may repeat names) not unique, or a bind
-//                     matrix is singular or not finite.
+//                     by index and so may repeat names) not unique, a bind
+//                     matrix is singular or not finite, or the scene is larger than
+//                     options.limits, max_joints or max_weight_entries allow.
 absl::StatusOr<Character> LoadCharacter(const std::filesystem::path& path,
                                         const CharacterLoadOptions& options = {});
 

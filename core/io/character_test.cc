@@ -277,6 +277,66 @@ TEST(LoadCharacterTest, KeyTimesOutOfOrderAreInvalidArgument) {
   EXPECT_EQ(loaded->clips.size(), 1u);
 }
 
+// Found by fuzz/character_fuzzer: assimp allocated a GLB chunk's declared length (4 GB for a
+// 213 kB file) before comparing it with the file. The container is checked first.
+TEST(LoadCharacterTest, GlbChunksPastTheFileAreRefusedBeforeAssimpReadsThem) {
+  const std::string glb = CharacterRegression("glb-chunk-length-past-the-file");
+  const absl::Status status = LoadCharacterFromMemory(glb, "glb", "chunk").status();
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
+  EXPECT_NE(status.message().find("chunk 0 at byte 12 says 4294913820 bytes, past the end"),
+            std::string::npos)
+      << status;
+  // The same bytes under another extension: assimp would sniff the content, so the check
+  // does not depend on the name.
+  EXPECT_EQ(LoadCharacterFromMemory(glb, "fbx", "chunk").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  // A header longer than the file.
+  std::string truncated = glb.substr(0, 40);
+  EXPECT_NE(LoadCharacterFromMemory(truncated, "glb", "cut").status().message().find(
+                "header says"),
+            std::string::npos);
+}
+
+// Found by fuzz/character_fuzzer (an out-of-memory, not an error): nodes instancing one mesh
+// multiply its vertices, so a small file can describe a scene far larger than it stores. The
+// loader counts instances and refuses past CharacterLoadOptions' limits, naming them.
+TEST(LoadCharacterTest, ScenesPastTheSizeLimitsAreRefusedNamingTheLimit) {
+  nlohmann::json doc = nlohmann::json::parse(CharacterRegression("basic-skinned-triangle.gltf"));
+  for (int copy = 0; copy < 9; ++copy) {
+    doc["nodes"].push_back({{"mesh", 0}, {"skin", 0}});
+    doc["scenes"][0]["nodes"].push_back(static_cast<int>(doc["nodes"].size()) - 1);
+  }
+  const std::string instanced = doc.dump();  // 10 instances of a 3-vertex triangle
+  ASSERT_TRUE(LoadCharacterFromMemory(instanced, "gltf", "instanced").ok());
+
+  CharacterLoadOptions options;
+  options.limits.max_vertices = 29;
+  absl::Status status = LoadCharacterFromMemory(instanced, "gltf", "instanced", options).status();
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
+  EXPECT_NE(status.message().find("30 vertices (instances counted), above the limit of 29"),
+            std::string::npos)
+      << status;
+
+  options = {};
+  options.limits.max_faces = 9;
+  status = LoadCharacterFromMemory(instanced, "gltf", "instanced", options).status();
+  EXPECT_NE(status.message().find("10 faces (instances counted), above the limit of 9"),
+            std::string::npos)
+      << status;
+
+  options = {};
+  options.max_joints = 1;
+  status = LoadCharacterFromMemory(instanced, "gltf", "instanced", options).status();
+  EXPECT_NE(status.message().find("2 joints, above the limit of 1"), std::string::npos) << status;
+
+  options = {};
+  options.max_weight_entries = 59;  // 30 vertices x 2 joints
+  status = LoadCharacterFromMemory(instanced, "gltf", "instanced", options).status();
+  EXPECT_NE(status.message().find("= 60 skinning weights, above the limit of 59"),
+            std::string::npos)
+      << status;
+}
+
 // Stylised humanoids are often exported with repeated bone names (Quaternius-style exports);
 // glTF refers to nodes by index, so they load: names are labels, nodes the identity. The
 // files are made here from small glTFs by giving joints one name.
