@@ -15,7 +15,7 @@ option(RIGLESS_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSaniti
 option(RIGLESS_TSAN "Build with ThreadSanitizer (the tsan preset)" OFF)
 option(RIGLESS_FUZZ "Clang ASan + UBSan + libFuzzer coverage everywhere, and the libFuzzer targets (the asan preset)" OFF)
 option(RIGLESS_BUILD_TESTS "Build unit and end-to-end tests" ON)
-option(RIGLESS_BUILD_PYTHON "Build the pybind11 module used by training/" ON)
+option(RIGLESS_BUILD_PYTHON "Build the pybind11 modules: training/native and the rigless Python package (python/)" ON)
 set(RIGLESS_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH
     "Folder with the shared assets/ and eval/ (read-only; overridable at run time by RIGLESS_SHARED)")
 
@@ -48,6 +48,7 @@ if(RIGLESS_BUILD_PYTHON)
   if(EXISTS ${CMAKE_SOURCE_DIR}/training/native/CMakeLists.txt)
     add_subdirectory(training/native)
   endif()
+  add_subdirectory(python)
 endif()
 if(RIGLESS_BUILD_TESTS)
   add_subdirectory(tests)

@@ -9,6 +9,7 @@
 #include <random>
 #include <thread>
 
+#include "absl/strings/cord.h"
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
 #include "core/codec/content_hash.h"
@@ -23,9 +24,16 @@ namespace {
 
 using Clock = std::chrono::system_clock;
 
+// The call's status with `what` in front of its message and the server's ErrorDetail, when
+// it sent one, as a payload (ErrorDetailOf).
 absl::Status ToAbsl(const grpc::Status& status, const std::string& what) {
-  return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
-                      absl::StrCat(what, ": ", status.error_message()));
+  absl::Status out(static_cast<absl::StatusCode>(status.error_code()),
+                   absl::StrCat(what, ": ", status.error_message()));
+  v1::ErrorDetail detail;
+  if (!out.ok() && wire::ErrorDetailOf(status, &detail)) {
+    out.SetPayload(kErrorDetailTypeUrl, absl::Cord(detail.SerializeAsString()));
+  }
+  return out;
 }
 
 // Errors the service made carry an ErrorDetail; those without one come from the transport
@@ -72,6 +80,13 @@ std::vector<std::string> MissingIds(const grpc::Status& status) {
 }
 
 }  // namespace
+
+std::optional<v1::ErrorDetail> ErrorDetailOf(const absl::Status& status) {
+  const auto payload = status.GetPayload(kErrorDetailTypeUrl);  // absl::optional<absl::Cord>
+  v1::ErrorDetail detail;
+  if (!payload.has_value() || !detail.ParseFromString(std::string(*payload))) return std::nullopt;
+  return detail;
+}
 
 struct Client::Impl {
   ClientOptions options;

@@ -25,6 +25,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -112,6 +113,13 @@ struct StreamStats {
   uint64_t bytes_received = 0;        // frame payload bytes, target side
   std::vector<std::string> replicas;  // replica of each call, in order
 };
+
+// Errors of Client methods that the server made keep its rigless.v1.ErrorDetail (reason,
+// field, frame_index, limit, missing ids, retry hint) as a payload of the absl::Status, under
+// this type URL; ErrorDetailOf reads it back. Errors the client made itself (bad options,
+// encoding) and transport errors carry none.
+inline constexpr char kErrorDetailTypeUrl[] = "type.googleapis.com/rigless.v1.ErrorDetail";
+std::optional<v1::ErrorDetail> ErrorDetailOf(const absl::Status& status);
 
 class Client {
  public:

@@ -486,6 +486,33 @@ TEST_F(BadInputTest, NonFiniteFrame) {
   EXPECT_NE(s.error_message().find("vertex 17"), std::string::npos) << s.error_message();
 }
 
+// What rigless::Client returns for a server's refusal keeps the server's ErrorDetail
+// (ErrorDetailOf), so bindings (the Python package) can hand reason, field and frame on;
+// errors the client makes itself carry none.
+TEST_F(BadInputTest, ClientErrorsKeepTheServersErrorDetail) {
+  std::vector<Vertices> frames(3, f_.source.mesh.vertices);
+  frames[1](17, 1) = 1e31f;
+  const absl::Status status = client_->Stream(
+      f_.source, f_.target, {frames.size(), [&](uint64_t i) { return frames[i]; }}, {},
+      [](uint64_t, Vertices) { return absl::OkStatus(); });
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
+  const std::optional<v1::ErrorDetail> detail = ErrorDetailOf(status);
+  ASSERT_TRUE(detail.has_value()) << status;
+  EXPECT_EQ(detail->reason(), "INVALID_FRAME");
+  EXPECT_EQ(detail->frame_index(), 1u);
+
+  v1::TransferOptions options;
+  options.set_refine_iterations(51);
+  const absl::StatusOr<Vertices> refused =
+      client_->Transfer(f_.source, f_.source.mesh.vertices, f_.target, options);
+  ASSERT_FALSE(refused.ok());
+  ASSERT_TRUE(ErrorDetailOf(refused.status()).has_value()) << refused.status();
+  EXPECT_EQ(ErrorDetailOf(refused.status())->field(), "options.refine_iterations");
+
+  EXPECT_FALSE(ErrorDetailOf(absl::InvalidArgumentError("made by the client")).has_value());
+  EXPECT_FALSE(ErrorDetailOf(absl::OkStatus()).has_value());
+}
+
 // Frames are held to the bound of uploaded meshes (MeshLimits::max_abs_coordinate, 1e8):
 // a 1e31 coordinate used to be transferred (OK, a target vertex at 5e30) and 3e38 failed
 // with an internal-sounding message.
