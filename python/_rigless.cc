@@ -24,6 +24,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <cstdlib>
+#include <cmath>
 #include <cstring>
 #include <deque>
 #include <filesystem>
@@ -432,6 +433,31 @@ double SampleTime(double start, double duration, int f, int count) {
   return start + (count == 1 ? 0.0 : duration * f / (count - 1));
 }
 
+// The times (seconds from the clip's start) to sample: `times` as given, else the CLI's.
+std::vector<double> SampleTimes(const std::optional<std::vector<double>>& times,
+                                std::optional<int> frames, std::optional<double> fps,
+                                double duration_s, double* rate) {
+  if (!times.has_value()) {
+    const Sampling sampling = FrameCount(frames, fps, duration_s);
+    *rate = sampling.fps;
+    std::vector<double> out;
+    for (int f = 0; f < sampling.count; ++f) out.push_back(SampleTime(0, duration_s, f, sampling.count));
+    return out;
+  }
+  if (frames.has_value()) RaiseInvalid("give frames or times, not both", {"times"});
+  if (times->empty() || times->size() > 100000) {
+    RaiseInvalid(absl::StrCat("times must hold 1..100000 values, got ", times->size()), {"times"});
+  }
+  for (size_t i = 0; i < times->size(); ++i) {
+    if (!std::isfinite((*times)[i])) {
+      RaiseInvalid(absl::StrCat("times[", i, "] is not finite"), {"times", i});
+    }
+  }
+  *rate = fps.value_or(times->size() > 1 && (*times)[1] > (*times)[0] ? 1.0 / ((*times)[1] - (*times)[0])
+                                                                      : 30.0);
+  return *times;
+}
+
 // A source motion: rest mesh, frames, rate (rigless retarget's LoadSource).
 struct PyMotion {
   std::shared_ptr<PyMesh> rest;
@@ -444,20 +470,17 @@ struct PyMotion {
 
 std::shared_ptr<PyMotion> MotionFromCharacter(const std::shared_ptr<PyCharacter>& c,
                                               const py::object& clip, std::optional<int> frames,
-                                              std::optional<double> fps) {
+                                              std::optional<double> fps,
+                                              const std::optional<std::vector<double>>& times) {
   const Character& character = *c->character;
   const int index = ClipIndex(character, clip);
   const AnimationClip& a = character.clips[index];
-  const Sampling sampling = FrameCount(frames, fps, a.duration_s);
   auto motion = std::make_shared<PyMotion>();
+  const std::vector<double> at = SampleTimes(times, frames, fps, a.duration_s, &motion->fps);
   {
     py::gil_scoped_release release;
-    for (int f = 0; f < sampling.count; ++f) {
-      motion->frames.push_back(
-          PoseAtTime(character, index, SampleTime(a.start_s, a.duration_s, f, sampling.count)));
-    }
+    for (const double t : at) motion->frames.push_back(PoseAtTime(character, index, a.start_s + t));
   }
-  motion->fps = sampling.fps;
   motion->rest = CharacterMesh(*c);
   motion->clip = a.name;
   motion->character = c;
@@ -466,7 +489,8 @@ std::shared_ptr<PyMotion> MotionFromCharacter(const std::shared_ptr<PyCharacter>
 }
 
 std::shared_ptr<PyMotion> MotionFromBvh(const fs::path& path, std::optional<int> frames,
-                                        std::optional<double> fps) {
+                                        std::optional<double> fps,
+                                        const std::optional<std::vector<double>>& times) {
   absl::StatusOr<BvhMotion> bvh;
   {
     py::gil_scoped_release release;
@@ -475,15 +499,14 @@ std::shared_ptr<PyMotion> MotionFromBvh(const fs::path& path, std::optional<int>
   BvhMotion motion_file = LocalValue(std::move(bvh));
   BvhBody body = LocalValue(BuildBvhBody(motion_file));
   const double duration = (motion_file.num_frames() - 1) * motion_file.frame_time;
-  const Sampling sampling = FrameCount(frames, fps, duration);
   auto motion = std::make_shared<PyMotion>();
+  const std::vector<double> at = SampleTimes(times, frames, fps, duration, &motion->fps);
   absl::Status status;
   {
     py::gil_scoped_release release;
-    for (int f = 0; f < sampling.count && status.ok(); ++f) {
-      const double t = SampleTime(0, duration, f, sampling.count);
-      const int frame = std::clamp(static_cast<int>(std::lround(t / motion_file.frame_time)), 0,
-                                   motion_file.num_frames() - 1);
+    for (size_t f = 0; f < at.size() && status.ok(); ++f) {
+      const int frame = std::clamp(static_cast<int>(std::lround(at[f] / motion_file.frame_time)),
+                                   0, motion_file.num_frames() - 1);
       absl::StatusOr<Vertices> posed = PoseBvhBody(motion_file, body, frame);
       if (posed.ok()) {
         motion->frames.push_back(*std::move(posed));
@@ -493,7 +516,6 @@ std::shared_ptr<PyMotion> MotionFromBvh(const fs::path& path, std::optional<int>
     }
   }
   if (!status.ok()) Raise(status, {}, true);
-  motion->fps = sampling.fps;
   motion->rest = EncodeMesh(body.rest.vertices, body.rest.faces, path.string(), 14);
   motion->rest->path = path.string();
   motion->description = absl::StrCat(path.filename().string(), " (", motion_file.joints.size(),
@@ -1421,9 +1443,11 @@ its clips. Returned by rigless.load_character.
           py::arg("clip"), py::arg("time"),
           "N×3 vertices of `clip` (name or index) at `time` seconds of the file's clock.")
       .def("sample", &MotionFromCharacter, py::arg("clip") = py::none(), py::kw_only(),
-           py::arg("frames") = py::none(), py::arg("fps") = py::none(), R"doc(
+           py::arg("frames") = py::none(), py::arg("fps") = py::none(),
+           py::arg("times") = py::none(), R"doc(
 A Motion of `clip` (name or index; default the first), sampled as `rigless retarget` does:
-`frames` evenly over the clip, or with only `fps` (default 30) duration·fps + 1 frames.
+`frames` evenly over the clip, or with only `fps` (default 30) duration·fps + 1 frames; or at
+the given `times` (seconds from the clip's first key; clamped to the clip).
 )doc")
       .def("__repr__", [](const PyCharacter& c) {
         return absl::StrCat("rigless.Character('", c.path, "', ", c.character->rest.num_vertices(),
@@ -1809,19 +1833,24 @@ out unless drop_held_props=False.
   m.def(
       "load_motion",
       [](const fs::path& path, const py::object& clip, std::optional<int> frames,
-         std::optional<double> fps, const std::optional<fs::path>& rest) {
+         std::optional<double> fps, const std::optional<std::vector<double>>& times,
+         const std::optional<fs::path>& rest) {
         std::error_code error;
         if (fs::is_directory(path, error)) return MotionFromFolder(path, rest);
-        if (Lower(path.extension().string()) == ".bvh") return MotionFromBvh(path, frames, fps);
-        return MotionFromCharacter(LoadCharacterFile(path, true, {}), clip, frames, fps);
+        if (Lower(path.extension().string()) == ".bvh") {
+          return MotionFromBvh(path, frames, fps, times);
+        }
+        return MotionFromCharacter(LoadCharacterFile(path, true, {}), clip, frames, fps, times);
       },
       py::arg("path"), py::arg("clip") = py::none(), py::kw_only(), py::arg("frames") = py::none(),
-      py::arg("fps") = py::none(), py::arg("rest") = py::none(), R"doc(
+      py::arg("fps") = py::none(), py::arg("times") = py::none(), py::arg("rest") = py::none(),
+      R"doc(
 A source Motion from a file, exactly as `rigless retarget --source` reads it: a character
 file's `clip` (name or index, default the first), a BVH file (a body of prisms along its
 bones, moving with the skeleton), or a folder of posed OBJ/PLY frames (sorted by name; the
 rest mesh is `rest` or the first frame). `frames` / `fps` sample the clip or BVH like
---frames / --fps.
+--frames / --fps, or `times` lists the seconds to sample (from the clip's first key or the
+BVH's first frame; clamped to the motion).
 )doc");
   m.def(
       "describe",

@@ -159,9 +159,11 @@ class Character:
         *,
         frames: Optional[int] = None,
         fps: Optional[float] = None,
+        times: Optional[Sequence[float]] = None,
     ) -> Motion:
         """A Motion of `clip` (default the first), sampled as `rigless retarget` does:
-        `frames` evenly over the clip, or with only `fps` (default 30) duration·fps + 1."""
+        `frames` evenly over the clip, or with only `fps` (default 30) duration·fps + 1; or
+        at `times` (seconds from the clip's first key)."""
 
 class Skinning:
     """The server's predicted skinning of a mesh: per vertex, its top_k largest part
@@ -383,10 +385,12 @@ def load_motion(
     *,
     frames: Optional[int] = None,
     fps: Optional[float] = None,
+    times: Optional[Sequence[float]] = None,
     rest: Optional[PathLike] = None,
 ) -> Motion:
     """A source Motion as `rigless retarget --source` reads it: a character file's clip, a
-    BVH file (a body along its bones) or a folder of posed OBJ/PLY frames."""
+    BVH file (a body along its bones) or a folder of posed OBJ/PLY frames; `frames` / `fps`
+    as --frames / --fps, or `times` (seconds) to sample at."""
 
 def describe(path: PathLike) -> str:
     """What a file holds, in words (`rigless info FILE`)."""
