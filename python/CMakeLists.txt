@@ -12,6 +12,7 @@ endif()
 find_package(Python3 COMPONENTS Interpreter Development.Module REQUIRED)
 find_package(pybind11 CONFIG REQUIRED)
 
+include(GNUInstallDirs)
 set(package_dir ${CMAKE_CURRENT_BINARY_DIR}/rigless)
 pybind11_add_module(rigless_python MODULE _rigless.cc)
 set_target_properties(rigless_python PROPERTIES OUTPUT_NAME _rigless

@@ -21,10 +21,10 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <cstdint>
 #include <cstdlib>
-#include <cmath>
 #include <cstring>
 #include <deque>
 #include <filesystem>
@@ -313,9 +313,9 @@ std::shared_ptr<PyMesh> MeshFromDraco(const py::bytes& data, const std::string& 
           "the bytes were encoded with Draco's edgebreaker method, which reorders vertices "
           "(draco_encoder does this even at -cl 0)";
     } else if (!again.ok() || again->draco != bytes) {
-      refusal = absl::StrCat(
-          "the bytes were not encoded by rigless (at draco_bits=", draco_bits,
-          "), so nothing shows that their vertex order is the one your frames use");
+      refusal =
+          absl::StrCat("the bytes were not encoded by rigless (at draco_bits=", draco_bits,
+                       "), so nothing shows that their vertex order is the one your frames use");
     }
   }
   if (!refusal.empty()) {
@@ -441,7 +441,8 @@ std::vector<double> SampleTimes(const std::optional<std::vector<double>>& times,
     const Sampling sampling = FrameCount(frames, fps, duration_s);
     *rate = sampling.fps;
     std::vector<double> out;
-    for (int f = 0; f < sampling.count; ++f) out.push_back(SampleTime(0, duration_s, f, sampling.count));
+    for (int f = 0; f < sampling.count; ++f)
+      out.push_back(SampleTime(0, duration_s, f, sampling.count));
     return out;
   }
   if (frames.has_value()) RaiseInvalid("give frames or times, not both", {"times"});
@@ -453,8 +454,8 @@ std::vector<double> SampleTimes(const std::optional<std::vector<double>>& times,
       RaiseInvalid(absl::StrCat("times[", i, "] is not finite"), {"times", i});
     }
   }
-  *rate = fps.value_or(times->size() > 1 && (*times)[1] > (*times)[0] ? 1.0 / ((*times)[1] - (*times)[0])
-                                                                      : 30.0);
+  *rate = fps.value_or(
+      times->size() > 1 && (*times)[1] > (*times)[0] ? 1.0 / ((*times)[1] - (*times)[0]) : 30.0);
   return *times;
 }
 
@@ -505,8 +506,8 @@ std::shared_ptr<PyMotion> MotionFromBvh(const fs::path& path, std::optional<int>
   {
     py::gil_scoped_release release;
     for (size_t f = 0; f < at.size() && status.ok(); ++f) {
-      const int frame = std::clamp(static_cast<int>(std::lround(at[f] / motion_file.frame_time)),
-                                   0, motion_file.num_frames() - 1);
+      const int frame = std::clamp(static_cast<int>(std::lround(at[f] / motion_file.frame_time)), 0,
+                                   motion_file.num_frames() - 1);
       absl::StatusOr<Vertices> posed = PoseBvhBody(motion_file, body, frame);
       if (posed.ok()) {
         motion->frames.push_back(*std::move(posed));
@@ -551,8 +552,8 @@ std::shared_ptr<PyMotion> MotionFromFolder(const fs::path& path,
         status = frame.status();
       } else if (frame->num_vertices() != rest.num_vertices()) {
         status = absl::InvalidArgumentError(absl::StrCat(
-            "source frame ", i, " (", files[i].filename().string(), ") has ",
-            frame->num_vertices(), " vertices; the source rest has ", rest.num_vertices()));
+            "source frame ", i, " (", files[i].filename().string(), ") has ", frame->num_vertices(),
+            " vertices; the source rest has ", rest.num_vertices()));
       } else {
         motion->frames.push_back(std::move(frame->vertices));
       }
@@ -576,8 +577,8 @@ std::shared_ptr<PyMesh> LoadMeshFile(const fs::path& path, int draco_bits) {
     }
   }
   Mesh m = LocalValue(std::move(mesh));
-  std::shared_ptr<PyMesh> out = EncodeMesh(std::move(m.vertices), std::move(m.faces),
-                                           path.string(), draco_bits);
+  std::shared_ptr<PyMesh> out =
+      EncodeMesh(std::move(m.vertices), std::move(m.faces), path.string(), draco_bits);
   out->path = path.string();
   return out;
 }
@@ -686,7 +687,8 @@ std::shared_ptr<PyPartSkin> FitSkin(const py::handle& target, const PySkinning& 
   auto out = std::make_shared<PyPartSkin>();
   absl::Status status = [&]() -> absl::Status {
     py::gil_scoped_release release;
-    const int kept_influences = std::min(influences, static_cast<int>(skinning.weights.parts.cols()));
+    const int kept_influences =
+        std::min(influences, static_cast<int>(skinning.weights.parts.cols()));
     absl::StatusOr<SparseWeights> kept = KeepTopInfluences(skinning.weights, kept_influences);
     if (!kept.ok()) return kept.status();
     absl::StatusOr<PartCentres> centres = PartWeightedCentres(t.rest, *kept);
@@ -755,8 +757,8 @@ py::dict WriteSkinned(const py::handle& target, const PyPartSkin& skin, const fs
   {
     py::gil_scoped_release release;
     const Mesh plain{t.rest, t.faces};
-    status = WriteSkinnedAsset(t.path, t.sources, t.character ? nullptr : &plain,
-                               t.character.get(), skin.skin, output, &report);
+    status = WriteSkinnedAsset(t.path, t.sources, t.character ? nullptr : &plain, t.character.get(),
+                               skin.skin, output, &report);
   }
   if (!status.ok()) Raise(status, {}, true);
   py::dict d;
@@ -804,10 +806,10 @@ std::chrono::milliseconds Seconds(double seconds, const char* what) {
 }
 
 std::shared_ptr<PyClient> MakeClient(const std::optional<std::string>& address,
-                                     const std::optional<std::string>& token,
-                                     const py::object& tls, double timeout, double stream_timeout,
-                                     int max_attempts, double backoff, double max_backoff,
-                                     int window, int frame_bits, double source_max_error_of_height,
+                                     const std::optional<std::string>& token, const py::object& tls,
+                                     double timeout, double stream_timeout, int max_attempts,
+                                     double backoff, double max_backoff, int window, int frame_bits,
+                                     double source_max_error_of_height,
                                      double output_max_error_of_height, bool own_connection) {
   ClientOptions o;
   if (address.has_value() && !address->empty()) {
@@ -917,7 +919,7 @@ struct StreamJob {
   uint64_t count = 0;
   size_t capacity = 16;  // answered frames held for the caller; then the stream waits
 
-  std::vector<Vertices> array;  // frames given as an array or a sequence
+  std::vector<Vertices> array;   // frames given as an array or a sequence
   PyObject* iterator = nullptr;  // or pulled from an iterator (the owner holds the reference)
 
   std::mutex mutex;
@@ -927,7 +929,7 @@ struct StreamJob {
   std::deque<std::pair<uint64_t, Vertices>> ready;
   bool finished = false, cancelled = false;
   absl::Status status;
-  ErrorContext error_context;      // of a frame the binding refused
+  ErrorContext error_context;        // of a frame the binding refused
   PyObject* python_error = nullptr;  // what the frame iterator raised (owned; GIL)
   StreamStats stats;
   std::thread thread;
@@ -973,9 +975,9 @@ struct StreamJob {
               absl::StrCat("the frame iterator raised an exception at frame ", index));
         }
         error_context = {"frames", index, source->name};
-        return absl::InvalidArgumentError(absl::StrCat(
-            "the frame iterator ended after ", index, " frames; the stream expects ", count,
-            " (frame_count)"));
+        return absl::InvalidArgumentError(absl::StrCat("the frame iterator ended after ", index,
+                                                       " frames; the stream expects ", count,
+                                                       " (frame_count)"));
       }
       py::object object = py::reinterpret_steal<py::object>(item);
       Vertices frame;
@@ -1026,8 +1028,7 @@ struct StreamJob {
 };
 
 std::shared_ptr<StreamJob> StartJob(PyClient& c, const std::shared_ptr<PyMesh>& source,
-                                    const std::shared_ptr<PyMesh>& target,
-                                    const py::object& frames,
+                                    const std::shared_ptr<PyMesh>& target, const py::object& frames,
                                     const std::optional<uint64_t>& frame_count,
                                     v1::TransferOptions options, size_t capacity,
                                     py::object* iterator_owner) {
@@ -1042,9 +1043,9 @@ std::shared_ptr<StreamJob> StartJob(PyClient& c, const std::shared_ptr<PyMesh>& 
   const std::string& name = source->name();
   auto check_count = [&](uint64_t given) {
     if (frame_count.has_value() && *frame_count != given) {
-      RaiseInvalid(absl::StrCat("frame_count is ", *frame_count, " but there are ", given,
-                                " frames"),
-                   {"frame_count"});
+      RaiseInvalid(
+          absl::StrCat("frame_count is ", *frame_count, " but there are ", given, " frames"),
+          {"frame_count"});
     }
     return given;
   };
@@ -1053,8 +1054,8 @@ std::shared_ptr<StreamJob> StartJob(PyClient& c, const std::shared_ptr<PyMesh>& 
     FloatArray a = FloatArray::ensure(frames);
     if (!a || a.ndim() != 3 || a.shape(1) != n || a.shape(2) != 3) {
       PyErr_Clear();
-      RaiseInvalid(absl::StrCat("frames must be an F×", n, "×3 array (source '", name, "' has ",
-                                n, " vertices), got ", a ? ShapeOf(a) : "something else"),
+      RaiseInvalid(absl::StrCat("frames must be an F×", n, "×3 array (source '", name, "' has ", n,
+                                " vertices), got ", a ? ShapeOf(a) : "something else"),
                    {"frames", std::nullopt, name});
     }
     job->count = check_count(static_cast<uint64_t>(a.shape(0)));
@@ -1072,8 +1073,8 @@ std::shared_ptr<StreamJob> StartJob(PyClient& c, const std::shared_ptr<PyMesh>& 
       const ErrorContext context{"frames", f, name};
       job->array[f] = ToVertices(items[f], absl::StrCat("frame ", f), context);
       if (job->array[f].rows() != n) {
-        RaiseInvalid(absl::StrCat("frame ", f, " has ", job->array[f].rows(),
-                                  " vertices; source '", name, "' has ", n),
+        RaiseInvalid(absl::StrCat("frame ", f, " has ", job->array[f].rows(), " vertices; source '",
+                                  name, "' has ", n),
                      context);
       }
     }
@@ -1087,9 +1088,9 @@ std::shared_ptr<StreamJob> StartJob(PyClient& c, const std::shared_ptr<PyMesh>& 
   job->thread = std::thread([self] {
     StreamStats stats;
     absl::Status status = self->client->Stream(
-        *self->source, *self->target,
-        {self->count, [self](uint64_t i) { return self->Frame(i); }}, self->options,
-        [self](uint64_t i, Vertices v) { return self->Answered(i, std::move(v)); }, &stats);
+        *self->source, *self->target, {self->count, [self](uint64_t i) { return self->Frame(i); }},
+        self->options, [self](uint64_t i, Vertices v) { return self->Answered(i, std::move(v)); },
+        &stats);
     std::lock_guard<std::mutex> lock(self->mutex);
     self->finished = true;
     self->status = std::move(status);
@@ -1253,9 +1254,9 @@ py::array_t<float> Retarget(PyClient& c, const py::object& source, const py::obj
   std::shared_ptr<PyMesh> s = MeshArg(source, "source");
   std::shared_ptr<PyMesh> t = MeshArg(target, "target");
   PyStream stream;
-  stream.job = StartJob(c, s, t, frames, frame_count,
-                        OptionsOf(analytic, refine_iterations, temporal_smoothing), 64,
-                        &stream.iterator);
+  stream.job =
+      StartJob(c, s, t, frames, frame_count,
+               OptionsOf(analytic, refine_iterations, temporal_smoothing), 64, &stream.iterator);
   const py::ssize_t n = t->ref->mesh.num_vertices();
   py::array_t<float> out({static_cast<py::ssize_t>(stream.job->count), n, py::ssize_t{3}});
   float* data = out.mutable_data();
@@ -1267,8 +1268,7 @@ py::array_t<float> Retarget(PyClient& c, const py::object& source, const py::obj
 }
 
 void DefineModule(py::module_& m) {
-  m.doc() =
-      "The C++ half of the rigless package: import `rigless`, not this (docs/python.md).";
+  m.doc() = "The C++ half of the rigless package: import `rigless`, not this (docs/python.md).";
   m.attr("__version__") = kVersion;
 
   py::class_<PyMesh, std::shared_ptr<PyMesh>>(m, "Mesh", R"doc(
@@ -1283,8 +1283,8 @@ every call: encoding is the costly part.
 Frames you send must list vertices in exactly this order. That is why meshes are only ever
 encoded here: see Mesh.from_draco.
 )doc")
-      .def(py::init([](const py::object& vertices, const py::object& faces,
-                       const std::string& name, int draco_bits) {
+      .def(py::init([](const py::object& vertices, const py::object& faces, const std::string& name,
+                       int draco_bits) {
              return EncodeMesh(ToVertices(vertices, "vertices", {"vertices", std::nullopt, name}),
                                ToFaces(faces, "faces"), name, draco_bits);
            }),
@@ -1305,29 +1305,35 @@ then silently returns vertices in the wrong order. Accepted are: bytes this libr
 `vertices` row by row, or anything with `trust_vertex_order=True`. Otherwise raises
 rigless.InvalidArgumentError (field 'data').
 )doc")
-      .def_property_readonly("id", [](const PyMesh& m) { return m.ref->id; },
-                             "Content id: lower-case hex SHA-256 of the Draco bytes.")
+      .def_property_readonly(
+          "id", [](const PyMesh& m) { return m.ref->id; },
+          "Content id: lower-case hex SHA-256 of the Draco bytes.")
       .def_property_readonly("name", &PyMesh::name, "The name in the server's messages.")
       .def_property_readonly(
-          "path", [](const PyMesh& m) { return m.path.empty() ? py::object(py::none()) : py::str(m.path); },
+          "path",
+          [](const PyMesh& m) { return m.path.empty() ? py::object(py::none()) : py::str(m.path); },
           "The file it was loaded from (load_mesh), else None.")
       .def_property_readonly(
-          "vertices", [](py::object self) { return View(self.cast<const PyMesh&>().vertices, self); },
+          "vertices",
+          [](py::object self) { return View(self.cast<const PyMesh&>().vertices, self); },
           "N×3 float32 as given (read-only).")
       .def_property_readonly(
           "decoded_vertices",
           [](py::object self) { return View(self.cast<const PyMesh&>().ref->mesh.vertices, self); },
           "N×3 float32 as the server decodes them (within the quantisation step).")
       .def_property_readonly(
-          "faces", [](py::object self) { return View(self.cast<const PyMesh&>().ref->mesh.faces, self); },
+          "faces",
+          [](py::object self) { return View(self.cast<const PyMesh&>().ref->mesh.faces, self); },
           "M×3 int32 triangles (read-only).")
-      .def_property_readonly("draco", [](const PyMesh& m) { return py::bytes(m.ref->draco); },
-                             "The upload bytes (order-preserving sequential Draco).")
+      .def_property_readonly(
+          "draco", [](const PyMesh& m) { return py::bytes(m.ref->draco); },
+          "The upload bytes (order-preserving sequential Draco).")
       .def_property_readonly("draco_bits", [](const PyMesh& m) { return m.draco_bits; })
       .def_property_readonly("num_vertices", [](const PyMesh& m) { return m.vertices.rows(); })
       .def_property_readonly("num_faces", [](const PyMesh& m) { return m.ref->mesh.num_faces(); })
-      .def_property_readonly("height", [](const PyMesh& m) { return Height(m.vertices); },
-                             "Y extent: the unit of the service's error bounds.")
+      .def_property_readonly(
+          "height", [](const PyMesh& m) { return Height(m.vertices); },
+          "Y extent: the unit of the service's error bounds.")
       .def("__repr__", [](const PyMesh& m) {
         return absl::StrCat("rigless.Mesh('", m.name(), "', ", m.vertices.rows(), " vertices, ",
                             m.ref->mesh.num_faces(), " faces, id ", m.ref->id.substr(0, 12), ")");
@@ -1345,8 +1351,9 @@ rigless.InvalidArgumentError (field 'data').
   py::class_<PyMotion, std::shared_ptr<PyMotion>>(m, "Motion", R"doc(
 A source animation: its rest mesh and its frames, as `rigless retarget --source` reads them.
 )doc")
-      .def_property_readonly("rest", [](const PyMotion& mo) { return mo.rest; },
-                             "The source's rest mesh (what the frames pose).")
+      .def_property_readonly(
+          "rest", [](const PyMotion& mo) { return mo.rest; },
+          "The source's rest mesh (what the frames pose).")
       .def_property_readonly(
           "frames",
           [](const PyMotion& mo) {
@@ -1373,22 +1380,29 @@ its clips. Returned by rigless.load_character.
       .def_readonly("path", &PyCharacter::path)
       .def_property_readonly(
           "vertices",
-          [](py::object self) { return View(self.cast<const PyCharacter&>().character->rest.vertices, self); },
+          [](py::object self) {
+            return View(self.cast<const PyCharacter&>().character->rest.vertices, self);
+          },
           "Rest vertices, N×3 float32 (world space of the file, +Y up for the shared assets).")
       .def_property_readonly(
           "faces",
-          [](py::object self) { return View(self.cast<const PyCharacter&>().character->rest.faces, self); },
+          [](py::object self) {
+            return View(self.cast<const PyCharacter&>().character->rest.faces, self);
+          },
           "M×3 int32 triangles of the rest mesh.")
-      .def_property_readonly("height",
-                             [](const PyCharacter& c) { return Height(c.character->rest.vertices); })
-      .def_property_readonly("mesh", [](PyCharacter& c) { return CharacterMesh(c); },
-                             "The rest mesh encoded for upload (a Mesh named by the path; cached).")
-      .def_property_readonly("clips", [](const PyCharacter& c) { return c.character->clips; },
-                             "The clips, in file order (list of Clip).")
+      .def_property_readonly(
+          "height", [](const PyCharacter& c) { return Height(c.character->rest.vertices); })
+      .def_property_readonly(
+          "mesh", [](PyCharacter& c) { return CharacterMesh(c); },
+          "The rest mesh encoded for upload (a Mesh named by the path; cached).")
+      .def_property_readonly(
+          "clips", [](const PyCharacter& c) { return c.character->clips; },
+          "The clips, in file order (list of Clip).")
       .def_property_readonly("clip_names",
                              [](const PyCharacter& c) {
                                std::vector<std::string> names;
-                               for (const auto& clip : c.character->clips) names.push_back(clip.name);
+                               for (const auto& clip : c.character->clips)
+                                 names.push_back(clip.name);
                                return names;
                              })
       .def_property_readonly("joint_names",
@@ -1401,14 +1415,14 @@ its clips. Returned by rigless.load_character.
             return NewArray<int32_t>({static_cast<py::ssize_t>(parents.size())}, parents.data());
           },
           "Parent joint per joint (-1: root), int32.")
-      .def_property_readonly("weights",
-                             [](const PyCharacter& c) {
-                               const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic,
-                                                   Eigen::RowMajor>
-                                   w = c.character->weights;
-                               return ToArray(w);
-                             },
-                             "N×J skinning weights of the file's own skeleton.")
+      .def_property_readonly(
+          "weights",
+          [](const PyCharacter& c) {
+            const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> w =
+                c.character->weights;
+            return ToArray(w);
+          },
+          "N×J skinning weights of the file's own skeleton.")
       .def_property_readonly(
           "report",
           [](const PyCharacter& c) {
@@ -1428,7 +1442,8 @@ its clips. Returned by rigless.load_character.
           [](const PyCharacter& c, const py::object& clip) {
             return c.character->clips[ClipIndex(*c.character, clip)];
           },
-          py::arg("clip"), "The Clip of that name or index (rigless.NotFoundError lists the names).")
+          py::arg("clip"),
+          "The Clip of that name or index (rigless.NotFoundError lists the names).")
       .def(
           "pose",
           [](const PyCharacter& c, const py::object& clip, double time) {
@@ -1459,25 +1474,29 @@ the given `times` (seconds from the clip's first key; clamped to the clip).
 The server's predicted skinning of a mesh (Client.skinning): per vertex, its `top_k`
 largest part weights.
 )doc")
-      .def_property_readonly("weights", [](const PySkinning& s) { return ToArray(s.weights.weights); },
-                             "N×top_k float32, rows sum to 1, largest first.")
-      .def_property_readonly("parts", [](const PySkinning& s) { return ToArray(s.weights.parts); },
-                             "N×top_k int32 part ids in [0, num_parts).")
+      .def_property_readonly(
+          "weights", [](const PySkinning& s) { return ToArray(s.weights.weights); },
+          "N×top_k float32, rows sum to 1, largest first.")
+      .def_property_readonly(
+          "parts", [](const PySkinning& s) { return ToArray(s.weights.parts); },
+          "N×top_k int32 part ids in [0, num_parts).")
       .def_property_readonly(
           "dominant_part",
           [](const PySkinning& s) {
-            return NewArray<int32_t>({static_cast<py::ssize_t>(s.dominant.size())}, s.dominant.data());
+            return NewArray<int32_t>({static_cast<py::ssize_t>(s.dominant.size())},
+                                     s.dominant.data());
           },
           "N int32: the most weighted part of each vertex.")
       .def_property_readonly("num_parts", [](const PySkinning& s) { return s.weights.num_parts; })
       .def_property_readonly("top_k", [](const PySkinning& s) { return s.weights.parts.cols(); })
       .def_property_readonly("num_vertices",
                              [](const PySkinning& s) { return s.weights.num_vertices(); })
-      .def("__iter__",
-           [](const PySkinning& s) {
-             return py::iter(py::make_tuple(ToArray(s.weights.weights), ToArray(s.weights.parts)));
-           },
-           "`weights, parts = client.skinning(mesh)`.")
+      .def(
+          "__iter__",
+          [](const PySkinning& s) {
+            return py::iter(py::make_tuple(ToArray(s.weights.weights), ToArray(s.weights.parts)));
+          },
+          "`weights, parts = client.skinning(mesh)`.")
       .def("__repr__", [](const PySkinning& s) {
         return absl::StrCat("rigless.Skinning(", s.weights.num_vertices(), " vertices, top ",
                             s.weights.parts.cols(), " of ", s.weights.num_parts, " parts)");
@@ -1489,14 +1508,16 @@ the part's centre, per-vertex joint influences, and per frame each joint's rotat
 position, all in the target's world space and units. A joint's pose at frame f maps a
 rest point p to R_f (p - joint_rest) + translations[f].
 )doc")
-      .def_property_readonly("joint_names", [](const PyPartSkin& s) { return s.skin.joint_names; },
-                             "Part names of the model (ModelConfig part_names), else part_<k>.")
-      .def_property_readonly("joint_parts",
-                             [](const PyPartSkin& s) {
-                               std::vector<int32_t> p(s.skin.joint_part.begin(), s.skin.joint_part.end());
-                               return NewArray<int32_t>({static_cast<py::ssize_t>(p.size())}, p.data());
-                             },
-                             "Part id of each joint.")
+      .def_property_readonly(
+          "joint_names", [](const PyPartSkin& s) { return s.skin.joint_names; },
+          "Part names of the model (ModelConfig part_names), else part_<k>.")
+      .def_property_readonly(
+          "joint_parts",
+          [](const PyPartSkin& s) {
+            std::vector<int32_t> p(s.skin.joint_part.begin(), s.skin.joint_part.end());
+            return NewArray<int32_t>({static_cast<py::ssize_t>(p.size())}, p.data());
+          },
+          "Part id of each joint.")
       .def_property_readonly(
           "joint_rest",
           [](const PyPartSkin& s) {
@@ -1508,12 +1529,12 @@ rest point p to R_f (p - joint_rest) + translations[f].
           },
           "J×3 rest positions (part centres).")
       .def_property_readonly("influences", [](const PyPartSkin& s) { return s.skin.influences; })
-      .def_property_readonly("vertex_joints",
-                             [](const PyPartSkin& s) { return ToArray(s.skin.vertex_joints); },
-                             "N×influences int32 joint indices, largest weight first.")
-      .def_property_readonly("vertex_weights",
-                             [](const PyPartSkin& s) { return ToArray(s.skin.vertex_weights); },
-                             "N×influences float32 weights (rows sum to 1; unused slots 0).")
+      .def_property_readonly(
+          "vertex_joints", [](const PyPartSkin& s) { return ToArray(s.skin.vertex_joints); },
+          "N×influences int32 joint indices, largest weight first.")
+      .def_property_readonly(
+          "vertex_weights", [](const PyPartSkin& s) { return ToArray(s.skin.vertex_weights); },
+          "N×influences float32 weights (rows sum to 1; unused slots 0).")
       .def_property_readonly(
           "rotations",
           [](const PyPartSkin& s) {
@@ -1543,8 +1564,9 @@ rest point p to R_f (p - joint_rest) + translations[f].
             return out;
           },
           "F×J×3 float32 joint positions per frame (C_k + t_k).")
-      .def_property_readonly("joint_of_bone", [](const PyPartSkin& s) { return s.skin.joint_of_bone; },
-                             "Per bone of the target's own skeleton: the joint its pieces follow.")
+      .def_property_readonly(
+          "joint_of_bone", [](const PyPartSkin& s) { return s.skin.joint_of_bone; },
+          "Per bone of the target's own skeleton: the joint its pieces follow.")
       .def_property_readonly("fps", [](const PyPartSkin& s) { return s.skin.frames_per_second; })
       .def_property_readonly("num_frames", [](const PyPartSkin& s) { return s.skin.num_frames(); })
       .def_property_readonly("num_joints", [](const PyPartSkin& s) { return s.skin.num_joints(); })
@@ -1638,24 +1660,28 @@ frame before the failure was taken.
           "cancel", [](PyStream& s) { s.job->Cancel(); },
           "Stops the stream now: frames not taken are dropped and later iteration raises "
           "rigless.CancelledError. The network call ends at its next frame or retry.")
-      .def("close", [](PyStream& s) { Shutdown(*s.job); }, "cancel() and wait briefly for the call to end.")
+      .def(
+          "close", [](PyStream& s) { Shutdown(*s.job); },
+          "cancel() and wait briefly for the call to end.")
       .def("__enter__", [](py::object self) { return self; })
       .def("__exit__", [](PyStream& s, py::args) { Shutdown(*s.job); })
       .def_property_readonly("frame_count", [](const PyStream& s) { return s.job->count; })
-      .def_property_readonly("frames_received", [](const PyStream& s) { return s.consumed; },
-                             "Frames taken so far.")
-      .def_property_readonly("running",
-                             [](const PyStream& s) {
-                               std::lock_guard<std::mutex> lock(s.job->mutex);
-                               return !s.job->finished && !s.job->cancelled;
-                             },
-                             "True until the call has ended (or was cancelled).")
-      .def_property_readonly("done",
-                             [](const PyStream& s) {
-                               std::lock_guard<std::mutex> lock(s.job->mutex);
-                               return s.job->finished && s.job->ready.empty();
-                             },
-                             "The call ended and every answered frame was taken.")
+      .def_property_readonly(
+          "frames_received", [](const PyStream& s) { return s.consumed; }, "Frames taken so far.")
+      .def_property_readonly(
+          "running",
+          [](const PyStream& s) {
+            std::lock_guard<std::mutex> lock(s.job->mutex);
+            return !s.job->finished && !s.job->cancelled;
+          },
+          "True until the call has ended (or was cancelled).")
+      .def_property_readonly(
+          "done",
+          [](const PyStream& s) {
+            std::lock_guard<std::mutex> lock(s.job->mutex);
+            return s.job->finished && s.job->ready.empty();
+          },
+          "The call ended and every answered frame was taken.")
       .def_property_readonly("cancelled",
                              [](const PyStream& s) {
                                std::lock_guard<std::mutex> lock(s.job->mutex);
@@ -1750,8 +1776,8 @@ target's replica behind a proxy).
             const ErrorContext context{"pose", std::nullopt, s->name()};
             Vertices posed = ToVertices(pose, "pose", context);
             if (posed.rows() != s->ref->mesh.num_vertices()) {
-              RaiseInvalid(absl::StrCat("pose has ", posed.rows(), " vertices; source '",
-                                        s->name(), "' has ", s->ref->mesh.num_vertices()),
+              RaiseInvalid(absl::StrCat("pose has ", posed.rows(), " vertices; source '", s->name(),
+                                        "' has ", s->ref->mesh.num_vertices()),
                            context);
             }
             const v1::TransferOptions options = OptionsOf(analytic, refine_iterations, 0);
@@ -1786,10 +1812,9 @@ called after every frame. Options: `analytic` (the baseline without the decoder)
             std::shared_ptr<PyMesh> s = MeshArg(source, "source");
             std::shared_ptr<PyMesh> t = MeshArg(target, "target");
             auto stream = std::make_shared<PyStream>();
-            stream->job =
-                StartJob(c, s, t, frames, frame_count,
-                         OptionsOf(analytic, refine_iterations, temporal_smoothing), buffer,
-                         &stream->iterator);
+            stream->job = StartJob(c, s, t, frames, frame_count,
+                                   OptionsOf(analytic, refine_iterations, temporal_smoothing),
+                                   buffer, &stream->iterator);
             stream->target_vertices = t->ref->mesh.num_vertices();
             return stream;
           },
@@ -1815,8 +1840,9 @@ server works, poll() from an event loop, cancel() to stop. Only vertices travel 
           py::arg("mesh"),
           "The server's predicted skinning of `mesh` (uploaded if needed): a Skinning "
           "(weights, parts, dominant_part, num_parts).")
-      .def("__repr__",
-           [](const PyClient& c) { return absl::StrCat("rigless.Client('", c.options.address, "')"); });
+      .def("__repr__", [](const PyClient& c) {
+        return absl::StrCat("rigless.Client('", c.options.address, "')");
+      });
 
   m.def("load_mesh", &LoadMeshFile, py::arg("path"), py::arg("draco_bits") = 14, R"doc(
 The rest mesh of a file as a Mesh: OBJ, PLY, OFF, STL in the file's vertex order, or the
@@ -1862,14 +1888,15 @@ BVH's first frame; clamped to the motion).
         }
         return LocalValue(std::move(text));
       },
-      py::arg("path"), "What a file holds, in words (`rigless info FILE`): meshes, materials, "
-                       "skeleton, clips.");
+      py::arg("path"),
+      "What a file holds, in words (`rigless info FILE`): meshes, materials, "
+      "skeleton, clips.");
   m.def(
       "fit_skin",
       [](const py::object& target, const PySkinning& skinning, const py::object& frames,
          int influences, const std::optional<std::vector<std::string>>& part_names, double fps) {
-        return FitSkin(target, skinning, frames, influences, part_names.value_or(std::vector<std::string>{}),
-                       fps);
+        return FitSkin(target, skinning, frames, influences,
+                       part_names.value_or(std::vector<std::string>{}), fps);
       },
       py::arg("target"), py::arg("skinning"), py::arg("frames"), py::kw_only(),
       py::arg("influences") = 8, py::arg("part_names") = py::none(), py::arg("fps") = 30.0, R"doc(
@@ -1908,8 +1935,8 @@ and UV kept (docs/skinned-output.md). Returns what was written (a dict).
         absl::Status status;
         {
           py::gil_scoped_release release;
-          status = WriteAnimatedGlb(path.string(), Mesh{m->vertices, m->ref->mesh.faces}, list,
-                                    options);
+          status =
+              WriteAnimatedGlb(path.string(), Mesh{m->vertices, m->ref->mesh.faces}, list, options);
         }
         if (!status.ok()) Raise(status, {}, true);
       },
@@ -1933,8 +1960,8 @@ and UV kept (docs/skinned-output.md). Returns what was written (a dict).
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(3);
     for (const std::shared_ptr<StreamJob>& job : running) {
       job->Cancel();
-      job->WaitFinished(std::chrono::duration_cast<std::chrono::milliseconds>(
-          std::max(deadline - std::chrono::steady_clock::now(), std::chrono::steady_clock::duration(0))));
+      job->WaitFinished(std::chrono::duration_cast<std::chrono::milliseconds>(std::max(
+          deadline - std::chrono::steady_clock::now(), std::chrono::steady_clock::duration(0))));
     }
   }));
 }

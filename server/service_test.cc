@@ -492,9 +492,9 @@ TEST_F(BadInputTest, NonFiniteFrame) {
 TEST_F(BadInputTest, ClientErrorsKeepTheServersErrorDetail) {
   std::vector<Vertices> frames(3, f_.source.mesh.vertices);
   frames[1](17, 1) = 1e31f;
-  const absl::Status status = client_->Stream(
-      f_.source, f_.target, {frames.size(), [&](uint64_t i) { return frames[i]; }}, {},
-      [](uint64_t, Vertices) { return absl::OkStatus(); });
+  const absl::Status status =
+      client_->Stream(f_.source, f_.target, {frames.size(), [&](uint64_t i) { return frames[i]; }},
+                      {}, [](uint64_t, Vertices) { return absl::OkStatus(); });
   EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
   const std::optional<v1::ErrorDetail> detail = ErrorDetailOf(status);
   ASSERT_TRUE(detail.has_value()) << status;

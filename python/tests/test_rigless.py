@@ -24,7 +24,7 @@ from typing import Any, Iterator
 import numpy as np
 import pytest
 
-from conftest import CI, MAX_FRAMES_PER_STREAM, REPO, build_dir, missing
+from conftest import MAX_FRAMES_PER_STREAM, REPO, build_dir, missing
 
 
 def read_obj_vertices(path: Path) -> np.ndarray:

@@ -12,8 +12,6 @@ Needs the `rigless` Python package (`cmake --install` of rigless puts it into De
 python3, which Debian's Blender runs). docs/blender.md.
 """
 
-from __future__ import annotations
-
 bl_info = {
     "name": "rigless",
     "author": "rigless",
