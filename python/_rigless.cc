@@ -210,6 +210,19 @@ py::array_t<float> StackFrames(const std::vector<Vertices>& frames, py::ssize_t 
   return out;
 }
 
+// The first non-finite coordinate of `v` as "vertex i has a non-finite x coordinate (inf)",
+// or "" (the client's encoder would refuse it without saying which frame, and after the
+// frames in flight were cut off).
+std::string NonFinite(const float* data, py::ssize_t vertices) {
+  for (py::ssize_t i = 0; i < vertices * 3; ++i) {
+    if (!std::isfinite(data[i])) {
+      return absl::StrCat("vertex ", i / 3, " has a non-finite ", std::string(1, "xyz"[i % 3]),
+                          " coordinate (", data[i], ")");
+    }
+  }
+  return "";
+}
+
 std::string Lower(std::string s) {
   for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
@@ -988,6 +1001,9 @@ struct StreamJob {
                                     source->name, "' has ", source_vertices),
                        {"frames", index, source->name});
         }
+        if (const std::string bad = NonFinite(frame.data(), frame.rows()); !bad.empty()) {
+          RaiseInvalid(absl::StrCat("frame ", index, ": ", bad), {"frames", index, source->name});
+        }
       } catch (py::error_already_set& e) {
         std::lock_guard<std::mutex> lock(mutex);
         if (!cancelled) {
@@ -1062,6 +1078,9 @@ std::shared_ptr<StreamJob> StartJob(PyClient& c, const std::shared_ptr<PyMesh>& 
     job->array.resize(job->count);
     for (uint64_t f = 0; f < job->count; ++f) {
       job->array[f] = Eigen::Map<const Vertices>(a.data() + f * n * 3, n, 3);
+      if (const std::string bad = NonFinite(job->array[f].data(), n); !bad.empty()) {
+        RaiseInvalid(absl::StrCat("frame ", f, ": ", bad), {"frames", f, name});
+      }
     }
   } else if (py::isinstance<py::list>(frames) || py::isinstance<py::tuple>(frames) ||
              (!frame_count.has_value() && !py::hasattr(frames, "__len__"))) {
@@ -1076,6 +1095,9 @@ std::shared_ptr<StreamJob> StartJob(PyClient& c, const std::shared_ptr<PyMesh>& 
         RaiseInvalid(absl::StrCat("frame ", f, " has ", job->array[f].rows(), " vertices; source '",
                                   name, "' has ", n),
                      context);
+      }
+      if (const std::string bad = NonFinite(job->array[f].data(), n); !bad.empty()) {
+        RaiseInvalid(absl::StrCat("frame ", f, ": ", bad), context);
       }
     }
   } else {
@@ -1679,9 +1701,10 @@ frame before the failure was taken.
           "done",
           [](const PyStream& s) {
             std::lock_guard<std::mutex> lock(s.job->mutex);
-            return s.job->finished && s.job->ready.empty();
+            return s.job->finished && s.job->status.ok() && s.job->ready.empty();
           },
-          "The call ended and every answered frame was taken.")
+          "The stream succeeded and every frame was taken (a failed one raises from poll() "
+          "or iteration instead).")
       .def_property_readonly("cancelled",
                              [](const PyStream& s) {
                                std::lock_guard<std::mutex> lock(s.job->mutex);
@@ -1779,6 +1802,9 @@ target's replica behind a proxy).
               RaiseInvalid(absl::StrCat("pose has ", posed.rows(), " vertices; source '", s->name(),
                                         "' has ", s->ref->mesh.num_vertices()),
                            context);
+            }
+            if (const std::string bad = NonFinite(posed.data(), posed.rows()); !bad.empty()) {
+              RaiseInvalid("pose: " + bad, context);
             }
             const v1::TransferOptions options = OptionsOf(analytic, refine_iterations, 0);
             absl::StatusOr<Vertices> out;

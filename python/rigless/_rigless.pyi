@@ -289,7 +289,8 @@ class Stream:
         """True until the call has ended (or was cancelled)."""
     @property
     def done(self) -> bool:
-        """The call ended and every answered frame was taken."""
+        """The stream succeeded and every frame was taken (a failed one raises from poll()
+        or iteration instead)."""
     @property
     def cancelled(self) -> bool: ...
     @property

@@ -446,3 +446,79 @@ def test_the_example_retargets_a_shared_clip(tmp_path: Path, server: Any, shared
     assert result.returncode == 0, result.stderr + result.stdout
     assert "30 frames" in result.stdout and out.stat().st_size > 0, result.stdout
     print(f"example: {time.monotonic() - start:.1f} s")
+
+
+def test_sampling_at_given_times(rigless: ModuleType, shared: Path) -> None:
+    path = shared / "zeroad-units/biped_clip_library.glb"
+    character = rigless.load_character(path)
+    clip = character.clip("walk_relax_m")
+    motion = character.sample("walk_relax_m", times=[0.0, 0.1, 0.25], fps=40)
+    assert len(motion) == 3 and motion.fps == 40
+    np.testing.assert_array_equal(motion.frames[2], character.pose("walk_relax_m", clip.start + 0.25))
+    bvh = rigless.load_motion(shared / "mocap-bvh/01_01.bvh", times=[0.0, 1 / 24, 2 / 24])
+    assert bvh.fps == pytest.approx(24)
+    with pytest.raises(rigless.InvalidArgumentError, match="frames or times"):
+        character.sample("walk_relax_m", frames=3, times=[0.0])
+
+
+def test_a_failure_mid_stream_is_raised_after_the_frames_before_it(
+    rigless: ModuleType, client: Any, source: Any, target: Any
+) -> None:
+    bad = source.frames.copy()
+    bad[5, 0, 0] = np.inf
+    # Refused before anything is sent, naming frame and vertex.
+    with pytest.raises(rigless.InvalidArgumentError, match="frame 5: vertex 0 has a non-finite x") as early:
+        client.stream(source, bad, target)
+    assert (early.value.field, early.value.frame) == ("frames", 5)
+    # The server's refusal of frame 5 comes after the answers to frames 0..4.
+    bad[5, 0, 0] = 1e31
+    stream = client.stream(source, bad, target, buffer=16)
+    got: list[int] = []
+    with pytest.raises(rigless.InvalidArgumentError) as error:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            got += [index for index, _ in stream.poll()]
+            assert not stream.done
+            time.sleep(0.005)
+    assert got == [0, 1, 2, 3, 4] and error.value.frame == 5
+
+
+def make_certificates(folder: Path) -> None:
+    """A CA, and server and client certificates for localhost (openssl, as service_test)."""
+    script = (
+        "set -e; openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=rigless-test-ca"
+        " -keyout ca.key -out ca.pem 2>/dev/null; for n in server client; do"
+        " openssl req -newkey rsa:2048 -nodes -subj /CN=$n -keyout $n.key -out $n.csr 2>/dev/null;"
+        " printf 'subjectAltName=DNS:localhost,IP:127.0.0.1' > $n.ext;"
+        " openssl x509 -req -in $n.csr -CA ca.pem -CAkey ca.key -CAcreateserial -days 1"
+        " -extfile $n.ext -out $n.pem 2>/dev/null; done"
+    )
+    subprocess.run(["bash", "-c", script], cwd=folder, check=True)
+
+
+def test_token_and_mutual_tls(rigless: ModuleType, cli: Path, source: Any, target: Any, tmp_path: Path) -> None:
+    from conftest import TINY_MODEL
+
+    (tmp_path / "token").write_text("s3cret\n")
+    make_certificates(tmp_path)
+    flags = {
+        "auth-token-file": tmp_path / "token",
+        "tls-cert": tmp_path / "server.pem",
+        "tls-key": tmp_path / "server.key",
+        "tls-client-ca": tmp_path / "ca.pem",
+    }
+    with rigless.LocalServer(TINY_MODEL, binary=cli, threads=1, flags=flags) as server:
+        tls = {"ca": tmp_path / "ca.pem", "cert": tmp_path / "client.pem", "key": tmp_path / "client.key",
+               "server_name": "localhost"}
+        good = rigless.Client(server.address, token="s3cret", tls=tls)
+        assert good.retarget(source, source.frames[:2], target).shape[0] == 2
+        # PEM text works as well as paths.
+        pem = {k: (Path(v).read_text() if k != "server_name" else v) for k, v in tls.items()}
+        assert rigless.Client(server.address, token="s3cret", tls=pem).health() == "SERVING"
+        with pytest.raises(rigless.AuthenticationError) as refused:
+            rigless.Client(server.address, token="wrong", tls=tls, max_attempts=1).model_info()
+        assert isinstance(refused.value, PermissionError)
+        with pytest.raises(rigless.Error):
+            rigless.Client(server.address, token="s3cret", tls=True, max_attempts=1).model_info()
+        with pytest.raises(rigless.InvalidArgumentError, match="both 'cert' and 'key'"):
+            rigless.Client(server.address, tls={"cert": tmp_path / "client.pem"})
