@@ -92,6 +92,7 @@ def test_skinned_result_is_an_armature_that_plays_the_cli_result(
     print(f"skinned: {FRAMES} frames in {time.monotonic() - start:.2f} s")
     job = addon.last_job
     assert job.result.output == "SKINNED" and job.result.skin_error < 1e-3
+    print(f"skin: {skin_bones_message(job)}")
     armature = bpy.data.objects[job.result.armature]
     bones = [bone.name for bone in armature.data.bones]
     assert bones and all(name.startswith("part_") for name in bones)
@@ -117,6 +118,10 @@ def test_skinned_result_is_an_armature_that_plays_the_cli_result(
     assert len([m for m in target_obj.modifiers if m.type == "ARMATURE"]) == 1
 
     render_picture(target_obj, source_obj, frame=4)
+
+
+def skin_bones_message(job: object) -> str:
+    return f"{job.skin.num_joints} bones, playback within {job.result.skin_error:.2g} of the height of the stream"
 
 
 def render_picture(target_obj: bpy.types.Object, source_obj: bpy.types.Object, frame: int) -> None:
