@@ -69,9 +69,13 @@ def test_shape_key_source_onto_a_character_matches_the_cli(
     assert bpy.ops.rigless.retarget() == {"FINISHED"}, bpy.context.scene.rigless.status
     print(f"shape keys: {FRAMES} frames in {time.monotonic() - start:.2f} s")
     height = target.height
+    worst = 0.0
     for f in range(FRAMES):
         got = evaluated(target_obj, 1 + f)
-        assert np.abs(got - expected[f]).max() <= TOLERANCE * height, f
+        error = np.abs(got - expected[f]).max() / height
+        assert error <= TOLERANCE, (f, error)
+        worst = max(worst, error)
+    print(f"shape keys: within {worst:.1e} of the height of the CLI's output")
     # The motion is there and the rest is untouched at the end of the range.
     assert np.abs(expected[3] - target.vertices).max() > 0.01 * height
     assert bpy.context.scene.rigless.status.startswith("retargeted 6 frames onto 'knight' as one shape key")
@@ -104,12 +108,16 @@ def test_skinned_result_is_an_armature_that_plays_the_cli_result(
     height = target.height
     client = rigless.Client(server.address)
     skin = job.skin
+    worst_play = worst_cli = 0.0
     for f in range(FRAMES):
         got = evaluated(target_obj, 1 + f)
         # What the skin plays in C++ (what the CLI's skinned .glb shows) ...
-        assert np.abs(got - skin.play(f)).max() <= TOLERANCE * height, f
+        worst_play = max(worst_play, np.abs(got - skin.play(f)).max() / height)
+        assert worst_play <= TOLERANCE, f
         # ... which is the CLI's vertex stream within the skin's fit.
-        assert np.abs(got - expected[f]).max() <= (job.result.skin_error + TOLERANCE) * height, f
+        worst_cli = max(worst_cli, np.abs(got - expected[f]).max() / height)
+        assert worst_cli <= job.result.skin_error + TOLERANCE, f
+    print(f"skinned: within {worst_play:.1e} of the height of the skin's playback, {worst_cli:.1e} of the CLI's output")
     assert client.health() == "SERVING"
 
     # Retargeting again replaces the result instead of stacking a second rig.
@@ -117,7 +125,8 @@ def test_skinned_result_is_an_armature_that_plays_the_cli_result(
     assert len([o for o in bpy.data.objects if o.type == "ARMATURE"]) == 1
     assert len([m for m in target_obj.modifiers if m.type == "ARMATURE"]) == 1
 
-    render_picture(target_obj, source_obj, frame=4)
+    # Frame 3: the walker's stride is widest there (and the Knight's: its feet 0.14 of its height apart).
+    render_picture(target_obj, source_obj, frame=3)
 
 
 def skin_bones_message(job: object) -> str:
@@ -126,20 +135,28 @@ def skin_bones_message(job: object) -> str:
 
 def render_picture(target_obj: bpy.types.Object, source_obj: bpy.types.Object, frame: int) -> None:
     """Cycles on the CPU (headless Blender has no GL context for Workbench): the source on
-    the left, the retargeted Knight on the right; checks the Knight's pixels sit where its
+    the left, the retargeted Knight on the right, seen from 40° off their front (a walk's
+    stride is along the view axis of a front view); checks the Knight's pixels sit where its
     evaluated mesh projects."""
     from bpy_extras.object_utils import world_to_camera_view
 
     scene = bpy.context.scene
     scene.frame_set(frame)
 
+    yaw = np.radians(-40.0)  # the camera turned from looking along +Y towards the characters' right
+    right = np.array([np.cos(yaw), np.sin(yaw), 0.0])  # the picture's x axis in the world
+    look = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+
     def bounds(obj: bpy.types.Object) -> tuple:
-        points = to_blender(evaluated(obj, frame))
+        """(min, max) of the evaluated mesh along the picture's x, the view axis and up."""
+        points = to_blender(evaluated(obj, frame)) @ np.stack([right, look, [0, 0, 1]]).T
         return points.min(axis=0), points.max(axis=0)
 
-    # The walker beside the Knight, for the picture only (after the retarget).
+    # The walker beside the Knight, to its left in the picture (for the picture only: after
+    # the retarget).
     (t_lo, t_hi), (s_lo, s_hi) = bounds(target_obj), bounds(source_obj)
-    source_obj.location.x = t_lo[0] - s_hi[0] - 0.25 * (t_hi[2] - t_lo[2])
+    shift = t_lo[0] - s_hi[0] - 0.25 * (t_hi[2] - t_lo[2])
+    source_obj.location = tuple(np.array(source_obj.location) + shift * right)
     (s_lo, s_hi) = bounds(source_obj)
     lo, hi = np.minimum(t_lo, s_lo), np.maximum(t_hi, s_hi)
     for obj, colour in ((target_obj, (0.95, 0.3, 0.05, 1)), (source_obj, (0.5, 0.53, 0.58, 1))):
@@ -153,9 +170,9 @@ def render_picture(target_obj: bpy.types.Object, source_obj: bpy.types.Object, f
     scene.collection.objects.link(camera)
     camera.data.type = "ORTHO"
     camera.data.ortho_scale = 1.1 * max(hi[0] - lo[0], (hi[2] - lo[2]) * width_px / height_px)
-    centre = (lo + hi) / 2
-    camera.location = (centre[0], lo[1] - 10.0, centre[2])
-    camera.rotation_euler = (np.pi / 2, 0.0, 0.0)  # looking along +Y at the characters' fronts
+    centre = (lo + hi) / 2  # in (right, look, up)
+    camera.location = tuple(centre[0] * right + (lo[1] - 10.0) * look + [0, 0, centre[2]])
+    camera.rotation_euler = (np.pi / 2, 0.0, yaw)  # looking along `look`, `right` to the right
     scene.camera = camera
     sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
     sun.data.energy = 2.5
@@ -253,8 +270,9 @@ def test_armature_driven_source(addon: ModuleType, rigless: ModuleType, server: 
     assert np.abs(frames[-1] - frames[0]).max() > 0.3  # it did bend
     rest = rigless.Mesh(to_rigless(vertices), addon.scene.mesh_faces(tube.data), "tube")
     expected = rigless.Client(server.address).retarget(rest, frames, target)
-    for f in range(FRAMES):
-        assert np.abs(evaluated(knight, 1 + f) - expected[f]).max() <= TOLERANCE * target.height, f
+    errors = [np.abs(evaluated(knight, 1 + f) - expected[f]).max() / target.height for f in range(FRAMES)]
+    assert max(errors) <= TOLERANCE, errors
+    print(f"armature source: within {max(errors):.1e} of the height of the package's result")
 
 
 def test_bvh_source_matches_the_cli(
@@ -270,8 +288,9 @@ def test_bvh_source_matches_the_cli(
     assert bpy.ops.rigless.retarget() == {"FINISHED"}, bpy.context.scene.rigless.status
     expected = cli_frames(cli, server, ["--source", bvh, "--frames", 4], shared / TARGET_FILE, tmp_path / "cli")
     knight = bpy.data.objects["knight"]
-    for f in range(4):
-        assert np.abs(evaluated(knight, 1 + f) - expected[f]).max() <= TOLERANCE * target.height, f
+    errors = [np.abs(evaluated(knight, 1 + f) - expected[f]).max() / target.height for f in range(4)]
+    assert max(errors) <= TOLERANCE, errors
+    print(f"BVH: within {max(errors):.1e} of the height of the CLI's output")
 
 
 def test_cancel_stops_the_stream_and_leaves_the_target_unchanged(
