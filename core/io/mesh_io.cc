@@ -6,6 +6,7 @@
 #include <OpenMesh/Core/IO/importer/BaseImporter.hh>
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <cstdint>
 #include <fstream>
 #include <mutex>
@@ -115,7 +116,11 @@ std::string PlyHeaderProblem(const std::filesystem::path& path) {
 // on a face corner without a vertex index, "f /3" (found by fuzz/mesh_fuzzer). So every
 // face line is checked here first: at least 3 corners, each "v", "v/t", "v//n" or "v/t/n"
 // with v a non-zero integer (negative counts back from the last vertex) and t, n integers.
-// Returns an empty string when every face line is well-formed, else the reason.
+// Vertex lines are checked too: OpenMesh skips a "v" line whose coordinates do not parse
+// ("nan", "inf", "1e999"), so the user saw a bad face further on instead of the line at
+// fault. Every "v" line needs 3 finite numbers (what follows them, w or a colour, is
+// OpenMesh's to read).
+// Returns an empty string when every face and vertex line is well-formed, else the reason.
 std::string ObjProblem(const std::filesystem::path& path) {
   const auto integer = [](std::string_view text, bool allow_empty) {
     if (text.empty()) return allow_empty;
@@ -125,10 +130,28 @@ std::string ObjProblem(const std::filesystem::path& path) {
   };
   std::ifstream in(path, std::ios::binary);
   std::string line;
+  int vertices = 0;
   for (int number = 1; std::getline(in, line); ++number) {
     std::istringstream split(line);
     std::string keyword;
-    if (!(split >> keyword) || keyword != "f") continue;
+    if (!(split >> keyword)) continue;
+    if (keyword == "v") {
+      ++vertices;
+      for (int axis = 0; axis < 3; ++axis) {
+        std::string word;
+        double value = 0;
+        if (!(split >> word)) {
+          return absl::StrCat("line ", number, ": vertex ", vertices, " has ", axis,
+                              " coordinates; a vertex needs x, y and z");
+        }
+        if (!absl::SimpleAtod(word, &value) || !std::isfinite(value)) {
+          return absl::StrCat("line ", number, ": vertex ", vertices, " coordinate ", std::string(1, "xyz"[axis]),
+                              " is '", word.substr(0, 40), "', not a finite number");
+        }
+      }
+      continue;
+    }
+    if (keyword != "f") continue;
     int corners = 0;
     for (std::string corner; split >> corner; ++corners) {
       const std::vector<std::string> parts = absl::StrSplit(corner, '/');
