@@ -223,7 +223,8 @@ TEST(PreparedMeshCacheTest, PreparesEachPathOnce) {
   EXPECT_NE(first->get(), other->get());
 }
 
-// The model on clips: smoothing the part transforms lowers jitter and acceleration error.
+// The model on clips: smoothing the part transforms lowers jitter; the model alone is as
+// smooth as the ground truth.
 TEST(DevSeqTest, TemporalFilterLowersTheModelsJitter) {
   RIGLESS_REQUIRE_SHARED();
   auto clips = ReadSequenceManifest(*testing::SharedDir() / "eval/dev-seq/manifest.jsonl");
@@ -239,7 +240,11 @@ TEST(DevSeqTest, TemporalFilterLowersTheModelsJitter) {
   ASSERT_TRUE(a.ok() && b.ok());
   ASSERT_TRUE(a->overall.jitter_ratio && b->overall.jitter_ratio);
   EXPECT_LT(*b->overall.jitter_ratio, *a->overall.jitter_ratio);
-  EXPECT_LT(b->overall.acceleration_error_percent, a->overall.acceleration_error_percent);
+  // The shipped model does not shake on its own (models/default/README.md: jitter ratio 0.99
+  // on these clips; the previous default's was 2.02): inside 0.8-1.25 without any filter.
+  // The filter then only lags (acceleration error up, not down), so it is off by default.
+  EXPECT_GT(*a->overall.jitter_ratio, 0.8);
+  EXPECT_LT(*a->overall.jitter_ratio, 1.25);
 }
 
 }  // namespace

@@ -5,6 +5,9 @@
 // model, so the clean clip is the ground truth. Smoothing must lower the jitter (vertex
 // acceleration beyond the clean motion's own: what the eye sees as shaking) while the
 // accuracy (mean vertex error against the clean clip) stays about the same. Prints both.
+// A fixed weight cannot do both on this fast clip: it smooths but lags (error x1.40 at 0.6
+// with the slot-trained default model). The speed-adaptive filter (TemporalFilterOptions::
+// speed_scale, docs/service.md) follows fast motion and smooths the rest.
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -55,8 +58,9 @@ TEST(TemporalFilterClipTest, SmoothingLowersJitterAtASmallAccuracyCost) {
   const float height =
       character->rest.vertices.col(1).maxCoeff() - character->rest.vertices.col(1).minCoeff();
 
-  auto run = [&](float smoothing) {
-    auto filter = *PartTransformFilter::Create({.smoothing = smoothing});
+  auto run = [&](float smoothing, float speed_scale) {
+    auto filter =
+        *PartTransformFilter::Create({.smoothing = smoothing, .speed_scale = speed_scale});
     TransferOptions options;
     options.filter = &filter;
     std::vector<Vertices> out;
@@ -74,16 +78,18 @@ TEST(TemporalFilterClipTest, SmoothingLowersJitterAtASmallAccuracyCost) {
     r.jitter /= (frames - 2) * height;
     return r;
   };
-  const SequenceQuality off = run(0);
-  const SequenceQuality on = run(0.6f);
+  const SequenceQuality off = run(0, 0);
+  const SequenceQuality fixed = run(0.6f, 0);
+  const SequenceQuality adaptive = run(0.8f, 0.01f);
   std::printf(
-      "BCN_Epileptic 'Epileptisch' + capture noise onto itself, %d frames: jitter %.5f -> %.5f "
-      "(x%.2f), "
-      "error %.4f -> %.4f of the height (x%.2f)\n",
-      frames, off.jitter, on.jitter, on.jitter / off.jitter, off.error, on.error,
-      on.error / off.error);
-  EXPECT_LT(on.jitter, 0.5 * off.jitter);
-  EXPECT_LT(on.error, 1.1 * off.error);
+      "BCN_Epileptic 'Epileptisch' + capture noise onto itself, %d frames: jitter %.5f, error "
+      "%.4f of the height; fixed 0.6: jitter x%.2f, error x%.2f; adaptive 0.8 / 0.01: jitter "
+      "x%.2f, error x%.2f\n",
+      frames, off.jitter, off.error, fixed.jitter / off.jitter, fixed.error / off.error,
+      adaptive.jitter / off.jitter, adaptive.error / off.error);
+  EXPECT_LT(fixed.jitter, 0.5 * off.jitter);  // a fixed weight smooths ...
+  EXPECT_LT(adaptive.jitter, 0.6 * off.jitter);  // ... and so does the adaptive filter,
+  EXPECT_LT(adaptive.error, off.error);          // without losing accuracy (no lag)
 }
 
 }  // namespace
