@@ -93,7 +93,11 @@ def test_cli_reports_the_meshes_a_resume_uploaded_again(tmp_path: Path) -> None:
     restarted = None
     command = [str(cl.rigless_binary()), "retarget", "--server", replica.address,
                "--source", "/usr/share/assimp/models/X/BCN_Epileptic.X", "--clip", "Epileptisch",
-               "--target", "/usr/share/assimp/models/X/Testwuson.X", "--frames", str(FRAMES)]
+               "--target", "/usr/share/assimp/models/X/Testwuson.X", "--frames", str(FRAMES),
+               # The untrained tiny model's soft weights and wild transforms are not a top-8
+               # skin (the CLI rightly refuses skinned output for them); this test is about
+               # uploads and resumes, so it writes morph targets.
+               "--output-mode", "morph"]
     env = {k: v for k, v in os.environ.items() if not k.startswith("RIGLESS_")}
     try:
         # The first run leaves both meshes on the replica: the second one uploads none...
