@@ -37,8 +37,8 @@
 #include "core/io/character.h"
 #include "core/io/mesh_io.h"
 #include "core/model/network.h"
-#include "core/model/simd_kernels.h"
 #include "core/retarget/retargeter.h"
+#include "core/simd/simd_kernels.h"
 #include "tests/testing/test_meshes.h"
 
 namespace {

@@ -204,7 +204,7 @@ def render(res, repo: Path) -> str:
     L.append(f"- Load average at start {m['loadavg']}, at end {m.get('loadavg_end')}")
     kern = sorted({r["kernels"] for r in res["rows"] if r.get("kind") == "frame" and "kernels" in r})
     L.append(f"- {m['compiler']}; {m['cmake']}; Eigen {m['eigen']}; Release (-O3, portable x86-64 baseline); "
-             f"the network's layers are dispatched at run time (`core/model/simd_kernels.h`), kernels used: "
+             f"the network's layers are dispatched at run time (`core/simd/simd_kernels.h`), kernels used: "
              f"{', '.join(kern) or '?'}")
     L.append(f"- {m['python']} (/usr/bin/python3), torch {m['torch']}, matplotlib {m['matplotlib']}")
     blas = next((r["blas"] for r in res["rows"] if r.get("kind") == "torch_frame"), None)
@@ -462,7 +462,7 @@ def render(res, repo: Path) -> str:
                 sym = sym[:110] + "…"
             L.append(f"| {t['percent']:.1f} | `{sym}` |")
         L.append("\n`rigless_eigen_avx512::…gebp_kernel` is Eigen's AVX-512 micro-kernel in the run-time "
-                 "dispatched copy (`core/model/simd_kernels.h`): the GEMMs of the EdgeConv trunk and the "
+                 "dispatched copy (`core/simd/simd_kernels.h`): the GEMMs of the EdgeConv trunk and the "
                  "encoder MLPs. `EdgeConvForward` (gather + max over incoming edges) is next; prepare "
                  "(OpenMesh decimation, memcmp/malloc) shares the process. History: with the portable "
                  "SSE2 build the same profile was 64 % in the 4-wide `gebp_kernel<…, 8, 4>`; dispatching "

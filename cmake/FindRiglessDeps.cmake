@@ -1,4 +1,4 @@
-# Third-party libraries of rigless_core, all from Debian 12 packages (scripts/install-deps).
+# Third-party libraries of the core/ targets, all from Debian 12 packages (scripts/install-deps).
 find_package(draco REQUIRED CONFIG)
 find_package(OpenMesh REQUIRED CONFIG)
 find_package(meshoptimizer REQUIRED CONFIG)

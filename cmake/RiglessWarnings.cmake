@@ -36,7 +36,7 @@ elseif(RIGLESS_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-# A unit test beside its code: rigless_add_test(name SOURCES a_test.cc LIBS rigless_core).
+# A unit test beside its code: rigless_add_test(name SOURCES a_test.cc LIBS rigless_geometry).
 # Nothing when tests are off (RIGLESS_BUILD_TESTS=OFF).
 function(rigless_add_test name)
   if(NOT RIGLESS_BUILD_TESTS)

@@ -21,9 +21,9 @@
 #include <string_view>
 
 #include "core/codec/draco_codec.h"
-#include "core/geometry/proxy.h"
-#include "core/io/validate.h"
+#include "core/geometry/validate.h"
 #include "core/preprocess/normalize.h"
+#include "core/preprocess/proxy.h"
 #include "fuzz/fuzz_util.h"
 
 namespace {

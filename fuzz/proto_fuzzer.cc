@@ -36,7 +36,7 @@
 #include "core/codec/content_hash.h"
 #include "core/codec/draco_codec.h"
 #include "core/codec/frame_codec.h"
-#include "core/io/validate.h"
+#include "core/geometry/validate.h"
 #include "core/retarget/temporal_filter.h"
 #include "fuzz/fuzz_util.h"
 #include "rigless/v1/rigless.pb.h"

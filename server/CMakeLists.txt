@@ -1,4 +1,4 @@
-# rigless_server: the gRPC service over rigless_core (docs/ARCHITECTURE.md), and the
+# rigless_server: the gRPC service over the core/ libraries (docs/architecture.md), and the
 # rigless-server binary. Metrics are our own Prometheus client (server/metrics/):
 # prometheus-cpp is not packaged in Debian 12.
 add_subdirectory(metrics)
@@ -7,7 +7,7 @@ add_library(rigless_server STATIC
   call_watchdog.cc errors.cc flags.cc log.cc mesh_cache.cc prepare_queue.cc run.cc server.cc
   service.cc service_metrics.cc worker_pool.cc)
 target_link_libraries(rigless_server
-  PUBLIC rigless_core rigless_proto rigless_wire rigless_metrics gRPC::grpc++
+  PUBLIC rigless_retarget rigless_codec rigless_simd rigless_proto rigless_wire rigless_metrics gRPC::grpc++
   PRIVATE gRPC::grpc++_reflection OpenSSL::Crypto)
 rigless_target_warnings(rigless_server)
 

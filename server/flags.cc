@@ -8,7 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/strip.h"
-#include "core/io/read_file.h"
+#include "core/base/read_file.h"
 
 namespace rigless::server {
 namespace {

@@ -13,7 +13,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "core/io/validate.h"
+#include "core/geometry/validate.h"
 #include "server/mesh_cache.h"
 #include "server/prepare_queue.h"
 #include "server/service.h"

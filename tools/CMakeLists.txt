@@ -1,4 +1,4 @@
-# Command-line tools over rigless_core (rigless-render, rigless-eval, ...).
+# Command-line tools over the core/ libraries (rigless-render, rigless-eval, ...).
 file(GLOB tool_lists RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/*/CMakeLists.txt)
 foreach(list ${tool_lists})
   get_filename_component(tool ${list} DIRECTORY)

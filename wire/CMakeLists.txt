@@ -1,6 +1,6 @@
 # rigless_wire: rigless.v1 messages <-> core types, shared by server/ and client/.
 add_library(rigless_wire STATIC wire.cc)
-target_link_libraries(rigless_wire PUBLIC rigless_core rigless_proto)
+target_link_libraries(rigless_wire PUBLIC rigless_codec rigless_proto)
 rigless_target_warnings(rigless_wire)
 if(RIGLESS_BUILD_TESTS)
   rigless_add_test(wire_test SOURCES wire_test.cc LIBS rigless_wire)

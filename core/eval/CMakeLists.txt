@@ -1,12 +1,14 @@
-# Evaluation: manifests of pose-transfer cases, predictors under test, the runners.
-target_sources(rigless_core PRIVATE manifest.cc predictor.cc model_predictor.cc runner.cc
+# rigless_eval: evaluation (docs/evaluation.md): manifests of pose-transfer cases, the
+# predictors under test and the baselines, the runners and their JSON reports.
+add_library(rigless_eval STATIC manifest.cc predictor.cc model_predictor.cc runner.cc
   part_transfer.cc parts_library.cc part_predictors.cc sequence.cc report_json.cc)
+target_link_libraries(rigless_eval PUBLIC rigless_retarget rigless_quality rigless_io
+  PRIVATE nlohmann_json::nlohmann_json)
+rigless_target_warnings(rigless_eval)
 
-if(RIGLESS_BUILD_TESTS)
-  rigless_add_test(manifest_test SOURCES manifest_test.cc LIBS rigless_core)
-  rigless_add_test(runner_test SOURCES runner_test.cc LIBS rigless_core)
-  rigless_add_test(part_transfer_test SOURCES part_transfer_test.cc LIBS rigless_core)
-  rigless_add_test(parts_library_test SOURCES parts_library_test.cc LIBS rigless_core)
-  rigless_add_test(part_predictors_test SOURCES part_predictors_test.cc LIBS rigless_core)
-  rigless_add_test(sequence_test SOURCES sequence_test.cc LIBS rigless_core)
-endif()
+rigless_add_test(manifest_test SOURCES manifest_test.cc LIBS rigless_eval)
+rigless_add_test(runner_test SOURCES runner_test.cc LIBS rigless_eval)
+rigless_add_test(part_transfer_test SOURCES part_transfer_test.cc LIBS rigless_eval)
+rigless_add_test(parts_library_test SOURCES parts_library_test.cc LIBS rigless_eval)
+rigless_add_test(part_predictors_test SOURCES part_predictors_test.cc LIBS rigless_eval)
+rigless_add_test(sequence_test SOURCES sequence_test.cc LIBS rigless_eval)

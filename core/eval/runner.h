@@ -12,8 +12,8 @@
 #include "absl/types/span.h"
 #include "core/eval/manifest.h"
 #include "core/eval/predictor.h"
-#include "core/metrics/part_consistency.h"
-#include "core/metrics/pose_metrics.h"
+#include "core/quality/part_consistency.h"
+#include "core/quality/pose_metrics.h"
 
 namespace rigless {
 

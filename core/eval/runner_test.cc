@@ -294,7 +294,7 @@ TEST(DevSetTest, IdentityBaselineMovesEveryGroupAndMatchesADirectComputation) {
     EXPECT_GT(g.pmd_milli, 0.0) << g.group;
   }
 
-  // Recompute MVE of one case from the files, independently of core/metrics.
+  // Recompute MVE of one case from the files, independently of core/quality.
   const EvalCase& c = (*cases)[cases->size() / 2];
   auto rest = ReadMesh(c.target_rest);
   auto posed = ReadMesh(c.target_posed);

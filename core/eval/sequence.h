@@ -1,7 +1,7 @@
 // Runs a Predictor frame by frame over clip sequences (manifest.h, SequenceCase) and
 // aggregates per-frame and temporal metrics per group and overall (docs/evaluation.md,
 // "Clip sequences"): MVE, PMD and edge error averaged over a clip's frames,
-// acceleration error and jitter ratio over the clip (core/metrics/temporal_metrics.h).
+// acceleration error and jitter ratio over the clip (core/quality/temporal_metrics.h).
 #pragma once
 
 #include <functional>
@@ -14,7 +14,7 @@
 #include "core/eval/manifest.h"
 #include "core/eval/predictor.h"
 #include "core/eval/runner.h"
-#include "core/metrics/temporal_metrics.h"
+#include "core/quality/temporal_metrics.h"
 
 namespace rigless {
 

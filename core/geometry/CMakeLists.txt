@@ -1,9 +1,8 @@
-# Geometry: the Mesh type (header only), nearest-triangle queries, proxy meshes.
-target_sources(rigless_core PRIVATE triangle_grid.cc proxy.cc)
-# meshopt_simplify decimates the proxy (proxy.cc); libmeshoptimizer-dev.
-target_link_libraries(rigless_core PRIVATE meshoptimizer::meshoptimizer)
+# rigless_geometry: the Mesh type (header only), validation of untrusted meshes,
+# nearest-triangle queries. Eigen and abseil only: the client package is built on it.
+add_library(rigless_geometry STATIC triangle_grid.cc validate.cc)
+target_link_libraries(rigless_geometry PUBLIC rigless_base)
+rigless_target_warnings(rigless_geometry)
 
-if(RIGLESS_BUILD_TESTS)
-  rigless_add_test(triangle_grid_test SOURCES triangle_grid_test.cc LIBS rigless_core)
-  rigless_add_test(proxy_test SOURCES proxy_test.cc LIBS rigless_core)
-endif()
+rigless_add_test(triangle_grid_test SOURCES triangle_grid_test.cc LIBS rigless_geometry)
+rigless_add_test(validate_test SOURCES validate_test.cc LIBS rigless_geometry GTest::gmock)

@@ -1,6 +1,6 @@
 // Nearest-triangle queries: which triangle of a mesh is closest to a point, and
 // where on it (barycentric coordinates). Used to map the vertices of a full
-// mesh onto its decimated proxy (core/geometry/proxy.h).
+// mesh onto its decimated proxy (core/preprocess/proxy.h).
 #pragma once
 
 #include <Eigen/Core>

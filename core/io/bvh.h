@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/base/matrix.h"
 
 namespace rigless {
 
@@ -47,10 +48,6 @@ struct BvhJoint {
   // frame; usually empty or one.
   std::vector<Eigen::Vector3f> end_sites;
 };
-
-// Channel values, one row per frame, one column per channel (joints' channels
-// concatenated in joint order). Positions in file units, rotations in degrees.
-using BvhFrames = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // A parsed BVH file. Plain value; immutable use is safe from many threads.
 struct BvhMotion {

@@ -7,7 +7,7 @@
 //   * vertices keep exactly the file's order (row i = the i-th vertex of the file),
 //   * every face is kept: non-manifold edges and vertices, several connected
 //     components, isolated vertices and degenerate faces (ValidateMesh in
-//     core/io/validate.h decides what to drop). One exception is OpenMesh's OBJ
+//     core/geometry/validate.h decides what to drop). One exception is OpenMesh's OBJ
 //     reader, which removes repeated corners from a face ("f 2 4 3 2" becomes
 //     the triangle 2 4 3) and skips faces left with fewer than three; OFF and PLY
 //     faces with repeated corners are returned as they are,

@@ -19,10 +19,10 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "core/base/read_file.h"
 #include "core/base/status_macros.h"
 #include "core/base/version.h"
 #include "core/io/character_importer.h"
-#include "core/io/read_file.h"
 #include "core/skinning/lbs_fit.h"
 
 namespace rigless {

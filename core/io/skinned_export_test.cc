@@ -8,7 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 
-#include "core/io/read_file.h"
+#include "core/base/read_file.h"
 #include "core/skinning/lbs_fit.h"
 #include "tests/testing/shared_assets.h"
 

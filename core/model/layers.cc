@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "core/model/simd_kernels.h"
+#include "core/simd/simd_kernels.h"
 
 namespace rigless {
 namespace {

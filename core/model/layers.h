@@ -10,9 +10,9 @@
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
-#include "core/model/simd_kernels.h"
 #include "core/model/workspace.h"
 #include "core/preprocess/graph.h"
+#include "core/simd/simd_kernels.h"
 
 namespace rigless {
 

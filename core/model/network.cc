@@ -5,8 +5,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
-#include "core/model/simd_kernels.h"
 #include "core/model/tensor_names.h"
+#include "core/simd/simd_kernels.h"
 
 namespace rigless {
 namespace {

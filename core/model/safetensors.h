@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/base/matrix.h"
 
 namespace rigless {
 
@@ -29,9 +30,6 @@ enum class DType { kF64, kF32, kF16, kI64, kI32, kI16, kI8, kU8, kBool };
 
 // "F32", "I32", ... (the header spelling).
 std::string_view DTypeName(DType dtype);
-
-using RowMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using RowMatrixXi = Eigen::Matrix<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 struct TensorEntry {
   DType dtype = DType::kF32;

@@ -11,9 +11,9 @@
 #include <cstddef>
 #include <vector>
 
-namespace rigless {
+#include "core/base/matrix.h"
 
-using RowMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+namespace rigless {
 
 // Buffers of one forward pass; buffers with different slots never alias.
 enum class WorkspaceSlot {

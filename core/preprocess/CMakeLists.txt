@@ -1,13 +1,13 @@
-# Preprocessing shared by serving and training: normalisation, normals, vertex graph, features.
-target_sources(rigless_core PRIVATE
-  normalize.cc
-  normals.cc
-  graph.cc
-  features.cc)
+# rigless_preprocess: what serving and training both do to a mesh before the network sees
+# it: normalisation, normals, the vertex graph, features, and proxy meshes (meshoptimizer
+# then OpenMesh decimation, docs/proxy.md).
+add_library(rigless_preprocess STATIC normalize.cc normals.cc graph.cc features.cc proxy.cc)
+target_link_libraries(rigless_preprocess PUBLIC rigless_geometry
+  PRIVATE OpenMeshCore OpenMeshTools meshoptimizer::meshoptimizer)
+rigless_target_warnings(rigless_preprocess)
 
-if(RIGLESS_BUILD_TESTS)
-  rigless_add_test(normalize_test SOURCES normalize_test.cc LIBS rigless_core)
-  rigless_add_test(normals_test SOURCES normals_test.cc LIBS rigless_core)
-  rigless_add_test(graph_test SOURCES graph_test.cc LIBS rigless_core)
-  rigless_add_test(features_test SOURCES features_test.cc LIBS rigless_core)
-endif()
+rigless_add_test(normalize_test SOURCES normalize_test.cc LIBS rigless_preprocess)
+rigless_add_test(normals_test SOURCES normals_test.cc LIBS rigless_preprocess)
+rigless_add_test(graph_test SOURCES graph_test.cc LIBS rigless_preprocess)
+rigless_add_test(features_test SOURCES features_test.cc LIBS rigless_preprocess)
+rigless_add_test(proxy_test SOURCES proxy_test.cc LIBS rigless_preprocess rigless_io rigless_skinning)

@@ -9,14 +9,11 @@
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
+#include "core/base/matrix.h"
 #include "core/geometry/mesh.h"
 #include "core/preprocess/normalize.h"
 
 namespace rigless {
-
-// N×6 float, row i = [x, y, z, n_x, n_y, n_z]. Row-major: the layout of a
-// numpy (N, 6) array and of the network's first layer input.
-using VertexFeatureMatrix = Eigen::Matrix<float, Eigen::Dynamic, 6, Eigen::RowMajor>;
 
 // Features of a rest mesh or a posed frame of it. `vertices` are in asset
 // units; `normalization` is the REST mesh's (ComputeNormalization(rest)), also

@@ -14,12 +14,10 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/base/matrix.h"
 #include "core/geometry/mesh.h"
 
 namespace rigless {
-
-// E×2 directed edges, row e = (src, dst), int32.
-using EdgeList = Eigen::Matrix<int32_t, Eigen::Dynamic, 2, Eigen::RowMajor>;
 
 struct VertexGraph {
   std::vector<int32_t> row_offsets;  // N+1, row_offsets[0] = 0, row_offsets[N] = E

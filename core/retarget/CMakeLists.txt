@@ -1,4 +1,9 @@
-target_sources(rigless_core PRIVATE refine.cc retargeter.cc temporal_filter.cc)
-rigless_add_test(retargeter_test SOURCES retargeter_test.cc LIBS rigless_core)
-rigless_add_test(refine_test SOURCES refine_test.cc LIBS rigless_core)
-rigless_add_test(temporal_filter_test SOURCES temporal_filter_test.cc LIBS rigless_core)
+# rigless_retarget: the Retargeter entry point (prepare a mesh once, transfer poses
+# between prepared meshes), refinement and the temporal filter of part transforms.
+add_library(rigless_retarget STATIC refine.cc retargeter.cc temporal_filter.cc)
+target_link_libraries(rigless_retarget PUBLIC rigless_model)
+rigless_target_warnings(rigless_retarget)
+
+rigless_add_test(retargeter_test SOURCES retargeter_test.cc LIBS rigless_retarget)
+rigless_add_test(refine_test SOURCES refine_test.cc LIBS rigless_retarget)
+rigless_add_test(temporal_filter_test SOURCES temporal_filter_test.cc LIBS rigless_retarget)

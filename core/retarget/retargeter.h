@@ -21,11 +21,11 @@
 
 #include "absl/status/statusor.h"
 #include "core/geometry/mesh.h"
-#include "core/geometry/proxy.h"
-#include "core/io/validate.h"
+#include "core/geometry/validate.h"
 #include "core/model/network.h"
 #include "core/model/transfer.h"
 #include "core/preprocess/normalize.h"
+#include "core/preprocess/proxy.h"
 #include "core/retarget/refine.h"
 #include "core/retarget/temporal_filter.h"
 #include "core/skinning/articulation.h"
@@ -34,7 +34,7 @@
 namespace rigless {
 
 struct RetargeterOptions {
-  // Limits every prepared mesh must satisfy (core/io/validate.h defaults).
+  // Limits every prepared mesh must satisfy (core/geometry/validate.h defaults).
   MeshLimits limits;
   // Proxy face budget; 0 (default) = the model's own budget (ModelConfig::
   // proxy_face_budget, the size it was trained on). Changing it changes results.

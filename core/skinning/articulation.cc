@@ -5,7 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
-#include "core/model/simd_kernels.h"
+#include "core/simd/simd_kernels.h"
 #include "core/skinning/rotation.h"
 
 namespace rigless {
@@ -192,7 +192,7 @@ absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const Pa
   }
   // A_k as 4×4 column-major affines (last row zero): blending 16 floats uses whole SIMD
   // registers with no shuffles. The blend runs in the widest SIMD copy the CPU has
-  // (core/model/simd_kernels.h): 100k vertices × 8 influences were 1.4 ms in portable
+  // (core/simd/simd_kernels.h): 100k vertices × 8 influences were 1.4 ms in portable
   // SSE2 code, a seventh of a 5k-proxy frame.
   std::vector<Eigen::Matrix4f, Eigen::aligned_allocator<Eigen::Matrix4f>> affine(num_parts);
   for (int p = 0; p < num_parts; ++p) {

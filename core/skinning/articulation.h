@@ -18,19 +18,10 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "core/base/matrix.h"
 #include "core/geometry/mesh.h"
 
 namespace rigless {
-
-// N×K skinning weights, row i = vertex i (each row on the simplex when it comes
-// from the network's softmax). Row-major: the layout of the network output
-// and of a numpy (N, K) array.
-using DenseWeights = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-// K×3 part centres, row k = C_k.
-using PartCentres = Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>;
-// K×7 encoded part transforms, row k = [t_x, t_y, t_z, q_w, q_x, q_y, q_z]
-// (MODEL.md's [t(3), quaternion wxyz(4)], what the decoder predicts).
-using PartTransformVectors = Eigen::Matrix<float, Eigen::Dynamic, 7, Eigen::RowMajor>;
 
 // The weight added to every part's mass in part centres and part pooling. The
 // same ε as the network's H = W / (Σ W + ε) (ModelConfig::part_weight_eps, and

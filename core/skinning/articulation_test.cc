@@ -9,7 +9,7 @@
 #include <numeric>
 #include <random>
 
-#include "core/model/simd_kernels.h"
+#include "core/simd/simd_kernels.h"
 #include "core/skinning/rotation.h"
 #include "core/skinning/test_util.h"
 

@@ -4,12 +4,11 @@
 #include <Eigen/SVD>
 
 #include "absl/strings/str_cat.h"
+#include "core/base/matrix.h"
 #include "core/base/status_macros.h"
 
 namespace rigless {
 namespace {
-
-using RowVectors3d = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
 
 absl::Status CheckInputs(int n_rest, const DenseWeights& weights, const RigidFitOptions& options) {
   if (n_rest == 0) return absl::InvalidArgumentError("cannot fit part transforms without vertices");
@@ -74,8 +73,8 @@ absl::StatusOr<PartTransforms> FitPartTransformsReference(const Vertices& rest,
   // far below the tolerances a reference is compared with.
   ASSIGN_OR_RETURN(const PartCentres rest_centres_f, ComputePartCentres(rest, weights));
   ASSIGN_OR_RETURN(const PartCentres posed_centres_f, ComputePartCentres(posed, weights));
-  const RowVectors3d rest_centres = rest_centres_f.cast<double>();
-  const RowVectors3d posed_centres = posed_centres_f.cast<double>();
+  const RowMatrix<double, 3> rest_centres = rest_centres_f.cast<double>();
+  const RowMatrix<double, 3> posed_centres = posed_centres_f.cast<double>();
 
   std::vector<Eigen::Matrix3d> covariance(k, Eigen::Matrix3d::Zero());
   std::vector<int> count(k, 0);

@@ -7,7 +7,7 @@ add_test(NAME parity_generate_goldens
 set_tests_properties(parity_generate_goldens PROPERTIES FIXTURES_SETUP parity_goldens TIMEOUT 300)
 
 add_executable(parity_test parity_test.cc)
-target_link_libraries(parity_test PRIVATE rigless_core rigless_testing nlohmann_json::nlohmann_json
+target_link_libraries(parity_test PRIVATE rigless_model rigless_io rigless_testing nlohmann_json::nlohmann_json
                       GTest::gtest GTest::gtest_main)
 rigless_target_warnings(parity_test)
 add_test(NAME parity_test COMMAND parity_test)

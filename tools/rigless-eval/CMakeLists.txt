@@ -1,5 +1,5 @@
 add_executable(rigless-eval main.cc)
-target_link_libraries(rigless-eval PRIVATE rigless_core)
+target_link_libraries(rigless-eval PRIVATE rigless_eval)
 rigless_target_warnings(rigless-eval)
 
 if(RIGLESS_BUILD_TESTS)

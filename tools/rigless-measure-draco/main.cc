@@ -22,9 +22,9 @@
 
 #include "absl/status/statusor.h"
 #include "core/codec/draco_codec.h"
-#include "core/geometry/proxy.h"
 #include "core/io/character.h"
 #include "core/io/mesh_io.h"
+#include "core/preprocess/proxy.h"
 
 namespace {
 

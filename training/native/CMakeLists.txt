@@ -9,5 +9,5 @@ find_package(Python3 COMPONENTS Interpreter Development.Module REQUIRED)
 find_package(pybind11 CONFIG REQUIRED)
 
 pybind11_add_module(rigless_native MODULE rigless_native.cc)
-target_link_libraries(rigless_native PRIVATE rigless_core)
+target_link_libraries(rigless_native PRIVATE rigless_io rigless_preprocess rigless_skinning)
 rigless_target_warnings(rigless_native)

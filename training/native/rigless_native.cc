@@ -33,7 +33,6 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
 #include "core/geometry/mesh.h"
-#include "core/geometry/proxy.h"
 #include "core/io/bvh.h"
 #include "core/io/character.h"
 #include "core/io/mesh_io.h"
@@ -41,6 +40,7 @@
 #include "core/preprocess/graph.h"
 #include "core/preprocess/normalize.h"
 #include "core/preprocess/normals.h"
+#include "core/preprocess/proxy.h"
 #include "core/skinning/articulation.h"
 #include "core/skinning/rigid_fit.h"
 
@@ -570,7 +570,7 @@ void DefineModule(py::module_& m) {
       py::arg("vertices"), py::arg("faces"), py::arg("max_faces") = ProxyOptions{}.max_faces,
       py::arg("min_faces_per_component") = ProxyOptions{}.min_faces_per_component,
       py::arg("max_normal_deviation_degrees") = ProxyOptions{}.max_normal_deviation_degrees,
-      "Decimated proxy of a mesh (core/geometry/proxy.h BuildProxy) with its maps.");
+      "Decimated proxy of a mesh (core/preprocess/proxy.h BuildProxy) with its maps.");
 }
 
 }  // namespace

@@ -24,7 +24,7 @@ from rigless_train import native
 from rigless_train.poses import Rig, bone_group
 
 # Bump when the prepared data changes meaning (invalidates every cache entry).
-FORMAT = 3  # 3: proxies from meshopt_simplify (core/geometry/proxy.h)
+FORMAT = 3  # 3: proxies from meshopt_simplify (core/preprocess/proxy.h)
 CHARACTER_SUFFIXES = (".glb", ".gltf")
 # Limb ends skinned to joints that hang under the armature instead of the limb (Quaternius IK
 # feet): re-parented to the nearest joint of the body for posing (../shared/eval/dev/README.md).

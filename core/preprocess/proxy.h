@@ -32,6 +32,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/base/matrix.h"
 #include "core/geometry/mesh.h"
 
 namespace rigless {
@@ -93,7 +94,7 @@ struct Proxy {
 //
 // Success: see Proxy. Deterministic for a given mesh and options (no random
 // sampling, no threads): training and serving build the same proxy.
-// Preconditions: finite coordinates (core/io/validate.h checks them).
+// Preconditions: finite coordinates (core/geometry/validate.h checks them).
 // Errors:
 //   INVALID_ARGUMENT  an option is out of range (message names the field); a
 //                     face index is outside [0, num_vertices) (names the face);
@@ -106,10 +107,6 @@ struct Proxy {
 // docs/proxy.md has timings (one core: 100k vertices ~0.3 s, 1M ~4 s).
 // Thread safety: no shared state; concurrent calls are fine.
 absl::StatusOr<Proxy> BuildProxy(const Mesh& mesh, const ProxyOptions& options = {});
-
-// Row-major float matrix: a row per vertex, the layout of skinning weights
-// (core/skinning/articulation.h DenseWeights) and of numpy arrays.
-using RowMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // Interpolates per-proxy-vertex values to every original vertex:
 // row i = Σ_k barycentric(i, k) · proxy_values(mesh.faces(triangle[i], k), :).

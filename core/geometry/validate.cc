@@ -1,4 +1,4 @@
-#include "core/io/validate.h"
+#include "core/geometry/validate.h"
 
 #include <Eigen/Geometry>
 #include <cmath>

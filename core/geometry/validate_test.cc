@@ -1,4 +1,4 @@
-#include "core/io/validate.h"
+#include "core/geometry/validate.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

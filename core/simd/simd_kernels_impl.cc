@@ -10,7 +10,7 @@
 #include <algorithm>
 #include <cstddef>
 
-#include "core/model/simd_kernels.h"
+#include "core/simd/simd_kernels.h"
 
 #ifndef RIGLESS_SIMD_NS
 #error "compile with -DRIGLESS_SIMD_NS=<isa> (see core/model/CMakeLists.txt)"

@@ -1,4 +1,4 @@
-#include "core/metrics/pose_metrics.h"
+#include "core/quality/pose_metrics.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "core/metrics/temporal_metrics.h"
+#include "core/quality/temporal_metrics.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-#include "core/geometry/proxy.h"
+#include "core/preprocess/proxy.h"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-#include "core/io/read_file.h"
+#include "core/base/read_file.h"
 
 #include <fstream>
 #include <sstream>

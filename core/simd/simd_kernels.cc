@@ -1,10 +1,10 @@
-#include "core/model/simd_kernels.h"
+#include "core/simd/simd_kernels.h"
 
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 
-// The copies core/model/CMakeLists.txt compiled (RIGLESS_SIMD_HAVE_* say which).
+// The copies core/simd/CMakeLists.txt compiled (RIGLESS_SIMD_HAVE_* say which).
 namespace rigless::simd {
 namespace baseline {
 extern const KernelTable kTable;

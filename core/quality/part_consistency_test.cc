@@ -1,4 +1,4 @@
-#include "core/metrics/part_consistency.h"
+#include "core/quality/part_consistency.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
