@@ -267,7 +267,7 @@ absl::StatusOr<MeshRef> Client::PrepareMesh(const Mesh& rest, const std::string&
   }
   ref.draco = *std::move(bytes);
   ref.id = Sha256Hex(ref.draco);
-  ASSIGN_OR_RETURN(ref.mesh, DecodeDraco(ref.draco));
+  RIGLESS_ASSIGN_OR_RETURN(ref.mesh, DecodeDraco(ref.draco));
   return ref;
 }
 
@@ -290,13 +290,14 @@ absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices&
                                           const MeshRef& target,
                                           const v1::TransferOptions& options) {
   const std::vector<const MeshRef*> meshes = {&source, &target};
-  ASSIGN_OR_RETURN(int uploaded, EnsureMeshes(meshes, target.id));
+  RIGLESS_ASSIGN_OR_RETURN(int uploaded, EnsureMeshes(meshes, target.id));
   (void)uploaded;
   const QuantizationBox source_box = BoxAround(source.mesh.vertices);
-  ASSIGN_OR_RETURN(FrameCodecOptions coding, SourceCoding(impl_->options, source, source_box));
+  RIGLESS_ASSIGN_OR_RETURN(FrameCodecOptions coding,
+                           SourceCoding(impl_->options, source, source_box));
   coding.delta = false;
-  ASSIGN_OR_RETURN(FrameEncoder encoder, FrameEncoder::Create(source_box, coding));
-  ASSIGN_OR_RETURN(EncodedFrame frame, encoder.Encode(posed));
+  RIGLESS_ASSIGN_OR_RETURN(FrameEncoder encoder, FrameEncoder::Create(source_box, coding));
+  RIGLESS_ASSIGN_OR_RETURN(EncodedFrame frame, encoder.Encode(posed));
 
   v1::TransferRequest request;
   request.set_source_mesh_id(source.id);
@@ -323,17 +324,19 @@ absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices&
     }
   }
   if (!status.ok()) return ToAbsl(status, "Transfer");
-  ASSIGN_OR_RETURN(QuantizationBox box, wire::BoxFromProto(response.target_box(), "target_box"));
+  RIGLESS_ASSIGN_OR_RETURN(QuantizationBox box,
+                           wire::BoxFromProto(response.target_box(), "target_box"));
   FrameCodecOptions out_coding;
   if (response.has_target_coding()) {
-    ASSIGN_OR_RETURN(out_coding, wire::CodingFromProto(response.target_coding(), "target_coding"));
+    RIGLESS_ASSIGN_OR_RETURN(out_coding,
+                             wire::CodingFromProto(response.target_coding(), "target_coding"));
   } else {
     // A server from before FrameCoding.step: the request's bits (0 = 16).
     out_coding.bits =
         static_cast<int>(options.output_coding().bits() == 0 ? 16 : options.output_coding().bits());
   }
-  ASSIGN_OR_RETURN(FrameDecoder decoder, FrameDecoder::Create(box, out_coding));
-  ASSIGN_OR_RETURN(EncodedFrame result, wire::FrameFromProto(response.target_positions()));
+  RIGLESS_ASSIGN_OR_RETURN(FrameDecoder decoder, FrameDecoder::Create(box, out_coding));
+  RIGLESS_ASSIGN_OR_RETURN(EncodedFrame result, wire::FrameFromProto(response.target_positions()));
   return decoder.Decode(result);
 }
 
@@ -345,11 +348,11 @@ absl::Status Client::Stream(
   StreamStats local;
   StreamStats& st = stats != nullptr ? *stats : local;
   const std::vector<const MeshRef*> meshes = {&source, &target};
-  ASSIGN_OR_RETURN(int uploaded, EnsureMeshes(meshes, target.id));
+  RIGLESS_ASSIGN_OR_RETURN(int uploaded, EnsureMeshes(meshes, target.id));
   (void)uploaded;
   const QuantizationBox source_box = BoxAround(source.mesh.vertices);
-  ASSIGN_OR_RETURN(const FrameCodecOptions source_coding,
-                   SourceCoding(impl_->options, source, source_box));
+  RIGLESS_ASSIGN_OR_RETURN(const FrameCodecOptions source_coding,
+                           SourceCoding(impl_->options, source, source_box));
 
   uint64_t next = 0;  // first frame not delivered yet
   int failures = 0;
@@ -388,7 +391,7 @@ absl::Status Client::Stream(
         call->Finish();
         return !box.ok() ? box.status() : coding.status();
       }
-      ASSIGN_OR_RETURN(FrameDecoder d, FrameDecoder::Create(*box, *coding));
+      RIGLESS_ASSIGN_OR_RETURN(FrameDecoder d, FrameDecoder::Create(*box, *coding));
       decoder.emplace(std::move(d));
     }
 
@@ -517,7 +520,7 @@ absl::StatusOr<std::string> Client::Health(std::chrono::milliseconds timeout) {
 }
 
 absl::StatusOr<v1::GetSkinningResponse> Client::Skinning(const MeshRef& mesh) {
-  ASSIGN_OR_RETURN(int uploaded, EnsureMeshes({&mesh}, mesh.id));
+  RIGLESS_ASSIGN_OR_RETURN(int uploaded, EnsureMeshes({&mesh}, mesh.id));
   (void)uploaded;
   grpc::Status status;
   for (int attempt = 0; attempt < impl_->options.max_attempts; ++attempt) {

@@ -105,7 +105,7 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
   if (o.service.replica.empty()) o.service.replica = HostName();
 
   // The model first: a server with a bad model never listens, so health is never SERVING.
-  ASSIGN_OR_RETURN(std::string weights_bytes, ReadFileBytes(o.model, "model"));
+  RIGLESS_ASSIGN_OR_RETURN(std::string weights_bytes, ReadFileBytes(o.model, "model"));
   absl::StatusOr<PoseTransferNetwork> network = PoseTransferNetwork::Load(o.model);
   if (!network.ok()) {
     return absl::Status(network.status().code(),
@@ -114,7 +114,7 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
   auto shared_network = std::make_shared<const PoseTransferNetwork>(*std::move(network));
   RetargeterOptions retargeter_options;
   retargeter_options.limits = o.mesh_limits;
-  ASSIGN_OR_RETURN(p.retargeter, Retargeter::Create(shared_network, retargeter_options));
+  RIGLESS_ASSIGN_OR_RETURN(p.retargeter, Retargeter::Create(shared_network, retargeter_options));
 
   const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
   p.pool = std::make_unique<WorkerPool>(o.threads > 0 ? o.threads : static_cast<int>(cores),
@@ -130,10 +130,10 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
       [retargeter, limits, parts, hook](
           const std::string& id, const std::string& bytes,
           const PrepareControl& control) -> absl::StatusOr<std::shared_ptr<const PreparedMesh>> {
-        if (hook) RETURN_IF_ERROR(hook(id, control));
-        RETURN_IF_ERROR(control.Check());
+        if (hook) RIGLESS_RETURN_IF_ERROR(hook(id, control));
+        RIGLESS_RETURN_IF_ERROR(control.Check());
         const auto start = std::chrono::steady_clock::now();
-        ASSIGN_OR_RETURN(Mesh mesh, DecodeDraco(bytes));
+        RIGLESS_ASSIGN_OR_RETURN(Mesh mesh, DecodeDraco(bytes));
         const auto decoded = std::chrono::steady_clock::now();
         const std::string name = absl::StrCat("mesh ", id.substr(0, 12));
         if (mesh.num_vertices() > limits.max_vertices || mesh.num_faces() > limits.max_faces) {
@@ -189,11 +189,11 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
     }
     grpc::SslServerCredentialsOptions ssl;
     grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
-    ASSIGN_OR_RETURN(pair.cert_chain, ReadFileBytes(o.tls_cert, "TLS certificate"));
-    ASSIGN_OR_RETURN(pair.private_key, ReadFileBytes(o.tls_key, "TLS key"));
+    RIGLESS_ASSIGN_OR_RETURN(pair.cert_chain, ReadFileBytes(o.tls_cert, "TLS certificate"));
+    RIGLESS_ASSIGN_OR_RETURN(pair.private_key, ReadFileBytes(o.tls_key, "TLS key"));
     ssl.pem_key_cert_pairs.push_back(pair);
     if (!o.tls_client_ca.empty()) {
-      ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadFileBytes(o.tls_client_ca, "TLS client CA"));
+      RIGLESS_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadFileBytes(o.tls_client_ca, "TLS client CA"));
       ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
     }
     credentials = grpc::SslServerCredentials(ssl);

@@ -1,7 +1,7 @@
 // Propagation macros for absl::Status / absl::StatusOr (the draco/abseil idiom).
 //
-//   RETURN_IF_ERROR(DoThing());                 // returns the status if not ok
-//   ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(path)); // declares `mesh` or returns the error
+//   RIGLESS_RETURN_IF_ERROR(DoThing());                 // returns the status if not ok
+//   RIGLESS_ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(path)); // declares `mesh` or returns the error
 #pragma once
 
 #include "absl/status/status.h"
@@ -10,7 +10,7 @@
 #define RIGLESS_STATUS_CONCAT_INNER_(a, b) a##b
 #define RIGLESS_STATUS_CONCAT_(a, b) RIGLESS_STATUS_CONCAT_INNER_(a, b)
 
-#define RETURN_IF_ERROR(expr)                          \
+#define RIGLESS_RETURN_IF_ERROR(expr)                  \
   do {                                                 \
     const ::absl::Status rigless_status_ = (expr);     \
     if (!rigless_status_.ok()) return rigless_status_; \
@@ -21,5 +21,5 @@
   if (!tmp.ok()) return std::move(tmp).status();       \
   lhs = std::move(tmp).value()
 
-#define ASSIGN_OR_RETURN(lhs, expr) \
+#define RIGLESS_ASSIGN_OR_RETURN(lhs, expr) \
   RIGLESS_ASSIGN_OR_RETURN_IMPL_(RIGLESS_STATUS_CONCAT_(rigless_statusor_, __LINE__), lhs, expr)

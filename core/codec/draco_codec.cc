@@ -206,10 +206,11 @@ absl::StatusOr<std::string> EncodeWithDraco(const draco::Mesh& dm, const DracoOp
     encoder.SetEncodingMethod(draco::MESH_EDGEBREAKER_ENCODING);
   }
   draco::EncoderBuffer buffer;
-  RETURN_IF_ERROR(FromDraco(encoder.EncodeMeshToBuffer(dm, &buffer), absl::StatusCode::kInternal,
-                            absl::StrFormat("Draco failed to encode a mesh with %d points and "
-                                            "%d faces",
-                                            dm.num_points(), dm.num_faces())));
+  RIGLESS_RETURN_IF_ERROR(
+      FromDraco(encoder.EncodeMeshToBuffer(dm, &buffer), absl::StatusCode::kInternal,
+                absl::StrFormat("Draco failed to encode a mesh with %d points and "
+                                "%d faces",
+                                dm.num_points(), dm.num_faces())));
   return std::string(buffer.data(), buffer.size());
 }
 
@@ -239,8 +240,8 @@ absl::Status VerifyRoundTrip(const Mesh& mesh, const DracoOptions& options,
 }  // namespace
 
 absl::StatusOr<std::string> EncodeDraco(const Mesh& mesh, const DracoOptions& options) {
-  RETURN_IF_ERROR(ValidateOptions(options));
-  RETURN_IF_ERROR(ValidateMeshForEncoding(mesh, options));
+  RIGLESS_RETURN_IF_ERROR(ValidateOptions(options));
+  RIGLESS_RETURN_IF_ERROR(ValidateMeshForEncoding(mesh, options));
   const std::unique_ptr<draco::Mesh> dm = ToDracoMesh(mesh);
 
   if (options.method == DracoMethod::kEdgebreaker) {
@@ -253,10 +254,11 @@ absl::StatusOr<std::string> EncodeDraco(const Mesh& mesh, const DracoOptions& op
   // indices. On real meshes they are 35-65% smaller. So both are encoded and
   // the smaller one that decodes back to this mesh is returned: the check costs
   // one or two decodes and is what makes the round-trip contract hold.
-  ASSIGN_OR_RETURN(std::string raw, EncodeWithDraco(*dm, options, /*compress_connectivity=*/false));
+  RIGLESS_ASSIGN_OR_RETURN(std::string raw,
+                           EncodeWithDraco(*dm, options, /*compress_connectivity=*/false));
   if (options.compression_level > 0) {
-    ASSIGN_OR_RETURN(std::string compressed,
-                     EncodeWithDraco(*dm, options, /*compress_connectivity=*/true));
+    RIGLESS_ASSIGN_OR_RETURN(std::string compressed,
+                             EncodeWithDraco(*dm, options, /*compress_connectivity=*/true));
     if (compressed.size() < raw.size() && VerifyRoundTrip(mesh, options, compressed).ok()) {
       return compressed;
     }
@@ -280,8 +282,8 @@ absl::StatusOr<Mesh> DecodeDraco(std::string_view bytes) {
 
   draco::StatusOr<draco::EncodedGeometryType> type =
       draco::Decoder::GetEncodedGeometryType(&buffer);
-  RETURN_IF_ERROR(FromDraco(type.status(), absl::StatusCode::kInvalidArgument,
-                            absl::StrCat(size_note, " is not a Draco bitstream")));
+  RIGLESS_RETURN_IF_ERROR(FromDraco(type.status(), absl::StatusCode::kInvalidArgument,
+                                    absl::StrCat(size_note, " is not a Draco bitstream")));
   if (type.value() == draco::POINT_CLOUD) {
     return absl::InvalidArgumentError(
         absl::StrCat(size_note, " holds a Draco point cloud; rigless needs a triangle mesh"));
@@ -302,8 +304,8 @@ absl::StatusOr<Mesh> DecodeDraco(std::string_view bytes) {
           draco::Status(draco::Status::DRACO_ERROR, "sizes in the header exceed memory"));
     }
   }();
-  RETURN_IF_ERROR(FromDraco(decoded.status(), absl::StatusCode::kInvalidArgument,
-                            absl::StrCat(size_note, " is truncated or corrupt")));
+  RIGLESS_RETURN_IF_ERROR(FromDraco(decoded.status(), absl::StatusCode::kInvalidArgument,
+                                    absl::StrCat(size_note, " is truncated or corrupt")));
   if (decoded.value() == nullptr) {
     return absl::InvalidArgumentError(absl::StrCat(size_note, " decoded to no mesh"));
   }

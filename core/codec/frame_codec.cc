@@ -279,7 +279,7 @@ FrameEncoder::FrameEncoder(const QuantizationBox& box, const FrameCodecOptions& 
 
 absl::StatusOr<FrameEncoder> FrameEncoder::Create(const QuantizationBox& box,
                                                   const FrameCodecOptions& options) {
-  RETURN_IF_ERROR(ValidateConfig(box, options));
+  RIGLESS_RETURN_IF_ERROR(ValidateConfig(box, options));
   return FrameEncoder(box, options);
 }
 
@@ -289,7 +289,7 @@ void FrameEncoder::Reset() {
 }
 
 absl::StatusOr<EncodedFrame> FrameEncoder::Encode(const Vertices& v) {
-  RETURN_IF_ERROR(ValidateVertexCount(v.rows(), options_.max_vertices, "frame to encode"));
+  RIGLESS_RETURN_IF_ERROR(ValidateVertexCount(v.rows(), options_.max_vertices, "frame to encode"));
   const int n = static_cast<int>(v.rows());
   const AxisLevels levels = LevelsOf(box_, options_);
 
@@ -369,7 +369,7 @@ absl::StatusOr<EncodedFrame> FrameEncoder::Encode(const Vertices& v) {
     frame.bytes.resize(out - frame.bytes.data());
   }
   if (options_.deflate) {
-    ASSIGN_OR_RETURN(frame.deflated, DeflateIfSmaller(frame.bytes));
+    RIGLESS_ASSIGN_OR_RETURN(frame.deflated, DeflateIfSmaller(frame.bytes));
   }
 
   // Commit the stream state only now that the frame is complete.
@@ -394,7 +394,7 @@ FrameDecoder::FrameDecoder(const QuantizationBox& box, const FrameCodecOptions& 
 
 absl::StatusOr<FrameDecoder> FrameDecoder::Create(const QuantizationBox& box,
                                                   const FrameCodecOptions& options) {
-  RETURN_IF_ERROR(ValidateConfig(box, options));
+  RIGLESS_RETURN_IF_ERROR(ValidateConfig(box, options));
   return FrameDecoder(box, options);
 }
 
@@ -404,7 +404,7 @@ void FrameDecoder::Reset() {
 }
 
 absl::StatusOr<Vertices> FrameDecoder::Decode(const EncodedFrame& frame) {
-  RETURN_IF_ERROR(ValidateVertexCount(frame.vertex_count, options_.max_vertices, "frame"));
+  RIGLESS_RETURN_IF_ERROR(ValidateVertexCount(frame.vertex_count, options_.max_vertices, "frame"));
   const int n = frame.vertex_count;
   const size_t count = 3 * static_cast<size_t>(n);  // coordinates
   const FrameEncoding encoding = frame.encoding;
@@ -439,8 +439,8 @@ absl::StatusOr<Vertices> FrameDecoder::Decode(const EncodedFrame& frame) {
 
   std::string_view payload = frame.bytes;
   if (frame.deflated) {
-    ASSIGN_OR_RETURN(const size_t size, Inflate(frame.bytes, kMaxBytesPerCoordinate * count,
-                                                inflated_, inflated_capacity_));
+    RIGLESS_ASSIGN_OR_RETURN(const size_t size, Inflate(frame.bytes, kMaxBytesPerCoordinate * count,
+                                                        inflated_, inflated_capacity_));
     payload = std::string_view(reinterpret_cast<const char*>(inflated_.get()), size);
   }
 

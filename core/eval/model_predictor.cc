@@ -34,15 +34,18 @@ class ModelPredictor : public Predictor {
   }
 
   absl::StatusOr<Prediction> Predict(const PredictionRequest& request) override {
-    ASSIGN_OR_RETURN(std::shared_ptr<const PreparedMesh> source,
-                     cache_.Get(request.eval_case.source_rest, request.source_rest, "source rest"));
-    ASSIGN_OR_RETURN(std::shared_ptr<const PreparedMesh> target,
-                     cache_.Get(request.eval_case.target_rest, request.target_rest, "target rest"));
+    RIGLESS_ASSIGN_OR_RETURN(
+        std::shared_ptr<const PreparedMesh> source,
+        cache_.Get(request.eval_case.source_rest, request.source_rest, "source rest"));
+    RIGLESS_ASSIGN_OR_RETURN(
+        std::shared_ptr<const PreparedMesh> target,
+        cache_.Get(request.eval_case.target_rest, request.target_rest, "target rest"));
     TransferOptions options = options_;
     options.filter = filter_ ? &*filter_ : nullptr;
     Prediction prediction;
-    ASSIGN_OR_RETURN(prediction.target_posed,
-                     cache_.retargeter().Transfer(*source, request.source_posed, *target, options));
+    RIGLESS_ASSIGN_OR_RETURN(
+        prediction.target_posed,
+        cache_.retargeter().Transfer(*source, request.source_posed, *target, options));
     prediction.source_rest_parts = source->PartIds();
     prediction.target_rest_parts = target->PartIds();
     return prediction;
@@ -59,8 +62,8 @@ class ModelPredictor : public Predictor {
 }  // namespace
 
 absl::StatusOr<PreparedMeshCache> PreparedMeshCache::Load(const std::filesystem::path& weights) {
-  ASSIGN_OR_RETURN(PoseTransferNetwork network, PoseTransferNetwork::Load(weights));
-  ASSIGN_OR_RETURN(
+  RIGLESS_ASSIGN_OR_RETURN(PoseTransferNetwork network, PoseTransferNetwork::Load(weights));
+  RIGLESS_ASSIGN_OR_RETURN(
       std::unique_ptr<Retargeter> retargeter,
       Retargeter::Create(std::make_shared<const PoseTransferNetwork>(std::move(network))));
   return PreparedMeshCache(std::move(retargeter));
@@ -70,7 +73,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> PreparedMeshCache::Get(
     const std::filesystem::path& path, const Mesh& mesh, std::string_view role) {
   auto it = cache_.find(path.string());
   if (it != cache_.end()) return it->second;
-  ASSIGN_OR_RETURN(
+  RIGLESS_ASSIGN_OR_RETURN(
       std::shared_ptr<const PreparedMesh> prepared,
       retargeter_->PrepareMesh(mesh, absl::StrCat(std::string(role), " ", path.string())));
   cache_.emplace(path.string(), prepared);
@@ -85,14 +88,14 @@ absl::StatusOr<std::unique_ptr<Predictor>> MakeModelPredictor(
   }
   std::optional<PartTransformFilter> filter;
   if (options.temporal_smoothing != 0) {
-    ASSIGN_OR_RETURN(filter,
-                     PartTransformFilter::Create({.smoothing = options.temporal_smoothing,
-                                                  .speed_scale = options.temporal_speed_scale}));
+    RIGLESS_ASSIGN_OR_RETURN(
+        filter, PartTransformFilter::Create({.smoothing = options.temporal_smoothing,
+                                             .speed_scale = options.temporal_speed_scale}));
   }
   TransferOptions transfer;
   transfer.use_decoder = options.use_decoder;
   transfer.refine.iterations = options.refine_iterations;
-  ASSIGN_OR_RETURN(PreparedMeshCache cache, PreparedMeshCache::Load(weights));
+  RIGLESS_ASSIGN_OR_RETURN(PreparedMeshCache cache, PreparedMeshCache::Load(weights));
   return std::unique_ptr<Predictor>(std::make_unique<ModelPredictor>(
       std::move(cache), weights.string(), transfer, std::move(filter), options.temporal_smoothing));
 }

@@ -50,25 +50,25 @@ class PartTransferPredictor final : public Predictor {
   absl::StatusOr<Prediction> Predict(const PredictionRequest& request) override {
     const EvalCase& c = request.eval_case;
     Prediction prediction;
-    ASSIGN_OR_RETURN(const Parts target_parts,
-                     PartsOf(c, Role::kTarget, c.target_rest, request.target_rest));
+    RIGLESS_ASSIGN_OR_RETURN(const Parts target_parts,
+                             PartsOf(c, Role::kTarget, c.target_rest, request.target_rest));
     prediction.target_rest_parts = *target_parts;
     if (self_fit_) {
-      ASSIGN_OR_RETURN(const PartTransfer* transfer,
-                       TransferFor(c.target_rest, request.target_rest, target_parts, c.target_rest,
-                                   request.target_rest, target_parts));
+      RIGLESS_ASSIGN_OR_RETURN(const PartTransfer* transfer,
+                               TransferFor(c.target_rest, request.target_rest, target_parts,
+                                           c.target_rest, request.target_rest, target_parts));
       // The bound reads the answer on purpose: its own posed target is the "source".
-      ASSIGN_OR_RETURN(const Mesh truth, ReadMesh(c.target_posed));
-      ASSIGN_OR_RETURN(prediction.target_posed, Pose(*transfer, truth.vertices));
+      RIGLESS_ASSIGN_OR_RETURN(const Mesh truth, ReadMesh(c.target_posed));
+      RIGLESS_ASSIGN_OR_RETURN(prediction.target_posed, Pose(*transfer, truth.vertices));
       return prediction;
     }
-    ASSIGN_OR_RETURN(const Parts source_parts,
-                     PartsOf(c, Role::kSource, c.source_rest, request.source_rest));
+    RIGLESS_ASSIGN_OR_RETURN(const Parts source_parts,
+                             PartsOf(c, Role::kSource, c.source_rest, request.source_rest));
     prediction.source_rest_parts = *source_parts;
-    ASSIGN_OR_RETURN(const PartTransfer* transfer,
-                     TransferFor(c.source_rest, request.source_rest, source_parts, c.target_rest,
-                                 request.target_rest, target_parts));
-    ASSIGN_OR_RETURN(prediction.target_posed, Pose(*transfer, request.source_posed));
+    RIGLESS_ASSIGN_OR_RETURN(const PartTransfer* transfer,
+                             TransferFor(c.source_rest, request.source_rest, source_parts,
+                                         c.target_rest, request.target_rest, target_parts));
+    RIGLESS_ASSIGN_OR_RETURN(prediction.target_posed, Pose(*transfer, request.source_posed));
     return prediction;
   }
 
@@ -96,9 +96,9 @@ class PartTransferPredictor final : public Predictor {
                                                   const Parts& target_parts) {
     if (!transfer_ || transfer_source_ != source_path || transfer_target_ != target_path) {
       transfer_.reset();
-      ASSIGN_OR_RETURN(PartTransfer transfer,
-                       PartTransfer::Create(source_rest, *source_parts, target_rest, *target_parts,
-                                            transfer_options_));
+      RIGLESS_ASSIGN_OR_RETURN(PartTransfer transfer,
+                               PartTransfer::Create(source_rest, *source_parts, target_rest,
+                                                    *target_parts, transfer_options_));
       transfer_.emplace(std::move(transfer));
       transfer_source_ = source_path;
       transfer_target_ = target_path;
@@ -107,9 +107,9 @@ class PartTransferPredictor final : public Predictor {
   }
 
   absl::StatusOr<Vertices> Pose(const PartTransfer& transfer, const Vertices& source_posed) {
-    ASSIGN_OR_RETURN(PartTransforms motion, transfer.FitSource(source_posed));
+    RIGLESS_ASSIGN_OR_RETURN(PartTransforms motion, transfer.FitSource(source_posed));
     if (filter_) {
-      ASSIGN_OR_RETURN(motion, filter_->Apply(motion));
+      RIGLESS_ASSIGN_OR_RETURN(motion, filter_->Apply(motion));
     }
     return transfer.PoseTarget(motion);
   }
@@ -143,9 +143,9 @@ absl::StatusOr<std::unique_ptr<Predictor>> Make(const char* base,
   }
   std::optional<PartTransformFilter> filter;
   if (options.temporal_smoothing != 0) {
-    ASSIGN_OR_RETURN(filter,
-                     PartTransformFilter::Create({.smoothing = options.temporal_smoothing,
-                                                  .speed_scale = options.temporal_speed_scale}));
+    RIGLESS_ASSIGN_OR_RETURN(
+        filter, PartTransformFilter::Create({.smoothing = options.temporal_smoothing,
+                                             .speed_scale = options.temporal_speed_scale}));
   }
   return std::unique_ptr<Predictor>(std::make_unique<PartTransferPredictor>(
       Name(base, options, argument), std::move(parts_of), self_fit,
@@ -158,7 +158,7 @@ absl::StatusOr<std::unique_ptr<Predictor>> MakeOraclePredictor(
     const PartPredictorOptions& options, const std::filesystem::path& library) {
   auto characters = std::make_shared<std::vector<LibraryCharacter>>();
   if (!library.empty()) {
-    ASSIGN_OR_RETURN(*characters, ReadPartsLibrary(library));
+    RIGLESS_ASSIGN_OR_RETURN(*characters, ReadPartsLibrary(library));
   }
   PartsFunction parts_of = [characters, library](
                                const EvalCase& c, Role role,
@@ -180,8 +180,9 @@ absl::StatusOr<std::unique_ptr<Predictor>> MakeOraclePredictor(
 
 absl::StatusOr<std::unique_ptr<Predictor>> MakeNearestPartsPredictor(
     const std::filesystem::path& library, const PartPredictorOptions& options) {
-  ASSIGN_OR_RETURN(std::vector<LibraryCharacter> characters, ReadPartsLibrary(library));
-  ASSIGN_OR_RETURN(NearestPartsLabeler labeler, NearestPartsLabeler::Create(std::move(characters)));
+  RIGLESS_ASSIGN_OR_RETURN(std::vector<LibraryCharacter> characters, ReadPartsLibrary(library));
+  RIGLESS_ASSIGN_OR_RETURN(NearestPartsLabeler labeler,
+                           NearestPartsLabeler::Create(std::move(characters)));
   auto shared = std::make_shared<const NearestPartsLabeler>(std::move(labeler));
   PartsFunction parts_of = [shared](const EvalCase& c, Role role, const Mesh& rest) {
     const std::filesystem::path& path = role == Role::kSource ? c.source_rest : c.target_rest;
@@ -192,13 +193,13 @@ absl::StatusOr<std::unique_ptr<Predictor>> MakeNearestPartsPredictor(
 
 absl::StatusOr<std::unique_ptr<Predictor>> MakeSelfFitPredictor(
     const std::filesystem::path& weights, const PartPredictorOptions& options) {
-  ASSIGN_OR_RETURN(PreparedMeshCache loaded, PreparedMeshCache::Load(weights));
+  RIGLESS_ASSIGN_OR_RETURN(PreparedMeshCache loaded, PreparedMeshCache::Load(weights));
   auto cache = std::make_shared<PreparedMeshCache>(std::move(loaded));
   PartsFunction parts_of = [cache](const EvalCase& c, Role role,
                                    const Mesh& rest) -> absl::StatusOr<std::vector<int32_t>> {
     const std::filesystem::path& path = role == Role::kSource ? c.source_rest : c.target_rest;
-    ASSIGN_OR_RETURN(std::shared_ptr<const PreparedMesh> prepared,
-                     cache->Get(path, rest, absl::StrCat(RoleName(role), " rest")));
+    RIGLESS_ASSIGN_OR_RETURN(std::shared_ptr<const PreparedMesh> prepared,
+                             cache->Get(path, rest, absl::StrCat(RoleName(role), " rest")));
     return prepared->PartIds();
   };
   return Make("self-fit", options, weights, std::move(parts_of), /*self_fit=*/true);

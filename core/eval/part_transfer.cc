@@ -61,8 +61,8 @@ absl::StatusOr<DenseWeights> DiffuseWeights(const Faces& faces, DenseWeights wei
     return absl::InvalidArgumentError(absl::StrCat("diffusion steps must be >= 0, got ", steps));
   }
   if (steps == 0) return weights;
-  ASSIGN_OR_RETURN(const VertexGraph graph,
-                   BuildVertexGraph(static_cast<int>(weights.rows()), faces));
+  RIGLESS_ASSIGN_OR_RETURN(const VertexGraph graph,
+                           BuildVertexGraph(static_cast<int>(weights.rows()), faces));
   DenseWeights next(weights.rows(), weights.cols());
   for (int step = 0; step < steps; ++step) {
     for (int i = 0; i < graph.num_vertices(); ++i) {
@@ -89,24 +89,26 @@ absl::StatusOr<PartTransfer> PartTransfer::Create(const Mesh& source_rest,
     return absl::InvalidArgumentError(
         absl::StrCat("PartTransferOptions.smooth_steps must be >= 0, got ", options.smooth_steps));
   }
-  RETURN_IF_ERROR(CheckParts(source_parts, source_rest, "source"));
-  RETURN_IF_ERROR(CheckParts(target_parts, target_rest, "target"));
+  RIGLESS_RETURN_IF_ERROR(CheckParts(source_parts, source_rest, "source"));
+  RIGLESS_RETURN_IF_ERROR(CheckParts(target_parts, target_rest, "target"));
   PartTransfer t;
-  ASSIGN_OR_RETURN(t.source_normalization_, ComputeNormalization(source_rest.vertices));
-  ASSIGN_OR_RETURN(t.target_normalization_, ComputeNormalization(target_rest.vertices));
+  RIGLESS_ASSIGN_OR_RETURN(t.source_normalization_, ComputeNormalization(source_rest.vertices));
+  RIGLESS_ASSIGN_OR_RETURN(t.target_normalization_, ComputeNormalization(target_rest.vertices));
   const int k = 1 + std::max(MaxId(source_parts), MaxId(target_parts));
 
-  ASSIGN_OR_RETURN(const DenseWeights source_weights, OneHotWeights(source_parts, k));
-  ASSIGN_OR_RETURN(PartRigidFitter fitter,
-                   PartRigidFitter::Create(Normalize(source_rest.vertices, t.source_normalization_),
-                                           source_weights));
+  RIGLESS_ASSIGN_OR_RETURN(const DenseWeights source_weights, OneHotWeights(source_parts, k));
+  RIGLESS_ASSIGN_OR_RETURN(
+      PartRigidFitter fitter,
+      PartRigidFitter::Create(Normalize(source_rest.vertices, t.source_normalization_),
+                              source_weights));
   t.fitter_.emplace(std::move(fitter));
 
   t.target_normalized_ = Normalize(target_rest.vertices, t.target_normalization_);
-  ASSIGN_OR_RETURN(const DenseWeights target_one_hot, OneHotWeights(target_parts, k));
-  ASSIGN_OR_RETURN(t.target_centres_, ComputePartCentres(t.target_normalized_, target_one_hot));
-  ASSIGN_OR_RETURN(t.target_weights_,
-                   DiffuseWeights(target_rest.faces, target_one_hot, options.smooth_steps));
+  RIGLESS_ASSIGN_OR_RETURN(const DenseWeights target_one_hot, OneHotWeights(target_parts, k));
+  RIGLESS_ASSIGN_OR_RETURN(t.target_centres_,
+                           ComputePartCentres(t.target_normalized_, target_one_hot));
+  RIGLESS_ASSIGN_OR_RETURN(t.target_weights_,
+                           DiffuseWeights(target_rest.faces, target_one_hot, options.smooth_steps));
 
   const std::vector<int> in_source = VerticesPerPart(source_parts, k);
   const std::vector<int> in_target = VerticesPerPart(target_parts, k);
@@ -152,13 +154,13 @@ absl::StatusOr<Vertices> PartTransfer::PoseTarget(const PartTransforms& source_m
     target_motion.rotations[p] = source_motion.rotations[follows_[p]];
     target_motion.translations[p] = source_motion.translations[follows_[p]];
   }
-  ASSIGN_OR_RETURN(const Vertices posed, LbsReference(target_normalized_, target_weights_,
-                                                      target_centres_, target_motion));
+  RIGLESS_ASSIGN_OR_RETURN(const Vertices posed, LbsReference(target_normalized_, target_weights_,
+                                                              target_centres_, target_motion));
   return Denormalize(posed, target_normalization_);
 }
 
 absl::StatusOr<Vertices> PartTransfer::Transfer(const Vertices& source_posed) const {
-  ASSIGN_OR_RETURN(const PartTransforms motion, FitSource(source_posed));
+  RIGLESS_ASSIGN_OR_RETURN(const PartTransforms motion, FitSource(source_posed));
   return PoseTarget(motion);
 }
 

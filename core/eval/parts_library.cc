@@ -41,7 +41,7 @@ std::string PartFamily(std::string_view group) {
 
 absl::StatusOr<std::vector<LibraryCharacter>> ReadPartsLibrary(
     const std::filesystem::path& manifest) {
-  ASSIGN_OR_RETURN(const std::vector<EvalCase> cases, ReadManifest(manifest));
+  RIGLESS_ASSIGN_OR_RETURN(const std::vector<EvalCase> cases, ReadManifest(manifest));
   std::vector<LibraryCharacter> library;
   std::map<std::filesystem::path, std::pair<size_t, std::string>> seen;  // index, group
   for (const EvalCase& c : cases) {
@@ -62,8 +62,9 @@ absl::StatusOr<std::vector<LibraryCharacter>> ReadPartsLibrary(
       character.rest_mesh = *rest;
       character.character = CharacterKey(*rest);
       character.family = family;
-      ASSIGN_OR_RETURN(character.mesh, ReadMesh(*rest));
-      ASSIGN_OR_RETURN(character.parts, ReadPartsFile(**parts, character.mesh.num_vertices()));
+      RIGLESS_ASSIGN_OR_RETURN(character.mesh, ReadMesh(*rest));
+      RIGLESS_ASSIGN_OR_RETURN(character.parts,
+                               ReadPartsFile(**parts, character.mesh.num_vertices()));
       seen.emplace(*rest, std::pair{library.size(), c.group});
       library.push_back(std::move(character));
     }
@@ -108,7 +109,7 @@ absl::StatusOr<NearestPartsLabeler> NearestPartsLabeler::Create(
 absl::StatusOr<std::vector<int32_t>> NearestPartsLabeler::Label(const Vertices& rest,
                                                                 std::string_view family,
                                                                 std::string_view leave_out) const {
-  ASSIGN_OR_RETURN(const Normalization normalization, ComputeNormalization(rest));
+  RIGLESS_ASSIGN_OR_RETURN(const Normalization normalization, ComputeNormalization(rest));
   const Vertices query = Normalize(rest, normalization);
   std::vector<size_t> voters;
   int num_parts = 0;

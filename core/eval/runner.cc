@@ -29,7 +29,7 @@ class FileCache {
   absl::StatusOr<const Mesh*> GetMesh(const std::filesystem::path& path) {
     auto it = meshes_.find(path);
     if (it == meshes_.end()) {
-      ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(path));
+      RIGLESS_ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(path));
       it = meshes_.emplace(path, std::move(mesh)).first;
     }
     return &it->second;
@@ -39,7 +39,7 @@ class FileCache {
                                                     int num_vertices) {
     auto it = parts_.find(path);
     if (it == parts_.end()) {
-      ASSIGN_OR_RETURN(std::vector<int32_t> ids, ReadPartsFile(path, num_vertices));
+      RIGLESS_ASSIGN_OR_RETURN(std::vector<int32_t> ids, ReadPartsFile(path, num_vertices));
       it = parts_.emplace(path, std::move(ids)).first;
     } else if (static_cast<int>(it->second.size()) != num_vertices) {
       return absl::InvalidArgumentError(absl::StrCat("parts file ", path.string(), " has ",
@@ -68,7 +68,7 @@ absl::Status AddCharacter(const std::filesystem::path& rest,
                                                    num_vertices, " vertices"));
   }
   if (!gt_path || characters.count(rest) > 0) return absl::OkStatus();
-  ASSIGN_OR_RETURN(const std::vector<int32_t>* gt, cache.Parts(*gt_path, num_vertices));
+  RIGLESS_ASSIGN_OR_RETURN(const std::vector<int32_t>* gt, cache.Parts(*gt_path, num_vertices));
   characters.emplace(rest, CharacterParts{rest.string(), *predicted, *gt});
   return absl::OkStatus();
 }
@@ -87,7 +87,7 @@ absl::Status AddPartsUsed(const std::string& group, const std::filesystem::path&
   if (!predicted || !seen.emplace(group, rest.string()).second) return absl::OkStatus();
   CharacterPartsUsed used{group, rest.string(), CountPartsUsed(*predicted), std::nullopt};
   if (gt_path) {
-    ASSIGN_OR_RETURN(const std::vector<int32_t>* gt, cache.Parts(*gt_path, num_vertices));
+    RIGLESS_ASSIGN_OR_RETURN(const std::vector<int32_t>* gt, cache.Parts(*gt_path, num_vertices));
     used.ground_truth_parts = CountPartsUsed(*gt);
   }
   out.push_back(std::move(used));
@@ -165,8 +165,8 @@ absl::StatusOr<std::vector<EvalCase>> SelectCases(absl::Span<const EvalCase> cas
 
 absl::StatusOr<EvalReport> RunEvaluation(absl::Span<const EvalCase> cases, Predictor& predictor,
                                          const EvalOptions& options) {
-  ASSIGN_OR_RETURN(const std::vector<EvalCase> selected, SelectCases(cases, options));
-  RETURN_IF_ERROR(predictor.CheckCases(selected));
+  RIGLESS_ASSIGN_OR_RETURN(const std::vector<EvalCase> selected, SelectCases(cases, options));
+  RIGLESS_RETURN_IF_ERROR(predictor.CheckCases(selected));
 
   EvalReport report;
   report.predictor = predictor.name();
@@ -192,8 +192,10 @@ absl::StatusOr<EvalReport> RunEvaluation(absl::Span<const EvalCase> cases, Predi
                            posed_path.string(), " has ", posed.num_vertices(), " vertices, ",
                            rest_path.string(), " has ", rest.num_vertices())));
     };
-    RETURN_IF_ERROR(check_rows(*source_posed, c.source_posed, **source_rest, c.source_rest));
-    RETURN_IF_ERROR(check_rows(*target_posed, c.target_posed, **target_rest, c.target_rest));
+    RIGLESS_RETURN_IF_ERROR(
+        check_rows(*source_posed, c.source_posed, **source_rest, c.source_rest));
+    RIGLESS_RETURN_IF_ERROR(
+        check_rows(*target_posed, c.target_posed, **target_rest, c.target_rest));
 
     const PredictionRequest request{c, **source_rest, source_posed->vertices, **target_rest};
     predictor.BeginStream();
@@ -203,8 +205,9 @@ absl::StatusOr<EvalReport> RunEvaluation(absl::Span<const EvalCase> cases, Predi
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (!prediction.ok()) return InCase(c, prediction.status());
 
-    ASSIGN_OR_RETURN(PoseMetrics metrics, EvaluatePose(**target_rest, prediction->target_posed,
-                                                       target_posed->vertices, c.id));
+    RIGLESS_ASSIGN_OR_RETURN(
+        PoseMetrics metrics,
+        EvaluatePose(**target_rest, prediction->target_posed, target_posed->vertices, c.id));
 
     auto [it, inserted] = group_index.try_emplace(c.group, groups.size());
     if (inserted) {

@@ -45,7 +45,7 @@ absl::Status CheckFramesExist(absl::Span<const SequenceCase> cases) {
 
 absl::StatusOr<Mesh> ReadFrame(const std::filesystem::path& file, const Mesh& rest,
                                const std::filesystem::path& rest_path) {
-  ASSIGN_OR_RETURN(Mesh frame, ReadMesh(file));
+  RIGLESS_ASSIGN_OR_RETURN(Mesh frame, ReadMesh(file));
   if (frame.num_vertices() != rest.num_vertices()) {
     return absl::InvalidArgumentError(absl::StrCat(file.string(), " has ", frame.num_vertices(),
                                                    " vertices, ", rest_path.string(), " has ",
@@ -70,7 +70,8 @@ absl::Status AddCharacter(const std::string& group, const std::filesystem::path&
   if (!seen.emplace(group, rest.string()).second) return absl::OkStatus();
   CharacterPartsUsed used{group, rest.string(), CountPartsUsed(*predicted), std::nullopt};
   if (gt_path) {
-    ASSIGN_OR_RETURN(const std::vector<int32_t> gt, ReadPartsFile(*gt_path, mesh.num_vertices()));
+    RIGLESS_ASSIGN_OR_RETURN(const std::vector<int32_t> gt,
+                             ReadPartsFile(*gt_path, mesh.num_vertices()));
     used.ground_truth_parts = CountPartsUsed(gt);
   }
   out.push_back(std::move(used));
@@ -148,13 +149,14 @@ absl::StatusOr<std::vector<SequenceCase>> SelectSequences(absl::Span<const Seque
 absl::StatusOr<SequenceReport> RunSequenceEvaluation(absl::Span<const SequenceCase> cases,
                                                      Predictor& predictor,
                                                      const SequenceOptions& options) {
-  ASSIGN_OR_RETURN(const std::vector<SequenceCase> selected, SelectSequences(cases, options));
-  RETURN_IF_ERROR(CheckFramesExist(selected));
+  RIGLESS_ASSIGN_OR_RETURN(const std::vector<SequenceCase> selected,
+                           SelectSequences(cases, options));
+  RIGLESS_RETURN_IF_ERROR(CheckFramesExist(selected));
   std::vector<EvalCase> frame_cases;
   for (const SequenceCase& c : selected) {
     for (int t = 0; t < c.frames; ++t) frame_cases.push_back(SequenceFrameCase(c, t));
   }
-  RETURN_IF_ERROR(predictor.CheckCases(frame_cases));
+  RIGLESS_RETURN_IF_ERROR(predictor.CheckCases(frame_cases));
 
   SequenceReport report;
   report.predictor = predictor.name();
@@ -162,7 +164,7 @@ absl::StatusOr<SequenceReport> RunSequenceEvaluation(absl::Span<const SequenceCa
   const auto rest_mesh = [&](const std::filesystem::path& path) -> absl::StatusOr<const Mesh*> {
     auto it = rest_meshes.find(path);
     if (it == rest_meshes.end()) {
-      ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(path));
+      RIGLESS_ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(path));
       it = rest_meshes.emplace(path, std::move(mesh)).first;
     }
     return &it->second;

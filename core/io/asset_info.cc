@@ -45,7 +45,7 @@ absl::StatusOr<std::string> DescribeAssetFile(const std::filesystem::path& path)
   const std::string ext = absl::AsciiStrToLower(path.extension().string());
   std::string out = absl::StrCat(file, "\n");
   if (ext == ".bvh") {
-    ASSIGN_OR_RETURN(const BvhMotion motion, ReadBvh(path));
+    RIGLESS_ASSIGN_OR_RETURN(const BvhMotion motion, ReadBvh(path));
     absl::StrAppendFormat(&out, "motion capture (BVH): %zu joints, %d channels\n",
                           motion.joints.size(), motion.num_channels);
     absl::StrAppendFormat(&out, "skeleton: root '%s'\n", motion.joints.front().name);
@@ -54,7 +54,7 @@ absl::StatusOr<std::string> DescribeAssetFile(const std::filesystem::path& path)
     return out;
   }
   if (ext == ".obj" || ext == ".ply" || ext == ".off" || ext == ".stl") {
-    ASSIGN_OR_RETURN(const Mesh mesh, ReadMesh(path));
+    RIGLESS_ASSIGN_OR_RETURN(const Mesh mesh, ReadMesh(path));
     absl::StrAppendFormat(&out,
                           "plain mesh: %d vertices, %d triangles; no materials, skeleton "
                           "or clips are read from it\n",

@@ -124,16 +124,16 @@ class Lexer {
 };
 
 absl::StatusOr<Eigen::Vector3f> ParseOffset(Lexer& lexer) {
-  RETURN_IF_ERROR(lexer.Expect("OFFSET"));
+  RIGLESS_RETURN_IF_ERROR(lexer.Expect("OFFSET"));
   Eigen::Vector3f offset;
   for (int axis = 0; axis < 3; ++axis) {
-    ASSIGN_OR_RETURN(offset[axis], lexer.NextFloat("an OFFSET coordinate"));
+    RIGLESS_ASSIGN_OR_RETURN(offset[axis], lexer.NextFloat("an OFFSET coordinate"));
   }
   return offset;
 }
 
 absl::Status ParseChannels(Lexer& lexer, BvhJoint& joint) {
-  ASSIGN_OR_RETURN(const int count, lexer.NextInt("the channel count"));
+  RIGLESS_ASSIGN_OR_RETURN(const int count, lexer.NextInt("the channel count"));
   if (count < 0 || count > 6) {
     return lexer.Error(
         absl::StrCat("joint '", joint.name, "' declares ", count, " channels; a joint has 0 to 6"));
@@ -159,7 +159,7 @@ absl::Status ParseChannels(Lexer& lexer, BvhJoint& joint) {
 // HIERARCHY up to and including the MOTION keyword. Iterative, so that deeply
 // nested (hostile) files cannot overflow the stack.
 absl::Status ParseHierarchy(Lexer& lexer, BvhMotion& motion) {
-  RETURN_IF_ERROR(lexer.Expect("HIERARCHY"));
+  RIGLESS_RETURN_IF_ERROR(lexer.Expect("HIERARCHY"));
   std::vector<int> open;  // joints whose '}' has not been seen yet
   std::unordered_map<std::string, int> line_of_name;
   while (true) {
@@ -188,13 +188,13 @@ absl::Status ParseHierarchy(Lexer& lexer, BvhMotion& motion) {
                                         "' is used twice (first on line ", it->second, ")"));
       }
       joint.parent = open.empty() ? -1 : open.back();
-      if (!brace_on_name_line) RETURN_IF_ERROR(lexer.Expect("{"));
-      ASSIGN_OR_RETURN(joint.offset, ParseOffset(lexer));
+      if (!brace_on_name_line) RIGLESS_RETURN_IF_ERROR(lexer.Expect("{"));
+      RIGLESS_ASSIGN_OR_RETURN(joint.offset, ParseOffset(lexer));
       // CHANNELS is optional (a joint without it is fixed).
       const size_t pos = lexer.pos();
       const int before = lexer.line();
       if (lexer.Next() == "CHANNELS") {
-        RETURN_IF_ERROR(ParseChannels(lexer, joint));
+        RIGLESS_RETURN_IF_ERROR(ParseChannels(lexer, joint));
       } else {
         lexer.set_pos(pos, before);
       }
@@ -204,10 +204,10 @@ absl::Status ParseHierarchy(Lexer& lexer, BvhMotion& motion) {
       motion.joints.push_back(std::move(joint));
     } else if (token == "End") {
       if (open.empty()) return lexer.Error("End Site outside any joint");
-      RETURN_IF_ERROR(lexer.Expect("Site"));
-      RETURN_IF_ERROR(lexer.Expect("{"));
-      ASSIGN_OR_RETURN(Eigen::Vector3f offset, ParseOffset(lexer));
-      RETURN_IF_ERROR(lexer.Expect("}"));
+      RIGLESS_RETURN_IF_ERROR(lexer.Expect("Site"));
+      RIGLESS_RETURN_IF_ERROR(lexer.Expect("{"));
+      RIGLESS_ASSIGN_OR_RETURN(Eigen::Vector3f offset, ParseOffset(lexer));
+      RIGLESS_RETURN_IF_ERROR(lexer.Expect("}"));
       motion.joints[open.back()].end_sites.push_back(offset);
     } else if (token == "}") {
       if (open.empty()) return lexer.Error("'}' without a matching '{'");
@@ -228,12 +228,12 @@ absl::Status ParseHierarchy(Lexer& lexer, BvhMotion& motion) {
 
 // "Frames: N", "Frame Time: t" and the frame lines.
 absl::Status ParseMotion(Lexer& lexer, BvhMotion& motion) {
-  RETURN_IF_ERROR(lexer.Expect("Frames:"));
-  ASSIGN_OR_RETURN(const int num_frames, lexer.NextInt("the frame count"));
+  RIGLESS_RETURN_IF_ERROR(lexer.Expect("Frames:"));
+  RIGLESS_ASSIGN_OR_RETURN(const int num_frames, lexer.NextInt("the frame count"));
   if (num_frames < 0) return lexer.Error(absl::StrCat("negative frame count ", num_frames));
-  RETURN_IF_ERROR(lexer.Expect("Frame"));
-  RETURN_IF_ERROR(lexer.Expect("Time:"));
-  ASSIGN_OR_RETURN(const float frame_time, lexer.NextFloat("the frame time in seconds"));
+  RIGLESS_RETURN_IF_ERROR(lexer.Expect("Frame"));
+  RIGLESS_RETURN_IF_ERROR(lexer.Expect("Time:"));
+  RIGLESS_ASSIGN_OR_RETURN(const float frame_time, lexer.NextFloat("the frame time in seconds"));
   if (!(frame_time > 0)) {
     return lexer.Error(absl::StrCat("frame time must be positive, found ", frame_time));
   }
@@ -360,8 +360,8 @@ int BvhMotion::FindJoint(std::string_view name) const {
 absl::StatusOr<BvhMotion> ParseBvh(std::string_view text, std::string_view source_name) {
   Lexer lexer(text, source_name);
   BvhMotion motion;
-  RETURN_IF_ERROR(ParseHierarchy(lexer, motion));
-  RETURN_IF_ERROR(ParseMotion(lexer, motion));
+  RIGLESS_RETURN_IF_ERROR(ParseHierarchy(lexer, motion));
+  RIGLESS_RETURN_IF_ERROR(ParseMotion(lexer, motion));
   return motion;
 }
 

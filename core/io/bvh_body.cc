@@ -103,7 +103,8 @@ absl::StatusOr<BvhBody> BuildBvhBody(const BvhMotion& motion, const BvhBodyOptio
 }
 
 absl::StatusOr<Vertices> PoseBvhBody(const BvhMotion& motion, const BvhBody& body, int frame) {
-  ASSIGN_OR_RETURN(const std::vector<Eigen::Isometry3f> world, ForwardKinematics(motion, frame));
+  RIGLESS_ASSIGN_OR_RETURN(const std::vector<Eigen::Isometry3f> world,
+                           ForwardKinematics(motion, frame));
   std::vector<Eigen::Isometry3f> maps(world.size());
   for (size_t j = 0; j < world.size(); ++j) maps[j] = world[j] * body.rest_world[j].inverse();
   Vertices out(body.rest.num_vertices(), 3);

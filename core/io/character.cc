@@ -428,7 +428,7 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
       const aiMesh* mesh = scene->mMeshes[node->mMeshes[k]];
       for (unsigned b = 0; b < mesh->mNumBones; ++b) {
         const aiBone* bone = mesh->mBones[b];
-        ASSIGN_OR_RETURN(const int joint_node, find_node(bone->mName.C_Str(), "bone"));
+        RIGLESS_ASSIGN_OR_RETURN(const int joint_node, find_node(bone->mName.C_Str(), "bone"));
         const Affine3d off = ToEigen(bone->mOffsetMatrix);
         if (!IsFiniteAffine(off) || std::abs(off.linear().determinant()) < 1e-15) {
           return absl::InvalidArgumentError(

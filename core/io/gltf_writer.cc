@@ -295,10 +295,10 @@ absl::StatusOr<std::string> EncodeAnimatedGlb(const Mesh& rest, const std::vecto
   if (limit < 0 || min_glb_bytes > static_cast<uint64_t>(limit)) {
     return SizeError(min_glb_bytes, limit, rest, frames.size(), options.include_normals);
   }
-  RETURN_IF_ERROR(CheckFaces(rest));
-  if (frames.empty()) RETURN_IF_ERROR(CheckFinite(rest.vertices, "rest mesh"));
+  RIGLESS_RETURN_IF_ERROR(CheckFaces(rest));
+  if (frames.empty()) RIGLESS_RETURN_IF_ERROR(CheckFinite(rest.vertices, "rest mesh"));
   for (size_t i = 0; i < frames.size(); ++i) {
-    RETURN_IF_ERROR(CheckFinite(frames[i], absl::StrCat("frame ", i)));
+    RIGLESS_RETURN_IF_ERROR(CheckFinite(frames[i], absl::StrCat("frame ", i)));
   }
   // Sampler input times must be strictly increasing floats.
   std::vector<float> times(frames.size());
@@ -416,7 +416,7 @@ absl::StatusOr<std::string> EncodeAnimatedGlb(const Mesh& rest, const std::vecto
 absl::Status WriteAnimatedGlb(const std::string& path, const Mesh& rest,
                               const std::vector<Vertices>& frames,
                               const AnimatedMeshOptions& options) {
-  ASSIGN_OR_RETURN(const std::string glb, EncodeAnimatedGlb(rest, frames, options));
+  RIGLESS_ASSIGN_OR_RETURN(const std::string glb, EncodeAnimatedGlb(rest, frames, options));
   std::FILE* file = std::fopen(path.c_str(), "wb");
   if (file == nullptr) {
     return absl::InternalError(

@@ -75,7 +75,7 @@ absl::StatusOr<PartSkin> BuildPartSkin(const Mesh& rest, const Character* charac
           "part skin: frame ", f, " has ", frames[f].num_parts(), " parts, not ", num_parts));
     }
   }
-  ASSIGN_OR_RETURN(const SparseWeights kept, KeepTopInfluences(weights, influences));
+  RIGLESS_ASSIGN_OR_RETURN(const SparseWeights kept, KeepTopInfluences(weights, influences));
 
   // Bones -> parts: overlap of the bone's skinning weights with the part weights.
   std::vector<int> part_of_bone;
@@ -252,7 +252,7 @@ struct GltfDocument {
 };
 
 absl::StatusOr<std::string> ReadBytes(const fs::path& path, const std::string& what) {
-  ASSIGN_OR_RETURN(std::string bytes, ReadFileBytes(path, what));
+  RIGLESS_ASSIGN_OR_RETURN(std::string bytes, ReadFileBytes(path, what));
   return bytes;
 }
 
@@ -295,7 +295,7 @@ absl::StatusOr<std::string> DecodeUri(const std::string& uri, const fs::path& fo
 // 0, external images moved into it.
 absl::StatusOr<GltfDocument> ReadGltf(const fs::path& path) {
   const std::string file = path.string();
-  ASSIGN_OR_RETURN(const std::string bytes, ReadBytes(path, "glTF target"));
+  RIGLESS_ASSIGN_OR_RETURN(const std::string bytes, ReadBytes(path, "glTF target"));
   GltfDocument doc;
   std::string glb_bin;
   bool has_glb_bin = false;
@@ -334,8 +334,8 @@ absl::StatusOr<GltfDocument> ReadGltf(const fs::path& path) {
       const json& buffer = doc.j["buffers"][b];
       std::string data;
       if (buffer.contains("uri")) {
-        ASSIGN_OR_RETURN(data, DecodeUri(buffer["uri"].get<std::string>(), folder, file,
-                                         absl::StrCat("buffer ", b)));
+        RIGLESS_ASSIGN_OR_RETURN(data, DecodeUri(buffer["uri"].get<std::string>(), folder, file,
+                                                 absl::StrCat("buffer ", b)));
       } else if (b == 0 && has_glb_bin) {
         data = glb_bin;
       } else {
@@ -363,8 +363,9 @@ absl::StatusOr<GltfDocument> ReadGltf(const fs::path& path) {
       json& image = doc.j["images"][i];
       if (!image.contains("uri")) continue;
       const std::string uri = image["uri"].get<std::string>();
-      ASSIGN_OR_RETURN(std::string data,
-                       DecodeUri(uri, folder, file, absl::StrCat("image ", i, " ('", uri, "')")));
+      RIGLESS_ASSIGN_OR_RETURN(
+          std::string data,
+          DecodeUri(uri, folder, file, absl::StrCat("image ", i, " ('", uri, "')")));
       Align(&merged, 16);
       json view = {{"buffer", 0}, {"byteOffset", merged.size()}, {"byteLength", data.size()}};
       merged += data;
@@ -591,7 +592,7 @@ absl::Status WriteEditedGltf(const fs::path& target_file, const std::vector<Mesh
                              const PartSkin& skin, const fs::path& output,
                              SkinnedWriteReport* report) {
   const std::string file = target_file.string();
-  ASSIGN_OR_RETURN(GltfDocument doc, ReadGltf(target_file));
+  RIGLESS_ASSIGN_OR_RETURN(GltfDocument doc, ReadGltf(target_file));
   json& j = doc.j;
   if (!j.contains("nodes") || !j.contains("meshes")) {
     return absl::InvalidArgumentError(absl::StrCat(file, " has no nodes or meshes"));
@@ -970,7 +971,7 @@ absl::StatusOr<std::string> AddFbxNestedListSentinels(const std::string& in,
       const size_t start = out.size();
       out.append(in, at, props_end - at);
       if (props_end < record_end) {
-        ASSIGN_OR_RETURN(const size_t children_end, copy(props_end, record_end));
+        RIGLESS_ASSIGN_OR_RETURN(const size_t children_end, copy(props_end, record_end));
         (void)children_end;
         out.append(kRecord, '\0');
       }
@@ -980,7 +981,7 @@ absl::StatusOr<std::string> AddFbxNestedListSentinels(const std::string& in,
     }
     return at;
   };
-  ASSIGN_OR_RETURN(const size_t top_end, copy(kHeader, in.size()));
+  RIGLESS_ASSIGN_OR_RETURN(const size_t top_end, copy(kHeader, in.size()));
   out.append(in, top_end - kRecord, std::string::npos);  // the top null record and footer
   return out;
 }
@@ -1132,8 +1133,9 @@ absl::Status WriteWithAssimp(const fs::path& target_file, const std::vector<Mesh
                                             output.string(), ": ", exporter.GetErrorString()));
   }
   if (format == "fbx") {
-    ASSIGN_OR_RETURN(const std::string written, ReadBytes(output, "written FBX"));
-    ASSIGN_OR_RETURN(const std::string fixed, AddFbxNestedListSentinels(written, output.string()));
+    RIGLESS_ASSIGN_OR_RETURN(const std::string written, ReadBytes(output, "written FBX"));
+    RIGLESS_ASSIGN_OR_RETURN(const std::string fixed,
+                             AddFbxNestedListSentinels(written, output.string()));
     std::ofstream out(output, std::ios::binary | std::ios::trunc);
     out << fixed;
     if (!out) return absl::InternalError(absl::StrCat("writing ", output.string(), " failed"));

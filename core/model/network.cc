@@ -12,43 +12,46 @@ namespace rigless {
 namespace {
 
 absl::StatusOr<Eigen::RowVectorXf> Vector(const ModelWeights& w, const std::string& name) {
-  ASSIGN_OR_RETURN(RowMatrixXf m, w.Tensor(name));
+  RIGLESS_ASSIGN_OR_RETURN(RowMatrixXf m, w.Tensor(name));
   return Eigen::RowVectorXf(Eigen::Map<const Eigen::RowVectorXf>(m.data(), m.size()));
 }
 
 absl::StatusOr<BatchNormParams> LoadBatchNorm(const ModelWeights& w, const std::string& prefix) {
   BatchNormParams bn;
-  ASSIGN_OR_RETURN(bn.weight, Vector(w, absl::StrCat(prefix, ".weight")));
-  ASSIGN_OR_RETURN(bn.bias, Vector(w, absl::StrCat(prefix, ".bias")));
-  ASSIGN_OR_RETURN(bn.running_mean, Vector(w, absl::StrCat(prefix, ".running_mean")));
-  ASSIGN_OR_RETURN(bn.running_var, Vector(w, absl::StrCat(prefix, ".running_var")));
+  RIGLESS_ASSIGN_OR_RETURN(bn.weight, Vector(w, absl::StrCat(prefix, ".weight")));
+  RIGLESS_ASSIGN_OR_RETURN(bn.bias, Vector(w, absl::StrCat(prefix, ".bias")));
+  RIGLESS_ASSIGN_OR_RETURN(bn.running_mean, Vector(w, absl::StrCat(prefix, ".running_mean")));
+  RIGLESS_ASSIGN_OR_RETURN(bn.running_var, Vector(w, absl::StrCat(prefix, ".running_var")));
   return bn;
 }
 
 // <prefix>.lin<layer> (+ <prefix>.bn<layer> when with_bn).
 absl::StatusOr<DenseLayer> LoadDense(const ModelWeights& w, const std::string& prefix, int layer,
                                      bool with_bn) {
-  ASSIGN_OR_RETURN(RowMatrixXf weight, w.Tensor(absl::StrCat(prefix, ".lin", layer, ".weight")));
-  ASSIGN_OR_RETURN(RowMatrixXf bias, w.Tensor(absl::StrCat(prefix, ".lin", layer, ".bias")));
+  RIGLESS_ASSIGN_OR_RETURN(RowMatrixXf weight,
+                           w.Tensor(absl::StrCat(prefix, ".lin", layer, ".weight")));
+  RIGLESS_ASSIGN_OR_RETURN(RowMatrixXf bias,
+                           w.Tensor(absl::StrCat(prefix, ".lin", layer, ".bias")));
   if (!with_bn) return DenseLayer::Create(weight, bias, nullptr, w.config.bn_eps);
-  ASSIGN_OR_RETURN(BatchNormParams bn, LoadBatchNorm(w, absl::StrCat(prefix, ".bn", layer)));
+  RIGLESS_ASSIGN_OR_RETURN(BatchNormParams bn,
+                           LoadBatchNorm(w, absl::StrCat(prefix, ".bn", layer)));
   return DenseLayer::Create(weight, bias, &bn, w.config.bn_eps);
 }
 
 absl::StatusOr<DenseLayer> LoadLinear(const ModelWeights& w, const std::string& prefix) {
-  ASSIGN_OR_RETURN(RowMatrixXf weight, w.Tensor(absl::StrCat(prefix, ".weight")));
-  ASSIGN_OR_RETURN(RowMatrixXf bias, w.Tensor(absl::StrCat(prefix, ".bias")));
+  RIGLESS_ASSIGN_OR_RETURN(RowMatrixXf weight, w.Tensor(absl::StrCat(prefix, ".weight")));
+  RIGLESS_ASSIGN_OR_RETURN(RowMatrixXf bias, w.Tensor(absl::StrCat(prefix, ".bias")));
   return DenseLayer::Create(weight, bias, nullptr, w.config.bn_eps);
 }
 
 absl::StatusOr<EdgeConvParams> LoadEdgeConvParams(const ModelWeights& w, const std::string& edge) {
   EdgeConvParams p;
-  ASSIGN_OR_RETURN(p.lin0_weight, w.Tensor(absl::StrCat(edge, ".lin0.weight")));
-  ASSIGN_OR_RETURN(p.lin0_bias, Vector(w, absl::StrCat(edge, ".lin0.bias")));
-  ASSIGN_OR_RETURN(p.bn0, LoadBatchNorm(w, absl::StrCat(edge, ".bn0")));
-  ASSIGN_OR_RETURN(p.lin1_weight, w.Tensor(absl::StrCat(edge, ".lin1.weight")));
-  ASSIGN_OR_RETURN(p.lin1_bias, Vector(w, absl::StrCat(edge, ".lin1.bias")));
-  ASSIGN_OR_RETURN(p.bn1, LoadBatchNorm(w, absl::StrCat(edge, ".bn1")));
+  RIGLESS_ASSIGN_OR_RETURN(p.lin0_weight, w.Tensor(absl::StrCat(edge, ".lin0.weight")));
+  RIGLESS_ASSIGN_OR_RETURN(p.lin0_bias, Vector(w, absl::StrCat(edge, ".lin0.bias")));
+  RIGLESS_ASSIGN_OR_RETURN(p.bn0, LoadBatchNorm(w, absl::StrCat(edge, ".bn0")));
+  RIGLESS_ASSIGN_OR_RETURN(p.lin1_weight, w.Tensor(absl::StrCat(edge, ".lin1.weight")));
+  RIGLESS_ASSIGN_OR_RETURN(p.lin1_bias, Vector(w, absl::StrCat(edge, ".lin1.bias")));
+  RIGLESS_ASSIGN_OR_RETURN(p.bn1, LoadBatchNorm(w, absl::StrCat(edge, ".bn1")));
   return p;
 }
 
@@ -74,33 +77,34 @@ absl::StatusOr<PoseTransferNetwork> PoseTransferNetwork::Create(const ModelWeigh
                                std::pair{kEncoderTrunk, &net.encoder_trunk_}}) {
     for (int g = 0; g < static_cast<int>(c.trunk_widths.size()); ++g) {
       const std::string gcu = GcuPrefix(prefix, g);
-      ASSIGN_OR_RETURN(EdgeConvParams params, LoadEdgeConvParams(w, absl::StrCat(gcu, ".edge")));
-      ASSIGN_OR_RETURN(EdgeConv edge, EdgeConv::Create(params, c.bn_eps));
-      ASSIGN_OR_RETURN(DenseLayer mlp, LoadDense(w, absl::StrCat(gcu, ".mlp"), 0, true));
+      RIGLESS_ASSIGN_OR_RETURN(EdgeConvParams params,
+                               LoadEdgeConvParams(w, absl::StrCat(gcu, ".edge")));
+      RIGLESS_ASSIGN_OR_RETURN(EdgeConv edge, EdgeConv::Create(params, c.bn_eps));
+      RIGLESS_ASSIGN_OR_RETURN(DenseLayer mlp, LoadDense(w, absl::StrCat(gcu, ".mlp"), 0, true));
       trunk->push_back({std::move(edge), std::move(mlp)});
     }
   }
   if (c.predictor_global_width > 0) {
-    ASSIGN_OR_RETURN(net.predictor_global_, LoadDense(w, "predictor.global_mlp", 0, true));
+    RIGLESS_ASSIGN_OR_RETURN(net.predictor_global_, LoadDense(w, "predictor.global_mlp", 0, true));
   }
-  ASSIGN_OR_RETURN(net.predictor_mlp0_, LoadDense(w, "predictor.mlp0", 0, true));
+  RIGLESS_ASSIGN_OR_RETURN(net.predictor_mlp0_, LoadDense(w, "predictor.mlp0", 0, true));
   for (int l = 0; l < 2; ++l) {
-    ASSIGN_OR_RETURN(DenseLayer layer, LoadDense(w, "predictor.mlp1", l, true));
+    RIGLESS_ASSIGN_OR_RETURN(DenseLayer layer, LoadDense(w, "predictor.mlp1", l, true));
     net.predictor_mlp1_.push_back(std::move(layer));
   }
-  ASSIGN_OR_RETURN(net.predictor_out_, LoadLinear(w, "predictor.out"));
-  ASSIGN_OR_RETURN(net.encoder_local_, LoadDense(w, "encoder.local_mlp", 0, true));
-  ASSIGN_OR_RETURN(net.encoder_global_, LoadDense(w, "encoder.global_mlp", 0, true));
-  ASSIGN_OR_RETURN(net.encoder_part_, LoadDense(w, "encoder.part", 0, true));
+  RIGLESS_ASSIGN_OR_RETURN(net.predictor_out_, LoadLinear(w, "predictor.out"));
+  RIGLESS_ASSIGN_OR_RETURN(net.encoder_local_, LoadDense(w, "encoder.local_mlp", 0, true));
+  RIGLESS_ASSIGN_OR_RETURN(net.encoder_global_, LoadDense(w, "encoder.global_mlp", 0, true));
+  RIGLESS_ASSIGN_OR_RETURN(net.encoder_part_, LoadDense(w, "encoder.part", 0, true));
   for (int l = 0; l <= static_cast<int>(c.decoder_widths.size()); ++l) {
-    ASSIGN_OR_RETURN(DenseLayer layer, LoadLinear(w, absl::StrCat("decoder.lin", l)));
+    RIGLESS_ASSIGN_OR_RETURN(DenseLayer layer, LoadLinear(w, absl::StrCat("decoder.lin", l)));
     net.decoder_.push_back(std::move(layer));
   }
   return net;
 }
 
 absl::StatusOr<PoseTransferNetwork> PoseTransferNetwork::Load(const std::filesystem::path& path) {
-  ASSIGN_OR_RETURN(ModelWeights weights, LoadWeights(path));
+  RIGLESS_ASSIGN_OR_RETURN(ModelWeights weights, LoadWeights(path));
   return Create(weights);
 }
 
@@ -156,7 +160,7 @@ Eigen::Map<RowMatrixXf> PoseTransferNetwork::RunTrunk(const Trunk& trunk,
 absl::StatusOr<RowMatrixXf> PoseTransferNetwork::PredictorTrunk(const VertexFeatureMatrix& features,
                                                                 const VertexGraph& graph,
                                                                 Workspace* workspace) const {
-  RETURN_IF_ERROR(CheckMesh(features, graph));
+  RIGLESS_RETURN_IF_ERROR(CheckMesh(features, graph));
   Workspace local;
   return RowMatrixXf(RunTrunk(predictor_trunk_, features, graph, workspace ? workspace : &local));
 }
@@ -164,14 +168,14 @@ absl::StatusOr<RowMatrixXf> PoseTransferNetwork::PredictorTrunk(const VertexFeat
 absl::StatusOr<RowMatrixXf> PoseTransferNetwork::EncoderTrunk(const VertexFeatureMatrix& features,
                                                               const VertexGraph& graph,
                                                               Workspace* workspace) const {
-  RETURN_IF_ERROR(CheckMesh(features, graph));
+  RIGLESS_RETURN_IF_ERROR(CheckMesh(features, graph));
   Workspace local;
   return RowMatrixXf(RunTrunk(encoder_trunk_, features, graph, workspace ? workspace : &local));
 }
 
 absl::StatusOr<DenseWeights> PoseTransferNetwork::PredictSkinning(
     const VertexFeatureMatrix& features, const VertexGraph& graph, Workspace* workspace) const {
-  RETURN_IF_ERROR(CheckMesh(features, graph));
+  RIGLESS_RETURN_IF_ERROR(CheckMesh(features, graph));
   Workspace local;
   Workspace* ws = workspace ? workspace : &local;
   const int n = static_cast<int>(features.rows());
@@ -231,7 +235,7 @@ absl::StatusOr<PartCodes> PoseTransferNetwork::Encode(const VertexFeatureMatrix&
                                                       const VertexGraph& graph,
                                                       const DenseWeights& pooling,
                                                       Workspace* workspace) const {
-  RETURN_IF_ERROR(CheckMesh(features, graph));
+  RIGLESS_RETURN_IF_ERROR(CheckMesh(features, graph));
   const int n = static_cast<int>(features.rows());
   if (pooling.rows() != n || pooling.cols() != num_parts()) {
     return absl::InvalidArgumentError(absl::StrCat("part pooling weights are ", pooling.rows(), "×",

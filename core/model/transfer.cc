@@ -9,8 +9,10 @@ namespace rigless {
 absl::StatusOr<NetworkMesh> MakeNetworkMesh(const Vertices& normalised, const Faces& faces) {
   NetworkMesh mesh;
   mesh.vertices = normalised;
-  ASSIGN_OR_RETURN(mesh.features, VertexFeatures(normalised, faces, Normalization::Identity()));
-  ASSIGN_OR_RETURN(mesh.graph, BuildVertexGraph(static_cast<int>(normalised.rows()), faces));
+  RIGLESS_ASSIGN_OR_RETURN(mesh.features,
+                           VertexFeatures(normalised, faces, Normalization::Identity()));
+  RIGLESS_ASSIGN_OR_RETURN(mesh.graph,
+                           BuildVertexGraph(static_cast<int>(normalised.rows()), faces));
   return mesh;
 }
 
@@ -27,32 +29,34 @@ absl::StatusOr<PoseTransferTrace> TransferPoseTrace(const PoseTransferNetwork& n
   Workspace local;
   Workspace* ws = workspace ? workspace : &local;
   PoseTransferTrace t;
-  ASSIGN_OR_RETURN(t.source_weights,
-                   net.PredictSkinning(source_rest.features, source_rest.graph, ws));
-  ASSIGN_OR_RETURN(t.target_weights,
-                   net.PredictSkinning(target_rest.features, target_rest.graph, ws));
-  ASSIGN_OR_RETURN(t.source_centres, ComputePartCentres(source_rest.vertices, t.source_weights));
-  ASSIGN_OR_RETURN(t.target_centres, ComputePartCentres(target_rest.vertices, t.target_weights));
+  RIGLESS_ASSIGN_OR_RETURN(t.source_weights,
+                           net.PredictSkinning(source_rest.features, source_rest.graph, ws));
+  RIGLESS_ASSIGN_OR_RETURN(t.target_weights,
+                           net.PredictSkinning(target_rest.features, target_rest.graph, ws));
+  RIGLESS_ASSIGN_OR_RETURN(t.source_centres,
+                           ComputePartCentres(source_rest.vertices, t.source_weights));
+  RIGLESS_ASSIGN_OR_RETURN(t.target_centres,
+                           ComputePartCentres(target_rest.vertices, t.target_weights));
   const DenseWeights source_h = net.PartPoolingWeights(t.source_weights);
   const DenseWeights target_h = net.PartPoolingWeights(t.target_weights);
-  ASSIGN_OR_RETURN(t.source_rest_codes,
-                   net.Encode(source_rest.features, source_rest.graph, source_h, ws));
-  ASSIGN_OR_RETURN(t.source_posed_codes,
-                   net.Encode(source_posed.features, source_rest.graph, source_h, ws));
-  ASSIGN_OR_RETURN(t.target_rest_codes,
-                   net.Encode(target_rest.features, target_rest.graph, target_h, ws));
-  ASSIGN_OR_RETURN(PartRigidFitter fitter,
-                   PartRigidFitter::Create(source_rest.vertices, t.source_weights));
-  ASSIGN_OR_RETURN(PartTransforms source_fit, fitter.Fit(source_posed.vertices));
+  RIGLESS_ASSIGN_OR_RETURN(t.source_rest_codes,
+                           net.Encode(source_rest.features, source_rest.graph, source_h, ws));
+  RIGLESS_ASSIGN_OR_RETURN(t.source_posed_codes,
+                           net.Encode(source_posed.features, source_rest.graph, source_h, ws));
+  RIGLESS_ASSIGN_OR_RETURN(t.target_rest_codes,
+                           net.Encode(target_rest.features, target_rest.graph, target_h, ws));
+  RIGLESS_ASSIGN_OR_RETURN(PartRigidFitter fitter,
+                           PartRigidFitter::Create(source_rest.vertices, t.source_weights));
+  RIGLESS_ASSIGN_OR_RETURN(PartTransforms source_fit, fitter.Fit(source_posed.vertices));
   t.source_transforms = EncodePartTransforms(source_fit);
-  ASSIGN_OR_RETURN(t.decoder, net.Decode(t.source_posed_codes - t.source_rest_codes,
-                                         t.target_rest_codes, t.source_transforms));
-  ASSIGN_OR_RETURN(PartTransforms decoded, DecodePartTransforms(t.decoder.transforms));
-  ASSIGN_OR_RETURN(PartTransforms target_fit,
-                   AttachAbsentParts(decoded, PresentParts(t.source_weights),
-                                     net.config().part_parents, t.target_centres));
-  ASSIGN_OR_RETURN(t.vertices, LbsReference(target_rest.vertices, t.target_weights,
-                                            t.target_centres, target_fit));
+  RIGLESS_ASSIGN_OR_RETURN(t.decoder, net.Decode(t.source_posed_codes - t.source_rest_codes,
+                                                 t.target_rest_codes, t.source_transforms));
+  RIGLESS_ASSIGN_OR_RETURN(PartTransforms decoded, DecodePartTransforms(t.decoder.transforms));
+  RIGLESS_ASSIGN_OR_RETURN(PartTransforms target_fit,
+                           AttachAbsentParts(decoded, PresentParts(t.source_weights),
+                                             net.config().part_parents, t.target_centres));
+  RIGLESS_ASSIGN_OR_RETURN(t.vertices, LbsReference(target_rest.vertices, t.target_weights,
+                                                    t.target_centres, target_fit));
   return t;
 }
 

@@ -37,9 +37,10 @@ absl::Status CheckMetadata(const SafetensorsFile& file, const std::string& key,
 }  // namespace
 
 absl::StatusOr<ModelWeights> ValidateWeights(SafetensorsFile file) {
-  RETURN_IF_ERROR(CheckMetadata(file, "format", std::string(kWeightsFormat)));
-  RETURN_IF_ERROR(CheckMetadata(file, "format_version", std::string(kWeightsFormatVersion)));
-  RETURN_IF_ERROR(CheckMetadata(file, "architecture", std::string(kArchitecture)));
+  RIGLESS_RETURN_IF_ERROR(CheckMetadata(file, "format", std::string(kWeightsFormat)));
+  RIGLESS_RETURN_IF_ERROR(
+      CheckMetadata(file, "format_version", std::string(kWeightsFormatVersion)));
+  RIGLESS_RETURN_IF_ERROR(CheckMetadata(file, "architecture", std::string(kArchitecture)));
   auto config_it = file.metadata().find("model_config");
   if (config_it == file.metadata().end()) {
     return absl::InvalidArgumentError(absl::StrCat(file.what(), ": metadata has no model_config"));
@@ -79,13 +80,13 @@ absl::StatusOr<ModelWeights> ValidateWeights(SafetensorsFile file) {
 }
 
 absl::StatusOr<ModelWeights> ParseWeights(std::string bytes, std::string_view what) {
-  ASSIGN_OR_RETURN(SafetensorsFile file, SafetensorsFile::Parse(std::move(bytes), what));
+  RIGLESS_ASSIGN_OR_RETURN(SafetensorsFile file, SafetensorsFile::Parse(std::move(bytes), what));
   return ValidateWeights(std::move(file));
 }
 
 absl::StatusOr<ModelWeights> LoadWeights(const std::filesystem::path& path) {
   // SafetensorsFile::Read reads the bytes and hands them to Parse, as ParseWeights does.
-  ASSIGN_OR_RETURN(SafetensorsFile file, SafetensorsFile::Read(path));
+  RIGLESS_ASSIGN_OR_RETURN(SafetensorsFile file, SafetensorsFile::Read(path));
   return ValidateWeights(std::move(file));
 }
 

@@ -16,7 +16,7 @@ absl::StatusOr<VertexFeatureMatrix> VertexFeatures(const Vertices& vertices, con
   }
   // Normals are invariant to translation and positive uniform scaling, so
   // they are computed on the input directly.
-  ASSIGN_OR_RETURN(const Vertices normals, VertexNormals(vertices, faces));
+  RIGLESS_ASSIGN_OR_RETURN(const Vertices normals, VertexNormals(vertices, faces));
   VertexFeatureMatrix features(vertices.rows(), 6);
   features.leftCols<3>() = Normalize(vertices, normalization);
   features.rightCols<3>() = normals;

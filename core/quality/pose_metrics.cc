@@ -49,7 +49,7 @@ absl::StatusOr<double> ReferenceHeight(const Vertices& target_rest) {
 
 absl::StatusOr<double> MeanVertexErrorPercent(const Vertices& predicted, const Vertices& truth,
                                               double height) {
-  RETURN_IF_ERROR(CheckPair(predicted, truth, height));
+  RIGLESS_RETURN_IF_ERROR(CheckPair(predicted, truth, height));
   double sum = 0.0;
   for (Eigen::Index i = 0; i < truth.rows(); ++i) {
     sum += (predicted.row(i).cast<double>() - truth.row(i).cast<double>()).norm();
@@ -59,7 +59,7 @@ absl::StatusOr<double> MeanVertexErrorPercent(const Vertices& predicted, const V
 
 absl::StatusOr<double> PointMeshDistanceMilli(const Vertices& predicted, const Vertices& truth,
                                               double height) {
-  RETURN_IF_ERROR(CheckPair(predicted, truth, height));
+  RIGLESS_RETURN_IF_ERROR(CheckPair(predicted, truth, height));
   // Subtracting the box centres once is the same as centring both meshes.
   const Eigen::RowVector3d shift = (BoxCentre(predicted) - BoxCentre(truth)).transpose();
   double sum = 0.0;
@@ -95,7 +95,7 @@ absl::StatusOr<EdgeErrorResult> EdgeLengthError(const Faces& faces, const Vertic
     return absl::InvalidArgumentError(
         absl::StrCat("prediction has ", predicted.rows(), " vertices, target has ", truth.rows()));
   }
-  ASSIGN_OR_RETURN(const auto edges, UniqueEdges(faces, static_cast<int>(truth.rows())));
+  RIGLESS_ASSIGN_OR_RETURN(const auto edges, UniqueEdges(faces, static_cast<int>(truth.rows())));
   EdgeErrorResult result;
   double sum = 0.0;
   for (const auto& [a, b] : edges) {

@@ -71,7 +71,7 @@ absl::StatusOr<ClipMotionMetrics> EvaluateClipMotion(absl::Span<const Vertices> 
   }
   ClipMotionAccumulator accumulator;
   for (size_t t = 0; t < truth.size(); ++t) {
-    RETURN_IF_ERROR(accumulator.AddFrame(predicted[t], truth[t]));
+    RIGLESS_RETURN_IF_ERROR(accumulator.AddFrame(predicted[t], truth[t]));
   }
   return accumulator.Result(height);
 }

@@ -255,7 +255,7 @@ void RefineProblem::EdgeNormalEquations(const PartTransforms& current, const Ver
 absl::StatusOr<PartTransforms> RefineProblem::Refine(const PartTransforms& initial,
                                                      const RefineOptions& options,
                                                      RefineReport* report) const {
-  RETURN_IF_ERROR(CheckOptions(options));
+  RIGLESS_RETURN_IF_ERROR(CheckOptions(options));
   const int num_parts = this->num_parts();
   if (initial.num_parts() != num_parts ||
       static_cast<int>(initial.translations.size()) != num_parts) {
@@ -337,7 +337,8 @@ absl::StatusOr<PartTransforms> RefinePartTransforms(const Vertices& rest, const 
                                                     const PartTransforms& initial,
                                                     const RefineOptions& options,
                                                     RefineReport* report) {
-  ASSIGN_OR_RETURN(RefineProblem problem, RefineProblem::Create(rest, faces, weights, centres));
+  RIGLESS_ASSIGN_OR_RETURN(RefineProblem problem,
+                           RefineProblem::Create(rest, faces, weights, centres));
   return problem.Refine(initial, options, report);
 }
 

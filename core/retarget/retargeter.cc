@@ -86,7 +86,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
     stage = std::chrono::duration<double>(now - start).count();
     start = now;
   };
-  RETURN_IF_ERROR(control.Check());
+  RIGLESS_RETURN_IF_ERROR(control.Check());
   auto prepared = std::make_shared<PreparedMesh>();
   prepared->name = std::string(name);
   absl::StatusOr<ValidationReport> report = ValidateMesh(name, mesh, options_.limits);
@@ -94,19 +94,19 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   prepared->degenerate_faces_dropped =
       report->degenerate_faces_dropped + report->zero_area_faces_dropped;
 
-  RETURN_IF_ERROR(control.Check());
+  RIGLESS_RETURN_IF_ERROR(control.Check());
   absl::StatusOr<Normalization> normalization = ComputeNormalization(mesh.vertices);
   if (!normalization.ok()) return Named(name, normalization.status());
   prepared->normalization = *normalization;
   lap(t.validate);
 
-  RETURN_IF_ERROR(control.Check());
+  RIGLESS_RETURN_IF_ERROR(control.Check());
   absl::StatusOr<Proxy> proxy = BuildProxy(mesh, ProxyOptions{.max_faces = proxy_max_faces_});
   lap(t.proxy);
   if (!proxy.ok()) return Named(name, proxy.status());
   prepared->proxy = *std::move(proxy);
 
-  RETURN_IF_ERROR(control.Check());
+  RIGLESS_RETURN_IF_ERROR(control.Check());
   const Vertices proxy_normalized = Normalize(prepared->proxy.mesh.vertices, *normalization);
   absl::StatusOr<NetworkMesh> network_mesh =
       MakeNetworkMesh(proxy_normalized, prepared->proxy.mesh.faces);
@@ -114,7 +114,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   prepared->proxy_rest = *std::move(network_mesh);
   lap(t.features);
 
-  RETURN_IF_ERROR(control.Check());
+  RIGLESS_RETURN_IF_ERROR(control.Check());
   Workspace workspace;
   const NetworkMesh& rest = prepared->proxy_rest;
   absl::StatusOr<DenseWeights> weights =
@@ -123,21 +123,21 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   prepared->proxy_weights = *std::move(weights);
   prepared->proxy_pooling = network_->PartPoolingWeights(prepared->proxy_weights);
 
-  RETURN_IF_ERROR(control.Check());
+  RIGLESS_RETURN_IF_ERROR(control.Check());
   absl::StatusOr<PartCentres> centres = ComputePartCentres(rest.vertices, prepared->proxy_weights);
   if (!centres.ok()) return Named(name, centres.status());
   prepared->centres = *std::move(centres);
   prepared->present_parts = PresentParts(prepared->proxy_weights);
   lap(t.predictor);
 
-  RETURN_IF_ERROR(control.Check());
+  RIGLESS_RETURN_IF_ERROR(control.Check());
   absl::StatusOr<PartCodes> codes =
       network_->Encode(rest.features, rest.graph, prepared->proxy_pooling, &workspace);
   lap(t.rest_encode);
   if (!codes.ok()) return Named(name, codes.status());
   prepared->rest_codes = *std::move(codes);
 
-  RETURN_IF_ERROR(control.Check());
+  RIGLESS_RETURN_IF_ERROR(control.Check());
   // Weights of every original vertex, barycentric from the proxy; the network
   // never sees the full mesh, only LBS does.
   const DenseWeights full_weights = TransferToOriginal(prepared->proxy, prepared->proxy_weights);
@@ -146,7 +146,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   if (!sparse.ok()) return Named(name, sparse.status());
   prepared->weights = *std::move(sparse);
 
-  RETURN_IF_ERROR(control.Check());
+  RIGLESS_RETURN_IF_ERROR(control.Check());
   absl::StatusOr<PartRigidFitter> fitter =
       PartRigidFitter::Create(rest.vertices, prepared->proxy_weights);
   if (!fitter.ok()) return Named(name, fitter.status());
@@ -198,45 +198,48 @@ absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
   }
   // The rest mesh's bound holds for its frames too: past it the normalisation and the
   // network turn a frame into far-away or infinite results without an error.
-  RETURN_IF_ERROR(
+  RIGLESS_RETURN_IF_ERROR(
       ValidateFrame(absl::StrCat("posed frame of ", source.name), source_posed, options_.limits));
   posed_proxy = Normalize(posed_proxy, source.normalization);
-  ASSIGN_OR_RETURN(VertexFeatureMatrix features,
-                   VertexFeatures(posed_proxy, source.proxy.mesh.faces, Normalization::Identity()));
+  RIGLESS_ASSIGN_OR_RETURN(
+      VertexFeatureMatrix features,
+      VertexFeatures(posed_proxy, source.proxy.mesh.faces, Normalization::Identity()));
   t.features = SecondsSince(start);
 
   PartTransforms transforms;
   start = Clock::now();
-  ASSIGN_OR_RETURN(PartTransforms source_fit, source.fitter->Fit(posed_proxy));
+  RIGLESS_ASSIGN_OR_RETURN(PartTransforms source_fit, source.fitter->Fit(posed_proxy));
   t.kabsch = SecondsSince(start);
   if (options.use_decoder) {
     start = Clock::now();
     // One per thread, kept: it grows to the largest proxy once instead of allocating and
     // zeroing megabytes of message buffers every frame.
     thread_local Workspace workspace;
-    ASSIGN_OR_RETURN(PartCodes posed_codes, network_->Encode(features, source.proxy_rest.graph,
-                                                             source.proxy_pooling, &workspace));
+    RIGLESS_ASSIGN_OR_RETURN(
+        PartCodes posed_codes,
+        network_->Encode(features, source.proxy_rest.graph, source.proxy_pooling, &workspace));
     t.encoder = SecondsSince(start);
     start = Clock::now();
-    ASSIGN_OR_RETURN(DecoderOutput decoded,
-                     network_->Decode(posed_codes - source.rest_codes, target.rest_codes,
-                                      EncodePartTransforms(source_fit)));
-    ASSIGN_OR_RETURN(transforms, DecodePartTransforms(decoded.transforms));
+    RIGLESS_ASSIGN_OR_RETURN(DecoderOutput decoded,
+                             network_->Decode(posed_codes - source.rest_codes, target.rest_codes,
+                                              EncodePartTransforms(source_fit)));
+    RIGLESS_ASSIGN_OR_RETURN(transforms, DecodePartTransforms(decoded.transforms));
     t.decoder = SecondsSince(start);
   } else {
     transforms = std::move(source_fit);
   }
   // Parts the source lacks (a human's tail) follow their nearest ancestor it has.
-  ASSIGN_OR_RETURN(transforms, AttachAbsentParts(transforms, source.present_parts,
-                                                 network_->config().part_parents, target.centres));
+  RIGLESS_ASSIGN_OR_RETURN(transforms,
+                           AttachAbsentParts(transforms, source.present_parts,
+                                             network_->config().part_parents, target.centres));
 
   if (options.refine.iterations > 0) {
     start = Clock::now();
-    ASSIGN_OR_RETURN(transforms, target.refine_problem->Refine(transforms, options.refine));
+    RIGLESS_ASSIGN_OR_RETURN(transforms, target.refine_problem->Refine(transforms, options.refine));
     t.refine = SecondsSince(start);
   }
   if (options.filter != nullptr) {
-    ASSIGN_OR_RETURN(transforms, options.filter->Apply(transforms));
+    RIGLESS_ASSIGN_OR_RETURN(transforms, options.filter->Apply(transforms));
   }
 
   start = Clock::now();
@@ -244,8 +247,8 @@ absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
   const Eigen::Affine3f to_asset_units = Eigen::Translation3f(target.normalization.centre) *
                                          Eigen::Scaling(target.normalization.scale);
   Vertices out;
-  RETURN_IF_ERROR(LbsTopK(target.normalized_vertices, target.weights, target.centres, transforms,
-                          &out, to_asset_units));
+  RIGLESS_RETURN_IF_ERROR(LbsTopK(target.normalized_vertices, target.weights, target.centres,
+                                  transforms, &out, to_asset_units));
   t.lbs = SecondsSince(start);
   return out;
 }

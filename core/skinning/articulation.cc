@@ -100,7 +100,7 @@ absl::StatusOr<Vertices> LbsReference(const Vertices& rest, const DenseWeights& 
     return absl::InvalidArgumentError(absl::StrCat("skinning weights have ", weights.rows(),
                                                    " rows but the rest mesh has ", n, " vertices"));
   }
-  RETURN_IF_ERROR(CheckPartCounts(k, centres, transforms));
+  RIGLESS_RETURN_IF_ERROR(CheckPartCounts(k, centres, transforms));
   Vertices posed(n, 3);
   for (int i = 0; i < n; ++i) {
     double acc[3] = {0, 0, 0};
@@ -184,7 +184,7 @@ absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const Pa
                      " indices and ", sparse.weights.rows(), "x", sparse.weights.cols(),
                      " weights but the rest mesh has ", n, " vertices"));
   }
-  RETURN_IF_ERROR(CheckPartCounts(num_parts, centres, transforms));
+  RIGLESS_RETURN_IF_ERROR(CheckPartCounts(num_parts, centres, transforms));
   if (n > 0 && k == 0) return absl::InvalidArgumentError("sparse weights have no influences");
   if (n > 0 && (sparse.parts.minCoeff() < 0 || sparse.parts.maxCoeff() >= num_parts)) {
     return absl::InvalidArgumentError(
@@ -219,7 +219,7 @@ absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const Pa
 absl::StatusOr<Vertices> LbsTopK(const Vertices& rest, const SparseWeights& sparse,
                                  const PartCentres& centres, const PartTransforms& transforms) {
   Vertices posed;
-  RETURN_IF_ERROR(LbsTopK(rest, sparse, centres, transforms, &posed));
+  RIGLESS_RETURN_IF_ERROR(LbsTopK(rest, sparse, centres, transforms, &posed));
   return posed;
 }
 

@@ -67,12 +67,12 @@ absl::StatusOr<PartTransforms> FitPartTransformsReference(const Vertices& rest,
                                                           const RigidFitOptions& options) {
   const int n = static_cast<int>(rest.rows());
   const int k = static_cast<int>(weights.cols());
-  RETURN_IF_ERROR(CheckInputs(n, weights, options));
-  RETURN_IF_ERROR(CheckPosed(n, static_cast<int>(posed.rows())));
+  RIGLESS_RETURN_IF_ERROR(CheckInputs(n, weights, options));
+  RIGLESS_RETURN_IF_ERROR(CheckPosed(n, static_cast<int>(posed.rows())));
   // ComputePartCentres is the straight-loop double sum; its float rounding is
   // far below the tolerances a reference is compared with.
-  ASSIGN_OR_RETURN(const PartCentres rest_centres_f, ComputePartCentres(rest, weights));
-  ASSIGN_OR_RETURN(const PartCentres posed_centres_f, ComputePartCentres(posed, weights));
+  RIGLESS_ASSIGN_OR_RETURN(const PartCentres rest_centres_f, ComputePartCentres(rest, weights));
+  RIGLESS_ASSIGN_OR_RETURN(const PartCentres posed_centres_f, ComputePartCentres(posed, weights));
   const RowMatrix<double, 3> rest_centres = rest_centres_f.cast<double>();
   const RowMatrix<double, 3> posed_centres = posed_centres_f.cast<double>();
 
@@ -114,7 +114,7 @@ absl::StatusOr<PartRigidFitter> PartRigidFitter::Create(const Vertices& rest,
                                                         const RigidFitOptions& options) {
   const int n = static_cast<int>(rest.rows());
   const int k = static_cast<int>(weights.cols());
-  RETURN_IF_ERROR(CheckInputs(n, weights, options));
+  RIGLESS_RETURN_IF_ERROR(CheckInputs(n, weights, options));
   PartRigidFitter f;
   f.options_ = options;
   Eigen::VectorXd mass = Eigen::VectorXd::Zero(k);
@@ -163,7 +163,7 @@ PartCentres PartRigidFitter::CentresOf(const Vertices& vertices) const {
 absl::StatusOr<PartTransforms> PartRigidFitter::Fit(const Vertices& posed) const {
   const int n = num_vertices();
   const int k = num_parts();
-  RETURN_IF_ERROR(CheckPosed(n, static_cast<int>(posed.rows())));
+  RIGLESS_RETURN_IF_ERROR(CheckPosed(n, static_cast<int>(posed.rows())));
   const PartCentres posed_centres = CentresOf(posed);
 
   std::vector<Eigen::Matrix3d> covariance(k, Eigen::Matrix3d::Zero());

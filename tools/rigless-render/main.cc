@@ -114,21 +114,21 @@ absl::StatusOr<Args> ParseArgs(int argc, char** argv, bool& help) {
       help = true;
       return args;
     } else if (a == "--out") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       args.out = v;
     } else if (a == "--views") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       args.views.clear();
       for (const std::string& name : std::vector<std::string>(absl::StrSplit(v, ','))) {
-        ASSIGN_OR_RETURN(View view, render::ParseView(name));
+        RIGLESS_ASSIGN_OR_RETURN(View view, render::ParseView(name));
         args.views.push_back(view);
       }
     } else if (a == "--size") {
-      ASSIGN_OR_RETURN(std::string v, value());
-      ASSIGN_OR_RETURN(args.sheet.tile_width, ParseInt(a, v, 16, 4096));
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(args.sheet.tile_width, ParseInt(a, v, 16, 4096));
       args.sheet.tile_height = args.sheet.tile_width;
     } else if (a == "--scale") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       if (v == "sheet") {
         args.sheet.scale_mode = render::ScaleMode::kSheet;
       } else if (v == "row") {
@@ -140,32 +140,32 @@ absl::StatusOr<Args> ParseArgs(int argc, char** argv, bool& help) {
             absl::StrCat("--scale must be sheet, row or tile, got '", v, "'"));
       }
     } else if (a == "--title") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       args.sheet.title = v;
       args.title_given = true;
     } else if (a == "--parts") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       if (args.meshes.empty()) {
         return absl::InvalidArgumentError("--parts must follow the mesh it colours");
       }
       args.meshes.back().parts = std::filesystem::path(v);
     } else if (a == "--character") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       args.character = std::filesystem::path(v);
     } else if (a == "--clip") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       args.clip = v;
     } else if (a == "--frames") {
-      ASSIGN_OR_RETURN(std::string v, value());
-      ASSIGN_OR_RETURN(args.frames, ParseInt(a, v, 1, 64));
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(args.frames, ParseInt(a, v, 1, 64));
     } else if (a == "--manifest") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       args.manifest = std::filesystem::path(v);
     } else if (a == "--case") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       args.case_id = v;
     } else if (a == "--prediction") {
-      ASSIGN_OR_RETURN(std::string v, value());
+      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
       args.prediction = std::filesystem::path(v);
     } else if (a == "--no-parts") {
       args.use_parts = false;
@@ -211,10 +211,10 @@ absl::StatusOr<std::vector<Rgb8>> ReadPartColors(const std::filesystem::path& pa
 
 absl::Status LoadMeshes(const Args& args, Scene& scene) {
   for (const MeshArg& m : args.meshes) {
-    ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(m.path));
+    RIGLESS_ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(m.path));
     std::vector<Rgb8> colors;
     if (m.parts) {
-      ASSIGN_OR_RETURN(colors, ReadPartColors(*m.parts, mesh, m.path));
+      RIGLESS_ASSIGN_OR_RETURN(colors, ReadPartColors(*m.parts, mesh, m.path));
     }
     scene.meshes.push_back(std::move(mesh));
     scene.colors.push_back(std::move(colors));
@@ -225,7 +225,7 @@ absl::Status LoadMeshes(const Args& args, Scene& scene) {
 }
 
 absl::Status LoadClipFrames(Args& args, Scene& scene) {
-  ASSIGN_OR_RETURN(Character character, LoadCharacter(*args.character));
+  RIGLESS_ASSIGN_OR_RETURN(Character character, LoadCharacter(*args.character));
   const int clip = FindClip(character, args.clip);
   if (clip < 0) {
     std::vector<std::string> names;
@@ -262,7 +262,7 @@ absl::Status LoadClipFrames(Args& args, Scene& scene) {
 }
 
 absl::Status LoadCase(Args& args, Scene& scene) {
-  ASSIGN_OR_RETURN(std::vector<EvalCase> cases, ReadManifest(*args.manifest));
+  RIGLESS_ASSIGN_OR_RETURN(std::vector<EvalCase> cases, ReadManifest(*args.manifest));
   const EvalCase* c = nullptr;
   for (const EvalCase& e : cases) {
     if (e.id == args.case_id) c = &e;
@@ -283,10 +283,10 @@ absl::Status LoadCase(Args& args, Scene& scene) {
   if (args.prediction) columns.push_back({*args.prediction, "prediction", &c->target_parts, 0});
   columns.push_back({c->target_posed, "ground truth", &c->target_parts, 0});
   for (const Column& col : columns) {
-    ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(col.mesh));
+    RIGLESS_ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(col.mesh));
     std::vector<Rgb8> colors;
     if (args.use_parts && col.parts->has_value()) {
-      ASSIGN_OR_RETURN(colors, ReadPartColors(**col.parts, mesh, col.mesh));
+      RIGLESS_ASSIGN_OR_RETURN(colors, ReadPartColors(**col.parts, mesh, col.mesh));
     }
     scene.meshes.push_back(std::move(mesh));
     scene.colors.push_back(std::move(colors));
@@ -300,11 +300,11 @@ absl::Status LoadCase(Args& args, Scene& scene) {
 absl::Status Run(Args& args) {
   Scene scene;
   if (!args.meshes.empty()) {
-    RETURN_IF_ERROR(LoadMeshes(args, scene));
+    RIGLESS_RETURN_IF_ERROR(LoadMeshes(args, scene));
   } else if (args.character) {
-    RETURN_IF_ERROR(LoadClipFrames(args, scene));
+    RIGLESS_RETURN_IF_ERROR(LoadClipFrames(args, scene));
   } else {
-    RETURN_IF_ERROR(LoadCase(args, scene));
+    RIGLESS_RETURN_IF_ERROR(LoadCase(args, scene));
   }
   std::vector<std::vector<SheetTile>> rows;
   for (View view : args.views) {
@@ -319,7 +319,7 @@ absl::Status Run(Args& args) {
           {&scene.meshes[i], scene.colors[i], view, std::move(label), scene.scale_groups[i]});
     }
   }
-  ASSIGN_OR_RETURN(render::Image image, render::RenderContactSheet(rows, args.sheet));
+  RIGLESS_ASSIGN_OR_RETURN(render::Image image, render::RenderContactSheet(rows, args.sheet));
   return render::WritePng(image, args.out);
 }
 

@@ -181,7 +181,7 @@ bool IsPlainMesh(const fs::path& path) {
 
 absl::StatusOr<Mesh> LoadRest(const fs::path& path) {
   if (IsPlainMesh(path)) return ReadMesh(path);
-  ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
+  RIGLESS_ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
   return std::move(character.rest);
 }
 
@@ -238,17 +238,18 @@ absl::StatusOr<Connection> Connect(const Args& args) {
     options.address = c.local->address();
   }
   if (args.Has("token-file")) {
-    ASSIGN_OR_RETURN(std::string token, ReadText(args.Get("token-file"), "token file"));
+    RIGLESS_ASSIGN_OR_RETURN(std::string token, ReadText(args.Get("token-file"), "token file"));
     options.auth_token = std::string(absl::StripAsciiWhitespace(token));
   }
   if (args.Has("tls-ca") || args.Has("tls-cert")) {
     options.tls = true;
     if (args.Has("tls-ca")) {
-      ASSIGN_OR_RETURN(options.tls_root_ca, ReadText(args.Get("tls-ca"), "TLS CA"));
+      RIGLESS_ASSIGN_OR_RETURN(options.tls_root_ca, ReadText(args.Get("tls-ca"), "TLS CA"));
     }
     if (args.Has("tls-cert")) {
-      ASSIGN_OR_RETURN(options.tls_client_cert, ReadText(args.Get("tls-cert"), "TLS certificate"));
-      ASSIGN_OR_RETURN(options.tls_client_key, ReadText(args.Get("tls-key"), "TLS key"));
+      RIGLESS_ASSIGN_OR_RETURN(options.tls_client_cert,
+                               ReadText(args.Get("tls-cert"), "TLS certificate"));
+      RIGLESS_ASSIGN_OR_RETURN(options.tls_client_key, ReadText(args.Get("tls-key"), "TLS key"));
     }
   }
   if (args.Has("window")) {
@@ -264,7 +265,7 @@ absl::StatusOr<Connection> Connect(const Args& args) {
     }
   }
   options.own_connection = args.Has("own-connection");
-  ASSIGN_OR_RETURN(c.client, Client::Create(options));
+  RIGLESS_ASSIGN_OR_RETURN(c.client, Client::Create(options));
   return c;
 }
 
@@ -299,15 +300,15 @@ absl::StatusOr<int> FrameCount(const Args& args, double duration_s, double* fps)
 absl::StatusOr<SourceMotion> LoadBvhSource(const Args& args, const fs::path& path) {
   absl::StatusOr<BvhMotion> bvh = ReadBvh(path);
   if (!bvh.ok()) return absl::InvalidArgumentError(bvh.status().message());
-  ASSIGN_OR_RETURN(BvhBody body, BuildBvhBody(*bvh));
+  RIGLESS_ASSIGN_OR_RETURN(BvhBody body, BuildBvhBody(*bvh));
   const double duration = (bvh->num_frames() - 1) * bvh->frame_time;
   SourceMotion motion;
-  ASSIGN_OR_RETURN(const int count, FrameCount(args, duration, &motion.fps));
+  RIGLESS_ASSIGN_OR_RETURN(const int count, FrameCount(args, duration, &motion.fps));
   for (int f = 0; f < count; ++f) {
     const double t = count == 1 ? 0.0 : duration * f / (count - 1);
     const int frame =
         std::clamp(static_cast<int>(std::lround(t / bvh->frame_time)), 0, bvh->num_frames() - 1);
-    ASSIGN_OR_RETURN(Vertices posed, PoseBvhBody(*bvh, body, frame));
+    RIGLESS_ASSIGN_OR_RETURN(Vertices posed, PoseBvhBody(*bvh, body, frame));
     motion.frames.push_back(std::move(posed));
   }
   motion.rest = std::move(body.rest);
@@ -329,12 +330,12 @@ absl::StatusOr<SourceMotion> LoadSource(const Args& args) {
       return absl::InvalidArgumentError(absl::StrCat(path.string(), " holds no OBJ/PLY frames"));
     }
     if (args.Has("source-rest")) {
-      ASSIGN_OR_RETURN(motion.rest, ReadMesh(args.Get("source-rest")));
+      RIGLESS_ASSIGN_OR_RETURN(motion.rest, ReadMesh(args.Get("source-rest")));
     } else {
-      ASSIGN_OR_RETURN(motion.rest, ReadMesh(files.front()));
+      RIGLESS_ASSIGN_OR_RETURN(motion.rest, ReadMesh(files.front()));
     }
     for (size_t i = 0; i < files.size(); ++i) {
-      ASSIGN_OR_RETURN(Mesh frame, ReadMesh(files[i]));
+      RIGLESS_ASSIGN_OR_RETURN(Mesh frame, ReadMesh(files[i]));
       if (frame.num_vertices() != motion.rest.num_vertices()) {
         return absl::InvalidArgumentError(absl::StrCat(
             "source frame ", i, " (", files[i].filename().string(), ") has ", frame.num_vertices(),
@@ -346,7 +347,7 @@ absl::StatusOr<SourceMotion> LoadSource(const Args& args) {
     return motion;
   }
   if (Lower(path.extension().string()) == ".bvh") return LoadBvhSource(args, path);
-  ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
+  RIGLESS_ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
   if (character.clips.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(path.string(), " has no animation clips"));
   }
@@ -362,7 +363,7 @@ absl::StatusOr<SourceMotion> LoadSource(const Args& args) {
     }
   }
   const AnimationClip& c = character.clips[clip];
-  ASSIGN_OR_RETURN(const int count, FrameCount(args, c.duration_s, &motion.fps));
+  RIGLESS_ASSIGN_OR_RETURN(const int count, FrameCount(args, c.duration_s, &motion.fps));
   for (int f = 0; f < count; ++f) {
     const double t = c.start_s + (count == 1 ? 0.0 : c.duration_s * f / (count - 1));
     motion.frames.push_back(PoseAtTime(character, clip, t));
@@ -420,7 +421,7 @@ absl::Status WriteSheet(const std::string& path, const SourceMotion& source, con
   render::ContactSheetOptions options;
   options.tile_width = options.tile_height = 256;
   options.title = title;
-  ASSIGN_OR_RETURN(render::Image sheet, render::RenderContactSheet(rows, options));
+  RIGLESS_ASSIGN_OR_RETURN(render::Image sheet, render::RenderContactSheet(rows, options));
   return render::WritePng(sheet, path);
 }
 
@@ -507,11 +508,11 @@ absl::StatusOr<TargetAsset> LoadTarget(const fs::path& path) {
   TargetAsset target;
   target.path = path;
   if (IsPlainMesh(path)) {
-    ASSIGN_OR_RETURN(target.rest, ReadMesh(path));
+    RIGLESS_ASSIGN_OR_RETURN(target.rest, ReadMesh(path));
     target.sources = SourcesForPlainMesh(target.rest, path.stem().string());
     return target;
   }
-  ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
+  RIGLESS_ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
   target.rest = character.rest;
   target.sources = character.sources;
   target.character = std::move(character);
@@ -539,7 +540,7 @@ std::vector<std::string> PartNames(Client& client) {
 absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const TargetAsset& target,
                           const MeshRef& target_ref, const std::vector<Vertices>& results,
                           double fps, Client& client) {
-  ASSIGN_OR_RETURN(v1::GetSkinningResponse skinning, client.Skinning(target_ref));
+  RIGLESS_ASSIGN_OR_RETURN(v1::GetSkinningResponse skinning, client.Skinning(target_ref));
   const int n = target.rest.num_vertices();
   const int top_k = static_cast<int>(skinning.top_k());
   if (static_cast<int>(skinning.vertex_count()) != n || top_k < 1 ||
@@ -571,18 +572,21 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
     // Each skin's transforms are fitted with its own (renormalised) weights: the best skin
     // of that many influences, not the 8-influence transforms with weights cut off.
     const int influences = std::min(pass == 0 ? 8 : 4, top_k);
-    ASSIGN_OR_RETURN(const SparseWeights kept, KeepTopInfluences(weights, influences));
-    ASSIGN_OR_RETURN(const PartCentres centres, PartWeightedCentres(target.rest.vertices, kept));
-    ASSIGN_OR_RETURN(std::unique_ptr<LbsFitter> fitter,
-                     LbsFitter::Create(target.rest.vertices, kept, centres));
+    RIGLESS_ASSIGN_OR_RETURN(const SparseWeights kept, KeepTopInfluences(weights, influences));
+    RIGLESS_ASSIGN_OR_RETURN(const PartCentres centres,
+                             PartWeightedCentres(target.rest.vertices, kept));
+    RIGLESS_ASSIGN_OR_RETURN(std::unique_ptr<LbsFitter> fitter,
+                             LbsFitter::Create(target.rest.vertices, kept, centres));
     std::vector<PartTransforms> transforms;
     for (size_t f = 0; f < results.size(); ++f) {
-      ASSIGN_OR_RETURN(PartTransforms t,
-                       fitter->Fit(results[f], transforms.empty() ? nullptr : &transforms.back()));
+      RIGLESS_ASSIGN_OR_RETURN(
+          PartTransforms t,
+          fitter->Fit(results[f], transforms.empty() ? nullptr : &transforms.back()));
       transforms.push_back(std::move(t));
     }
-    ASSIGN_OR_RETURN(PartSkin skin, BuildPartSkin(target.rest, character, kept, centres, transforms,
-                                                  names, taken, fps, influences));
+    RIGLESS_ASSIGN_OR_RETURN(PartSkin skin,
+                             BuildPartSkin(target.rest, character, kept, centres, transforms, names,
+                                           taken, fps, influences));
     for (size_t f = 0; f < results.size(); ++f) {
       const Vertices played = PlayPartSkin(target.rest, skin, static_cast<int>(f));
       Eigen::Index vertex = 0;
@@ -617,9 +621,9 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
                    " retargeted; part transforms recovered from the vertex stream, ",
                    "max difference ", error[written.influences == 8 ? 0 : 1], " of the height");
   SkinnedWriteReport report;
-  RETURN_IF_ERROR(WriteSkinnedAsset(target.path, target.sources,
-                                    target.character ? nullptr : &target.rest, character, written,
-                                    plan.path, &report));
+  RIGLESS_RETURN_IF_ERROR(WriteSkinnedAsset(target.path, target.sources,
+                                            target.character ? nullptr : &target.rest, character,
+                                            written, plan.path, &report));
   for (const std::string& note : report.notes) std::fprintf(stderr, "note: %s\n", note.c_str());
   std::error_code size_error;
   const auto bytes = fs::file_size(plan.path, size_error);
@@ -633,12 +637,12 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
 }
 
 absl::Status Retarget(const std::vector<std::string>& argv) {
-  ASSIGN_OR_RETURN(Args args,
-                   ParseArgs(argv,
-                             {"source", "source-rest", "clip", "fps", "frames", "target", "out",
-                              "sheet", "server", "model", "refine", "smoothing", "output-mode",
-                              "influences", "token-file", "tls-ca", "tls-cert", "tls-key"},
-                             {"analytic", "help"}));
+  RIGLESS_ASSIGN_OR_RETURN(
+      Args args, ParseArgs(argv,
+                           {"source", "source-rest", "clip", "fps", "frames", "target", "out",
+                            "sheet", "server", "model", "refine", "smoothing", "output-mode",
+                            "influences", "token-file", "tls-ca", "tls-cert", "tls-key"},
+                           {"analytic", "help"}));
   if (args.Has("help")) {
     std::cout << kRetargetUsage;
     return absl::OkStatus();
@@ -649,11 +653,11 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
           absl::StrCat("--", required, " is required\n\n", kRetargetUsage));
     }
   }
-  ASSIGN_OR_RETURN(const OutputPlan plan, PlanOutput(args));
+  RIGLESS_ASSIGN_OR_RETURN(const OutputPlan plan, PlanOutput(args));
   v1::TransferOptions options;
-  RETURN_IF_ERROR(TransferOptionsFromArgs(args, &options));
-  ASSIGN_OR_RETURN(SourceMotion source, LoadSource(args));
-  ASSIGN_OR_RETURN(TargetAsset target_asset, LoadTarget(args.Get("target")));
+  RIGLESS_RETURN_IF_ERROR(TransferOptionsFromArgs(args, &options));
+  RIGLESS_ASSIGN_OR_RETURN(SourceMotion source, LoadSource(args));
+  RIGLESS_ASSIGN_OR_RETURN(TargetAsset target_asset, LoadTarget(args.Get("target")));
   const Mesh& target = target_asset.rest;
   if (target_asset.character) {
     for (const std::string& dropped : target_asset.character->report.dropped_meshes) {
@@ -664,13 +668,14 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
                        : "; left out of this output (skinned output keeps it)");
     }
   }
-  ASSIGN_OR_RETURN(Connection connection, Connect(args));
+  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(args));
 
-  ASSIGN_OR_RETURN(MeshRef source_ref, Client::PrepareMesh(source.rest, args.Get("source")));
-  ASSIGN_OR_RETURN(MeshRef target_ref, Client::PrepareMesh(target, args.Get("target")));
+  RIGLESS_ASSIGN_OR_RETURN(MeshRef source_ref,
+                           Client::PrepareMesh(source.rest, args.Get("source")));
+  RIGLESS_ASSIGN_OR_RETURN(MeshRef target_ref, Client::PrepareMesh(target, args.Get("target")));
   const Clock::time_point upload_start = Clock::now();
-  ASSIGN_OR_RETURN(int uploaded,
-                   connection.client->EnsureMeshes({&source_ref, &target_ref}, target_ref.id));
+  RIGLESS_ASSIGN_OR_RETURN(
+      int uploaded, connection.client->EnsureMeshes({&source_ref, &target_ref}, target_ref.id));
   std::fprintf(stderr,
                "%s: %d of 2 meshes uploaded (%zu + %zu Draco bytes) and prepared in %.2f s\n",
                connection.local ? "in-process server" : args.Get("server").c_str(), uploaded,
@@ -681,7 +686,7 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
   Progress progress(results.size());
   const Clock::time_point start = Clock::now();
   StreamStats stats;
-  RETURN_IF_ERROR(connection.client->Stream(
+  RIGLESS_RETURN_IF_ERROR(connection.client->Stream(
       source_ref, target_ref,
       {source.frames.size(),
        [&](uint64_t i) -> absl::StatusOr<Vertices> { return source.frames[i]; }},
@@ -716,13 +721,13 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
 
   const std::string out = plan.path;
   if (plan.kind == OutputPlan::Kind::kSkinned) {
-    RETURN_IF_ERROR(WriteSkinned(args, plan, target_asset, target_ref, results, source.fps,
-                                 *connection.client));
+    RIGLESS_RETURN_IF_ERROR(WriteSkinned(args, plan, target_asset, target_ref, results, source.fps,
+                                         *connection.client));
   } else if (plan.kind == OutputPlan::Kind::kMorph) {
     AnimatedMeshOptions glb;
     glb.name = fs::path(args.Get("target")).stem().string();
     glb.frames_per_second = source.fps;
-    RETURN_IF_ERROR(WriteAnimatedGlb(out, target, results, glb));
+    RIGLESS_RETURN_IF_ERROR(WriteAnimatedGlb(out, target, results, glb));
     std::error_code size_error;
     const auto bytes = fs::file_size(out, size_error);
     std::printf("wrote %s (%zu frames as morph targets), %.1f KB\n", out.c_str(), results.size(),
@@ -732,15 +737,16 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
     fs::create_directories(out, error);
     if (error) return absl::InvalidArgumentError("cannot create folder " + out);
     for (size_t i = 0; i < results.size(); ++i) {
-      RETURN_IF_ERROR(WriteMesh(fs::path(out) / absl::StrFormat("frame_%04d.obj", i),
-                                Mesh{results[i], target.faces}));
+      RIGLESS_RETURN_IF_ERROR(WriteMesh(fs::path(out) / absl::StrFormat("frame_%04d.obj", i),
+                                        Mesh{results[i], target.faces}));
     }
     std::printf("wrote %zu OBJ frames to %s\n", results.size(), out.c_str());
   }
   if (args.Has("sheet")) {
-    RETURN_IF_ERROR(WriteSheet(args.Get("sheet"), source, target, results,
-                               absl::StrCat(source.description, " -> ",
-                                            fs::path(args.Get("target")).filename().string())));
+    RIGLESS_RETURN_IF_ERROR(
+        WriteSheet(args.Get("sheet"), source, target, results,
+                   absl::StrCat(source.description, " -> ",
+                                fs::path(args.Get("target")).filename().string())));
     std::printf("wrote %s\n", args.Get("sheet").c_str());
   }
   return absl::OkStatus();
@@ -766,7 +772,7 @@ absl::Status WriteColoredPly(const std::string& path, const Mesh& mesh,
 }
 
 absl::Status Skinning(const std::vector<std::string>& argv) {
-  ASSIGN_OR_RETURN(
+  RIGLESS_ASSIGN_OR_RETURN(
       Args args,
       ParseArgs(argv, {"out", "server", "model", "token-file", "tls-ca", "tls-cert", "tls-key"},
                 {"help"}));
@@ -778,16 +784,16 @@ absl::Status Skinning(const std::vector<std::string>& argv) {
     return absl::InvalidArgumentError(std::string("one MESH and --out are required\n\n") +
                                       kSkinningUsage);
   }
-  ASSIGN_OR_RETURN(Mesh mesh, LoadRest(args.positional[0]));
-  ASSIGN_OR_RETURN(Connection connection, Connect(args));
-  ASSIGN_OR_RETURN(MeshRef ref, Client::PrepareMesh(mesh, args.positional[0]));
-  ASSIGN_OR_RETURN(v1::GetSkinningResponse skinning, connection.client->Skinning(ref));
+  RIGLESS_ASSIGN_OR_RETURN(Mesh mesh, LoadRest(args.positional[0]));
+  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(args));
+  RIGLESS_ASSIGN_OR_RETURN(MeshRef ref, Client::PrepareMesh(mesh, args.positional[0]));
+  RIGLESS_ASSIGN_OR_RETURN(v1::GetSkinningResponse skinning, connection.client->Skinning(ref));
   std::vector<int> parts(skinning.dominant_part().begin(), skinning.dominant_part().end());
   const std::vector<render::Rgb8> colors = render::PartColors(parts);
   const std::string out = args.Get("out");
   const std::string ext = Lower(fs::path(out).extension().string());
   if (ext == ".ply") {
-    RETURN_IF_ERROR(WriteColoredPly(out, mesh, colors));
+    RIGLESS_RETURN_IF_ERROR(WriteColoredPly(out, mesh, colors));
   } else if (ext == ".png") {
     std::vector<std::vector<render::SheetTile>> rows = {
         {{&mesh, colors, render::View::kFront, "front", 0},
@@ -797,8 +803,8 @@ absl::Status Skinning(const std::vector<std::string>& argv) {
     options.tile_width = options.tile_height = 384;
     options.title = absl::StrCat(fs::path(args.positional[0]).filename().string(), ": ",
                                  skinning.num_parts(), " predicted parts");
-    ASSIGN_OR_RETURN(render::Image image, render::RenderContactSheet(rows, options));
-    RETURN_IF_ERROR(render::WritePng(image, out));
+    RIGLESS_ASSIGN_OR_RETURN(render::Image image, render::RenderContactSheet(rows, options));
+    RIGLESS_RETURN_IF_ERROR(render::WritePng(image, out));
   } else {
     return absl::InvalidArgumentError("--out must end in .png or .ply, got '" + out + "'");
   }
@@ -817,7 +823,7 @@ absl::Status InfoFile(const std::string& path) {
 }
 
 absl::Status Health(const std::vector<std::string>& argv, bool info) {
-  ASSIGN_OR_RETURN(
+  RIGLESS_ASSIGN_OR_RETURN(
       Args args,
       ParseArgs(argv, {"server", "token-file", "tls-ca", "tls-cert", "tls-key", "timeout"},
                 {"help"}));
@@ -834,9 +840,9 @@ absl::Status Health(const std::vector<std::string>& argv, bool info) {
                             : absl::InvalidArgumentError(info ? "a FILE or --server is required"
                                                               : "--server is required");
   }
-  ASSIGN_OR_RETURN(Connection connection, Connect(args));
+  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(args));
   if (info) {
-    ASSIGN_OR_RETURN(v1::ModelInfo model, connection.client->ModelInfo());
+    RIGLESS_ASSIGN_OR_RETURN(v1::ModelInfo model, connection.client->ModelInfo());
     std::printf("%s", model.DebugString().c_str());
     return absl::OkStatus();
   }
@@ -844,8 +850,9 @@ absl::Status Health(const std::vector<std::string>& argv, bool info) {
   if (args.Has("timeout") && (!absl::SimpleAtod(args.Get("timeout"), &timeout) || !(timeout > 0))) {
     return absl::InvalidArgumentError("--timeout must be a positive number of seconds");
   }
-  ASSIGN_OR_RETURN(std::string status,
-                   connection.client->Health(std::chrono::milliseconds(int64_t(timeout * 1000))));
+  RIGLESS_ASSIGN_OR_RETURN(
+      std::string status,
+      connection.client->Health(std::chrono::milliseconds(int64_t(timeout * 1000))));
   std::printf("%s\n", status.c_str());
   if (status != "SERVING") return absl::UnavailableError("server is " + status);
   return absl::OkStatus();
@@ -876,11 +883,12 @@ double Percentile(std::vector<double> values, double q) {
 }
 
 absl::Status LoadTest(const std::vector<std::string>& argv) {
-  ASSIGN_OR_RETURN(Args args, ParseArgs(argv,
-                                        {"server", "streams", "rounds", "frames", "targets",
-                                         "window", "source", "clip", "target", "json", "token-file",
-                                         "tls-ca", "tls-cert", "tls-key", "attempts"},
-                                        {"help"}));
+  RIGLESS_ASSIGN_OR_RETURN(
+      Args args,
+      ParseArgs(argv,
+                {"server", "streams", "rounds", "frames", "targets", "window", "source", "clip",
+                 "target", "json", "token-file", "tls-ca", "tls-cert", "tls-key", "attempts"},
+                {"help"}));
   if (args.Has("help")) {
     std::cout << kLoadUsage;
     return absl::OkStatus();
@@ -894,11 +902,11 @@ absl::Status LoadTest(const std::vector<std::string>& argv) {
     }
     return v;
   };
-  ASSIGN_OR_RETURN(const int streams, integer("streams", 4, 1, 1024));
-  ASSIGN_OR_RETURN(const int rounds, integer("rounds", 2, 1, 100000));
-  ASSIGN_OR_RETURN(const int frames, integer("frames", 60, 1, 100000));
-  ASSIGN_OR_RETURN(const int targets, integer("targets", 8, 1, 10000));
-  ASSIGN_OR_RETURN(const int window, integer("window", 1, 1, 64));
+  RIGLESS_ASSIGN_OR_RETURN(const int streams, integer("streams", 4, 1, 1024));
+  RIGLESS_ASSIGN_OR_RETURN(const int rounds, integer("rounds", 2, 1, 100000));
+  RIGLESS_ASSIGN_OR_RETURN(const int frames, integer("frames", 60, 1, 100000));
+  RIGLESS_ASSIGN_OR_RETURN(const int targets, integer("targets", 8, 1, 10000));
+  RIGLESS_ASSIGN_OR_RETURN(const int window, integer("window", 1, 1, 64));
   Args connect_args = args;
   connect_args.values["window"] = std::to_string(window);
   connect_args.switches.push_back("own-connection");
@@ -908,15 +916,16 @@ absl::Status LoadTest(const std::vector<std::string>& argv) {
   source_args.values["clip"] = args.Get("clip", args.Has("source") ? "" : "Epileptisch");
   if (source_args.values["clip"].empty()) source_args.values.erase("clip");
   source_args.values["frames"] = std::to_string(frames);
-  ASSIGN_OR_RETURN(SourceMotion source, LoadSource(source_args));
-  ASSIGN_OR_RETURN(Mesh target_rest,
-                   LoadRest(args.Get("target", "/usr/share/assimp/models/X/Testwuson.X")));
-  ASSIGN_OR_RETURN(MeshRef source_ref, Client::PrepareMesh(source.rest, "load source"));
+  RIGLESS_ASSIGN_OR_RETURN(SourceMotion source, LoadSource(source_args));
+  RIGLESS_ASSIGN_OR_RETURN(Mesh target_rest,
+                           LoadRest(args.Get("target", "/usr/share/assimp/models/X/Testwuson.X")));
+  RIGLESS_ASSIGN_OR_RETURN(MeshRef source_ref, Client::PrepareMesh(source.rest, "load source"));
   std::vector<MeshRef> target_refs;
   for (int t = 0; t < targets; ++t) {
     Mesh stretched = target_rest;
     stretched.vertices.col(1) *= 1.0f + 0.01f * t;
-    ASSIGN_OR_RETURN(MeshRef ref, Client::PrepareMesh(stretched, absl::StrCat("load target ", t)));
+    RIGLESS_ASSIGN_OR_RETURN(MeshRef ref,
+                             Client::PrepareMesh(stretched, absl::StrCat("load target ", t)));
     target_refs.push_back(std::move(ref));
   }
 
