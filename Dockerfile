@@ -22,6 +22,7 @@ RUN scripts/install-deps && rm -rf /var/lib/apt/lists/*
 COPY CMakeLists.txt CMakePresets.json ./
 COPY cmake cmake
 COPY core core
+COPY cli cli
 COPY proto proto
 COPY wire wire
 COPY server server
@@ -49,7 +50,7 @@ COPY --from=build /src/build/release/server/rigless-server /usr/bin/rigless-serv
 COPY --from=build /src/build/release/tools/rigless/rigless /usr/bin/rigless
 COPY models/default/model.safetensors /usr/share/rigless/models/default/model.safetensors
 USER 10001:10001
-# 50051: gRPC (rigless.v1.Retarget, grpc.health.v1, reflection); 9090: GET /metrics, /healthz
+# 50051: gRPC (rigless.v1.Retarget, grpc.health.v1, reflection); 9090: GET /metrics
 EXPOSE 50051 9090
 HEALTHCHECK --interval=10s --timeout=3s --start-period=30s --retries=3 \
   CMD ["rigless", "health", "--server", "127.0.0.1:50051"]

@@ -1,5 +1,5 @@
 """Driver of bench/run (see BENCHMARKS.md): runs rigless_frame_bench, bench/torch_bench.py
-and `rigless load` against a local rigless-server, then writes JSON, plots and BENCHMARKS.md.
+and `rigless_load` against a local rigless-server, then writes JSON, plots and BENCHMARKS.md.
 Run through bench/run (it builds first); flags: --quick, --skip-grpc, --skip-torch, --wire-only
 (only the frame codec's bytes and errors: procedural frames and the real clip, printed, nothing
 written to BENCHMARKS.md), --prepare-only (only the prepare series: the source and 10k, 100k and
@@ -23,7 +23,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 BUILD = REPO / "build" / "release"
 FRAME_BENCH = BUILD / "bench" / "rigless_frame_bench"
-RIGLESS = BUILD / "tools" / "rigless" / "rigless"
+LOAD = BUILD / "bench" / "rigless_load"
 SERVER = BUILD / "server" / "rigless-server"
 SMALL = REPO / "models" / "default" / "model.safetensors"
 OUT = REPO / "out" / "bench"
@@ -110,14 +110,14 @@ def grpc(streams_list: list[int], frames: int) -> list[dict]:
             raise SystemExit(f"rigless-server did not start:\n{log.read_text()[-2000:]}")
         addr = f"127.0.0.1:{port}"
         # Warm-up: uploads and prepares the targets (not reported).
-        subprocess.run([str(RIGLESS), "load", "--server", addr, "--streams", str(max(streams_list)),
+        subprocess.run([str(LOAD), "--server", addr, "--streams", str(max(streams_list)),
                         "--rounds", "1", "--frames", "5", "--targets", "8"], cwd=REPO,
                        capture_output=True, timeout=600, check=True)
         rows = []
         for c in streams_list:
             out = OUT / f"load-c{c}.json"
             before = loadavg()
-            subprocess.run([str(RIGLESS), "load", "--server", addr, "--streams", str(c), "--rounds", "2",
+            subprocess.run([str(LOAD), "--server", addr, "--streams", str(c), "--rounds", "2",
                             "--frames", str(frames), "--targets", "8", "--window", "1",
                             "--json", str(out)], cwd=REPO, capture_output=True, timeout=900, check=True)
             row = json.loads(out.read_text())

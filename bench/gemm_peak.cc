@@ -5,11 +5,16 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
+#include <optional>
 #include <vector>
 
+#include "cli/cli.h"
+
 int main(int argc, char** argv) {
-  const int n = argc > 1 ? std::atoi(argv[1]) : 1024;
+  int n = 1024;
+  CLI::App app("Single-core float32 GEMM rate of Eigen (N x N), as JSON.", "rigless_gemm_peak");
+  app.add_option("N", n, "matrix size")->capture_default_str()->check(CLI::Range(16, 8192));
+  if (std::optional<int> exit = rigless::cli::Parse(app, argc, argv)) return *exit;
   Eigen::setNbThreads(1);
   using M = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   const M a = M::Random(n, n), b = M::Random(n, n);

@@ -57,7 +57,7 @@ def prepare_table(res) -> list[str]:
                  f"{stage('weights')} | {_la(r)} |")
     L.append("\nStages from PrepareMesh's own PrepareTimings (core/retarget/retargeter.h): proxy = "
              "BuildProxy; predictor = W on the proxy, its pooling and the part centres; rest encoding "
-             "= Z̄; weights to every vertex = TransferToOriginal and top-k; total CPU = the thread's CPU "
+             "= Z̄; weights to every vertex = ProxyToOriginal and top-k; total CPU = the thread's CPU "
              "time of the whole call (less sensitive to the load than the wall clock, which also "
              "counts the time other processes had the core). The total also has "
              "validation, the proxy's features and graph, the fitter and the refinement problem. "
@@ -178,7 +178,7 @@ def plots(res, images: Path) -> list[str]:
         ax2.set_ylabel("frames/s")
         ax.legend(loc="upper left", fontsize=8)
         ax2.legend(loc="lower right", fontsize=8)
-        ax.set_title("gRPC loopback (rigless load)")
+        ax.set_title("gRPC loopback (rigless_load)")
         fig.tight_layout()
         fig.savefig(images / "grpc.png", dpi=110)
         plt.close(fig)
@@ -359,7 +359,7 @@ def render(res, repo: Path) -> str:
     if g:
         L.append("![grpc](bench/images/grpc.png)\n")
         L.append("One `rigless-server --threads 1` on 127.0.0.1 (started and stopped by bench/run), "
-                 "`rigless load` defaults (source BCN_Epileptic.X clip, 8 targets from Testwuson.X), "
+                 "`rigless_load` defaults (source BCN_Epileptic.X clip, 8 targets from Testwuson.X), "
                  "`--window 1`, 2 rounds per worker, after a warm-up that prepares every target.\n")
         L.append("| streams | frames | frames/s | p50 ms | p90 ms | p99 ms | errors | load |")
         L.append("|---:|---:|---:|---:|---:|---:|---:|---|")

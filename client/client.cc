@@ -3,13 +3,13 @@
 #include <grpcpp/grpcpp.h>
 
 #include <algorithm>
-#include <condition_variable>
-#include <mutex>
 #include <optional>
 #include <random>
 #include <thread>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "core/base/status_macros.h"
 #include "core/codec/content_hash.h"
 #include "core/codec/draco_codec.h"
@@ -23,10 +23,7 @@ namespace {
 
 using Clock = std::chrono::system_clock;
 
-absl::Status ToAbsl(const grpc::Status& status, const std::string& what) {
-  return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
-                      absl::StrCat(what, ": ", status.error_message()));
-}
+using wire::FromGrpcStatus;
 
 // Errors the service made carry an ErrorDetail; those without one come from the transport
 // or a proxy (a replica lost mid-call), and are worth another attempt. The decision reads
@@ -41,10 +38,10 @@ bool Retryable(const grpc::Status& status) {
     case grpc::StatusCode::RESOURCE_EXHAUSTED:
       // QUEUE_FULL: busy now. LIMIT_EXCEEDED only with a retry hint (every stream slot
       // taken); without one the request itself is over a limit and would fail again.
-      return !ours || detail.reason() == "QUEUE_FULL" ||
-             (detail.reason() == "LIMIT_EXCEEDED" && detail.retry_after_ms() > 0);
+      return !ours || detail.reason() == wire::kQueueFull ||
+             (detail.reason() == wire::kLimitExceeded && detail.retry_after_ms() > 0);
     case grpc::StatusCode::NOT_FOUND:
-      return ours && detail.reason() == "MESH_NOT_FOUND";
+      return ours && detail.reason() == wire::kMeshNotFound;
     case grpc::StatusCode::INTERNAL:
     case grpc::StatusCode::UNKNOWN:
     case grpc::StatusCode::CANCELLED:
@@ -93,14 +90,15 @@ struct Client::Impl {
         options.backoff * (1 << std::min(attempt, 16)), options.max_backoff);
     std::chrono::milliseconds wait = nominal / 2;
     if (const int64_t spread = nominal.count() - wait.count(); spread > 0) {
-      std::lock_guard<std::mutex> lock(random_mutex);
+      absl::MutexLock lock(&random_mutex);
       wait += std::chrono::milliseconds(std::uniform_int_distribution<int64_t>(0, spread)(random));
     }
     std::this_thread::sleep_for(std::max(wait, RetryHint(status)));
   }
 
-  mutable std::mutex random_mutex;
-  mutable std::mt19937_64 random{std::random_device{}()};
+  mutable absl::Mutex random_mutex;
+  mutable std::mt19937_64 random ABSL_GUARDED_BY(random_mutex) =
+      std::mt19937_64(std::random_device{}());
 
   grpc::Status Upload(const MeshRef& mesh, const std::string& affinity_id) const {
     grpc::ClientContext context;
@@ -147,6 +145,12 @@ struct Client::Impl {
     return grpc::Status::OK;
   }
 
+  absl::Status StreamCall(const MeshRef& source, const MeshRef& target,
+                          const QuantizationBox& source_box, const FrameCodecOptions& source_coding,
+                          const FrameSource& frames, const v1::TransferOptions& transfer_options,
+                          const FrameCallback& on_frame, uint64_t* next, StreamStats& st,
+                          grpc::Status* call_status) const;
+
   // Uploads the meshes a NOT_FOUND named (all of `meshes` if it named none).
   grpc::Status Reupload(const grpc::Status& not_found, const std::vector<const MeshRef*>& meshes,
                         const std::string& affinity_id, uint64_t* count) const {
@@ -161,6 +165,51 @@ struct Client::Impl {
     }
     return grpc::Status::OK;
   }
+};
+
+// The client's one retry policy, shared by every call: after a failed attempt, whether to try
+// again (Retryable: the status code and ErrorDetail.reason), having first re-uploaded the
+// meshes a MESH_NOT_FOUND names and waited the backoff; at most ClientOptions::max_attempts
+// failures in a row.
+class Client::Retrier {
+ public:
+  Retrier(const Impl& impl, std::vector<const MeshRef*> meshes, std::string affinity_id,
+          uint64_t* reuploads = nullptr)
+      : impl_(impl),
+        meshes_(std::move(meshes)),
+        affinity_id_(std::move(affinity_id)),
+        reuploads_(reuploads) {}
+
+  // After a failure `*status`: true when the next attempt should run now; false when the
+  // failure is final, `*status` then being the error to report (a failed re-upload's own).
+  bool Again(grpc::Status* status) {
+    ++failures_;
+    if (!Retryable(*status) || failures_ >= impl_.options.max_attempts) return false;
+    if (status->error_code() != grpc::StatusCode::NOT_FOUND) {
+      impl_.Backoff(failures_ - 1, *status);
+      return true;
+    }
+    if (grpc::Status up = impl_.Reupload(*status, meshes_, affinity_id_, reuploads_); !up.ok()) {
+      *status = up;
+      if (!Retryable(up)) return false;
+    }
+    // A first NOT_FOUND is routine (another replica took the call); repeated ones mean the
+    // proxy is still routing to a replica that keeps losing the mesh: back off.
+    if (++not_found_ > 1) impl_.Backoff(not_found_ - 2, *status);
+    return true;
+  }
+
+  // Progress (a stream delivered a frame): the next failure starts a fresh count.
+  void Progress() { failures_ = not_found_ = 0; }
+  int failures() const { return failures_; }
+
+ private:
+  const Impl& impl_;
+  const std::vector<const MeshRef*> meshes_;
+  const std::string affinity_id_;
+  uint64_t* const reuploads_;
+  int failures_ = 0;
+  int not_found_ = 0;
 };
 
 namespace {
@@ -180,18 +229,6 @@ absl::StatusOr<FrameCodecOptions> SourceCoding(const ClientOptions& options, con
     }
   }
   return coding;
-}
-
-// `options`, asking for output_max_error_of_height when they leave output_coding unset.
-v1::TransferOptions WithOutputCoding(const ClientOptions& client,
-                                     const v1::TransferOptions& options) {
-  v1::TransferOptions out = options;
-  if (!out.has_output_coding() && client.output_max_error_of_height > 0) {
-    v1::FrameCoding* coding = out.mutable_output_coding();
-    *coding = wire::DefaultOutputCoding();
-    coding->set_max_error_of_height(static_cast<float>(client.output_max_error_of_height));
-  }
-  return out;
 }
 
 }  // namespace
@@ -218,11 +255,6 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Create(const ClientOptions& opti
   if (!(options.source_max_error_of_height >= 0 && options.source_max_error_of_height <= 0.1)) {
     return absl::InvalidArgumentError(absl::StrCat("ClientOptions.source_max_error_of_height is ",
                                                    options.source_max_error_of_height,
-                                                   "; it must be in [0, 0.1]"));
-  }
-  if (!(options.output_max_error_of_height >= 0 && options.output_max_error_of_height <= 0.1)) {
-    return absl::InvalidArgumentError(absl::StrCat("ClientOptions.output_max_error_of_height is ",
-                                                   options.output_max_error_of_height,
                                                    "; it must be in [0, 0.1]"));
   }
   auto impl = std::make_unique<Impl>();
@@ -255,7 +287,7 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Create(const ClientOptions& opti
   return std::unique_ptr<Client>(new Client(std::move(impl)));
 }
 
-absl::StatusOr<MeshRef> Client::PrepareMesh(const Mesh& rest, const std::string& name,
+absl::StatusOr<MeshRef> Client::EncodeMesh(const Mesh& rest, const std::string& name,
                                             int draco_bits) {
   MeshRef ref;
   ref.name = name;
@@ -273,17 +305,16 @@ absl::StatusOr<MeshRef> Client::PrepareMesh(const Mesh& rest, const std::string&
 
 absl::StatusOr<int> Client::EnsureMeshes(const std::vector<const MeshRef*>& meshes,
                                          const std::string& affinity_id) {
-  grpc::Status status;
   // Counted over every attempt: an upload that went through before a later step failed was
   // still an upload.
   int uploaded = 0;
-  for (int attempt = 0; attempt < impl_->options.max_attempts; ++attempt) {
+  Retrier retrier(*impl_, meshes, affinity_id);
+  grpc::Status status;
+  do {
     status = impl_->Ensure(meshes, affinity_id, &uploaded);
     if (status.ok()) return uploaded;
-    if (!Retryable(status)) break;
-    if (attempt + 1 < impl_->options.max_attempts) impl_->Backoff(attempt, status);
-  }
-  return ToAbsl(status, "uploading meshes");
+  } while (retrier.Again(&status));
+  return FromGrpcStatus(status, "uploading meshes");
 }
 
 absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices& posed,
@@ -302,49 +333,169 @@ absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices&
   v1::TransferRequest request;
   request.set_source_mesh_id(source.id);
   request.set_target_mesh_id(target.id);
-  *request.mutable_options() = WithOutputCoding(impl_->options, options);
+  *request.mutable_options() = options;
   wire::FrameToProto(frame, request.mutable_source_positions());
   wire::BoxToProto(source_box, request.mutable_source_box());
   wire::CodingToProto(coding, request.mutable_source_coding());
 
-  grpc::Status status;
   v1::TransferResponse response;
-  for (int attempt = 0; attempt < impl_->options.max_attempts; ++attempt) {
+  Retrier retrier(*impl_, meshes, target.id);
+  grpc::Status status;
+  do {
     grpc::ClientContext context;
     impl_->Setup(&context, impl_->options.call_timeout, target.id);
     response.Clear();
     status = impl_->stub->Transfer(&context, request, &response);
-    if (status.ok()) break;
-    if (!Retryable(status)) return ToAbsl(status, "Transfer");
-    if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
-      grpc::Status up = impl_->Reupload(status, meshes, target.id, nullptr);
-      if (!up.ok() && !Retryable(up)) return ToAbsl(up, "re-uploading meshes");
-    } else if (attempt + 1 < impl_->options.max_attempts) {
-      impl_->Backoff(attempt, status);
-    }
-  }
-  if (!status.ok()) return ToAbsl(status, "Transfer");
+  } while (!status.ok() && retrier.Again(&status));
+  if (!status.ok()) return FromGrpcStatus(status, "Transfer");
   RIGLESS_ASSIGN_OR_RETURN(QuantizationBox box,
                            wire::BoxFromProto(response.target_box(), "target_box"));
-  FrameCodecOptions out_coding;
-  if (response.has_target_coding()) {
-    RIGLESS_ASSIGN_OR_RETURN(out_coding,
-                             wire::CodingFromProto(response.target_coding(), "target_coding"));
-  } else {
-    // A server from before FrameCoding.step: the request's bits (0 = 16).
-    out_coding.bits =
-        static_cast<int>(options.output_coding().bits() == 0 ? 16 : options.output_coding().bits());
-  }
+  RIGLESS_ASSIGN_OR_RETURN(const FrameCodecOptions out_coding,
+                           wire::CodingFromProto(response.target_coding(), "target_coding"));
   RIGLESS_ASSIGN_OR_RETURN(FrameDecoder decoder, FrameDecoder::Create(box, out_coding));
   RIGLESS_ASSIGN_OR_RETURN(EncodedFrame result, wire::FrameFromProto(response.target_positions()));
   return decoder.Decode(result);
 }
 
-absl::Status Client::Stream(
-    const MeshRef& source, const MeshRef& target, const FrameSource& frames,
-    const v1::TransferOptions& options,
-    const std::function<absl::Status(uint64_t index, Vertices vertices)>& on_frame,
-    StreamStats* stats) {
+// One StreamTransfer call from frame *next on: delivers frames to on_frame, advancing *next
+// past each, and sets *call_status to how the call ended. Returns an error only for what a
+// retry cannot mend: the callback's or the frame source's error, or an answer this client
+// cannot decode.
+absl::Status Client::Impl::StreamCall(const MeshRef& source, const MeshRef& target,
+                                      const QuantizationBox& source_box,
+                                      const FrameCodecOptions& source_coding,
+                                      const FrameSource& frames,
+                                      const v1::TransferOptions& transfer_options,
+                                      const FrameCallback& on_frame, uint64_t* next,
+                                      StreamStats& st, grpc::Status* call_status) const {
+  grpc::ClientContext context;
+  Setup(&context, options.stream_timeout, target.id);
+  std::unique_ptr<grpc::ClientReaderWriter<v1::StreamTransferRequest, v1::StreamTransferResponse>>
+      call = stub->StreamTransfer(&context);
+
+  v1::StreamTransferRequest header_message;
+  v1::StreamHeader* header = header_message.mutable_header();
+  header->set_source_mesh_id(source.id);
+  header->set_target_mesh_id(target.id);
+  *header->mutable_options() = transfer_options;
+  wire::BoxToProto(source_box, header->mutable_source_box());
+  wire::CodingToProto(source_coding, header->mutable_source_coding());
+  header->set_first_frame_index(*next);
+  header->set_frame_count(frames.count - *next);
+  call->Write(header_message);
+
+  v1::StreamTransferResponse response;
+  std::optional<FrameDecoder> decoder;
+  if (call->Read(&response) && response.has_started()) {
+    st.replicas.push_back(response.started().replica());
+    absl::StatusOr<QuantizationBox> box =
+        wire::BoxFromProto(response.started().target_box(), "started.target_box");
+    absl::StatusOr<FrameCodecOptions> coding =
+        wire::CodingFromProto(response.started().target_coding(), "started.target_coding");
+    if (!box.ok() || !coding.ok()) {
+      context.TryCancel();
+      call->Finish();
+      return !box.ok() ? box.status() : coding.status();
+    }
+    RIGLESS_ASSIGN_OR_RETURN(FrameDecoder d, FrameDecoder::Create(*box, *coding));
+    decoder.emplace(std::move(d));
+  }
+
+  // What this thread and the writer share: the writer keeps up to `window` frames ahead of
+  // the answers.
+  struct Flow {
+    absl::Mutex mutex;
+    uint64_t acknowledged ABSL_GUARDED_BY(mutex) = 0;  // frames answered, so far
+    uint64_t writing ABSL_GUARDED_BY(mutex) = 0;       // the frame the writer would send
+    uint64_t window = 0;
+    bool stop_writing ABSL_GUARDED_BY(mutex) = false;
+    absl::Status source_error ABSL_GUARDED_BY(mutex);
+    bool MayWrite() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
+      return stop_writing || writing < acknowledged + window;
+    }
+  } flow;
+  {
+    absl::MutexLock lock(&flow.mutex);
+    flow.acknowledged = *next;
+    flow.stop_writing = !decoder.has_value();
+  }
+  flow.window = static_cast<uint64_t>(options.window);
+  const uint64_t first = *next;
+  uint64_t bytes_sent = 0;  // the writer's until it is joined
+  std::thread writer([&] {
+    absl::StatusOr<FrameEncoder> encoder = FrameEncoder::Create(source_box, source_coding);
+    if (!encoder.ok()) {
+      absl::MutexLock lock(&flow.mutex);
+      flow.source_error = encoder.status();
+      flow.stop_writing = true;
+    }
+    for (uint64_t i = first; i < frames.count; ++i) {
+      {
+        absl::MutexLock lock(&flow.mutex);
+        flow.writing = i;
+        flow.mutex.Await(absl::Condition(&flow, &Flow::MayWrite));
+        if (flow.stop_writing) break;
+      }
+      absl::StatusOr<Vertices> posed = frames.frame(i);
+      absl::StatusOr<EncodedFrame> encoded =
+          posed.ok() ? encoder->Encode(*posed) : absl::StatusOr<EncodedFrame>(posed.status());
+      if (!encoded.ok()) {
+        absl::MutexLock lock(&flow.mutex);
+        flow.source_error =
+            absl::Status(encoded.status().code(),
+                         absl::StrCat("source frame ", i, ": ", encoded.status().message()));
+        flow.stop_writing = true;
+        context.TryCancel();
+        break;
+      }
+      v1::StreamTransferRequest message;
+      message.mutable_frame()->set_index(i);
+      wire::FrameToProto(*encoded, message.mutable_frame()->mutable_positions());
+      bytes_sent += encoded->bytes.size();
+      if (!call->Write(message)) break;
+    }
+    call->WritesDone();
+  });
+
+  absl::Status callback_error;
+  while (decoder.has_value() && call->Read(&response)) {
+    if (!response.has_frame() || response.frame().index() != *next) {
+      callback_error = absl::InternalError(absl::StrCat(
+          "server answered frame ", response.frame().index(), " while ", *next, " was due"));
+      break;
+    }
+    absl::StatusOr<EncodedFrame> encoded = wire::FrameFromProto(response.frame().positions());
+    absl::StatusOr<Vertices> vertices =
+        encoded.ok() ? decoder->Decode(*encoded) : absl::StatusOr<Vertices>(encoded.status());
+    if (!vertices.ok()) {
+      callback_error =
+          absl::Status(vertices.status().code(),
+                       absl::StrCat("result frame ", *next, ": ", vertices.status().message()));
+      break;
+    }
+    st.bytes_received += encoded->bytes.size();
+    callback_error = on_frame(*next, *std::move(vertices));
+    if (!callback_error.ok()) break;
+    ++st.frames;
+    absl::MutexLock lock(&flow.mutex);
+    flow.acknowledged = ++*next;
+  }
+  if (!callback_error.ok()) context.TryCancel();
+  {
+    absl::MutexLock lock(&flow.mutex);
+    flow.stop_writing = true;
+  }
+  writer.join();
+  st.bytes_sent += bytes_sent;
+  *call_status = call->Finish();
+  if (!callback_error.ok()) return callback_error;
+  absl::MutexLock lock(&flow.mutex);
+  return flow.source_error;
+}
+
+absl::Status Client::Stream(const MeshRef& source, const MeshRef& target, const FrameSource& frames,
+                            const v1::TransferOptions& options, const FrameCallback& on_frame,
+                            StreamStats* stats) {
   StreamStats local;
   StreamStats& st = stats != nullptr ? *stats : local;
   const std::vector<const MeshRef*> meshes = {&source, &target};
@@ -354,148 +505,26 @@ absl::Status Client::Stream(
   RIGLESS_ASSIGN_OR_RETURN(const FrameCodecOptions source_coding,
                            SourceCoding(impl_->options, source, source_box));
 
-  uint64_t next = 0;  // first frame not delivered yet
-  int failures = 0;
-  grpc::Status last_error;
+  // A call that breaks is resumed on a new one from the first frame not delivered yet.
+  Retrier retrier(*impl_, meshes, target.id, &st.reuploads);
+  uint64_t next = 0;
   while (next < frames.count) {
-    if (failures >= impl_->options.max_attempts) {
-      return ToAbsl(last_error, absl::StrCat("StreamTransfer (frame ", next, " of ", frames.count,
-                                             ", after ", failures, " attempts)"));
-    }
-    grpc::ClientContext context;
-    impl_->Setup(&context, impl_->options.stream_timeout, target.id);
-    std::unique_ptr<grpc::ClientReaderWriter<v1::StreamTransferRequest, v1::StreamTransferResponse>>
-        call = impl_->stub->StreamTransfer(&context);
-
-    v1::StreamTransferRequest header_message;
-    v1::StreamHeader* header = header_message.mutable_header();
-    header->set_source_mesh_id(source.id);
-    header->set_target_mesh_id(target.id);
-    *header->mutable_options() = WithOutputCoding(impl_->options, options);
-    wire::BoxToProto(source_box, header->mutable_source_box());
-    wire::CodingToProto(source_coding, header->mutable_source_coding());
-    header->set_first_frame_index(next);
-    header->set_frame_count(frames.count - next);
-    call->Write(header_message);
-
-    v1::StreamTransferResponse response;
-    std::optional<FrameDecoder> decoder;
-    if (call->Read(&response) && response.has_started()) {
-      st.replicas.push_back(response.started().replica());
-      absl::StatusOr<QuantizationBox> box =
-          wire::BoxFromProto(response.started().target_box(), "started.target_box");
-      absl::StatusOr<FrameCodecOptions> coding =
-          wire::CodingFromProto(response.started().target_coding(), "started.target_coding");
-      if (!box.ok() || !coding.ok()) {
-        context.TryCancel();
-        call->Finish();
-        return !box.ok() ? box.status() : coding.status();
-      }
-      RIGLESS_ASSIGN_OR_RETURN(FrameDecoder d, FrameDecoder::Create(*box, *coding));
-      decoder.emplace(std::move(d));
-    }
-
-    // The writer thread keeps up to `window` frames ahead of the answers.
-    std::mutex mutex;
-    std::condition_variable answered;
-    uint64_t acknowledged = next;
-    bool stop_writing = !decoder.has_value();
-    absl::Status source_error;
     const uint64_t first = next;
-    std::thread writer([&] {
-      absl::StatusOr<FrameEncoder> encoder = FrameEncoder::Create(source_box, source_coding);
-      if (!encoder.ok()) {
-        std::lock_guard<std::mutex> lock(mutex);
-        source_error = encoder.status();
-        stop_writing = true;
-      }
-      for (uint64_t i = first; i < frames.count; ++i) {
-        {
-          std::unique_lock<std::mutex> lock(mutex);
-          answered.wait(lock, [&] {
-            return stop_writing || i < acknowledged + static_cast<uint64_t>(impl_->options.window);
-          });
-          if (stop_writing) break;
-        }
-        absl::StatusOr<Vertices> posed = frames.frame(i);
-        absl::StatusOr<EncodedFrame> encoded =
-            posed.ok() ? encoder->Encode(*posed) : absl::StatusOr<EncodedFrame>(posed.status());
-        if (!encoded.ok()) {
-          std::lock_guard<std::mutex> lock(mutex);
-          source_error =
-              absl::Status(encoded.status().code(),
-                           absl::StrCat("source frame ", i, ": ", encoded.status().message()));
-          stop_writing = true;
-          context.TryCancel();
-          break;
-        }
-        v1::StreamTransferRequest message;
-        message.mutable_frame()->set_index(i);
-        wire::FrameToProto(*encoded, message.mutable_frame()->mutable_positions());
-        {
-          std::lock_guard<std::mutex> lock(mutex);
-          st.bytes_sent += encoded->bytes.size();
-        }
-        if (!call->Write(message)) break;
-      }
-      call->WritesDone();
-    });
-
-    absl::Status callback_error;
-    while (decoder.has_value() && call->Read(&response)) {
-      if (!response.has_frame() || response.frame().index() != next) {
-        callback_error = absl::InternalError(absl::StrCat(
-            "server answered frame ", response.frame().index(), " while ", next, " was due"));
-        break;
-      }
-      absl::StatusOr<EncodedFrame> encoded = wire::FrameFromProto(response.frame().positions());
-      absl::StatusOr<Vertices> vertices =
-          encoded.ok() ? decoder->Decode(*encoded) : absl::StatusOr<Vertices>(encoded.status());
-      if (!vertices.ok()) {
-        callback_error =
-            absl::Status(vertices.status().code(),
-                         absl::StrCat("result frame ", next, ": ", vertices.status().message()));
-        break;
-      }
-      st.bytes_received += encoded->bytes.size();
-      callback_error = on_frame(next, *std::move(vertices));
-      if (!callback_error.ok()) break;
-      ++st.frames;
-      failures = 0;  // progress: the next failure starts a fresh count
-      std::lock_guard<std::mutex> lock(mutex);
-      acknowledged = ++next;
-      answered.notify_all();
-    }
-    if (!callback_error.ok()) context.TryCancel();
-    {
-      std::lock_guard<std::mutex> lock(mutex);
-      stop_writing = true;
-      answered.notify_all();
-    }
-    writer.join();
-    const grpc::Status status = call->Finish();
-    if (!callback_error.ok()) return callback_error;
-    if (!source_error.ok()) return source_error;
+    grpc::Status status;
+    RIGLESS_RETURN_IF_ERROR(impl_->StreamCall(source, target, source_box, source_coding, frames,
+                                              options, on_frame, &next, st, &status));
     if (next >= frames.count) break;
     if (status.ok()) {
       return absl::InternalError(
           absl::StrCat("server ended the stream at frame ", next, " of ", frames.count));
     }
-    if (!Retryable(status)) {
-      return ToAbsl(status, absl::StrCat("StreamTransfer (frame ", next, ")"));
+    if (next > first) retrier.Progress();
+    if (!retrier.Again(&status)) {
+      return FromGrpcStatus(
+          status, absl::StrCat("StreamTransfer (frame ", next, " of ", frames.count, ", after ",
+                               retrier.failures(), " failed attempts)"));
     }
-    last_error = status;
-    ++failures;
     ++st.resumes;
-    if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
-      grpc::Status up = impl_->Reupload(status, meshes, target.id, &st.reuploads);
-      if (!up.ok() && !Retryable(up)) return ToAbsl(up, "re-uploading meshes");
-      // A first NOT_FOUND is routine (another replica took the call); repeated ones mean
-      // the proxy is still routing to a replica that keeps losing the mesh: back off.
-      if (failures > 1) impl_->Backoff(failures - 2, status);
-    } else if (failures < impl_->options.max_attempts) {
-      impl_->Backoff(failures - 1, status);
-    }
   }
   return absl::OkStatus();
 }
@@ -505,7 +534,7 @@ absl::StatusOr<v1::ModelInfo> Client::ModelInfo() {
   impl_->Setup(&context, impl_->options.call_timeout, "");
   v1::ModelInfo info;
   grpc::Status status = impl_->stub->GetModelInfo(&context, v1::GetModelInfoRequest(), &info);
-  if (!status.ok()) return ToAbsl(status, "GetModelInfo");
+  if (!status.ok()) return FromGrpcStatus(status, "GetModelInfo");
   return info;
 }
 
@@ -515,30 +544,25 @@ absl::StatusOr<std::string> Client::Health(std::chrono::milliseconds timeout) {
   auto stub = grpc::health::v1::Health::NewStub(impl_->channel);
   grpc::health::v1::HealthCheckResponse response;
   grpc::Status status = stub->Check(&context, grpc::health::v1::HealthCheckRequest(), &response);
-  if (!status.ok()) return ToAbsl(status, "health check");
+  if (!status.ok()) return FromGrpcStatus(status, "health check");
   return grpc::health::v1::HealthCheckResponse::ServingStatus_Name(response.status());
 }
 
 absl::StatusOr<v1::GetSkinningResponse> Client::Skinning(const MeshRef& mesh) {
   RIGLESS_ASSIGN_OR_RETURN(int uploaded, EnsureMeshes({&mesh}, mesh.id));
   (void)uploaded;
+  v1::GetSkinningRequest request;
+  request.set_mesh_id(mesh.id);
+  Retrier retrier(*impl_, {&mesh}, mesh.id);
   grpc::Status status;
-  for (int attempt = 0; attempt < impl_->options.max_attempts; ++attempt) {
+  do {
     grpc::ClientContext context;
     impl_->Setup(&context, impl_->options.call_timeout, mesh.id);
-    v1::GetSkinningRequest request;
-    request.set_mesh_id(mesh.id);
     v1::GetSkinningResponse response;
     status = impl_->stub->GetSkinning(&context, request, &response);
     if (status.ok()) return response;
-    if (!Retryable(status)) break;
-    if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
-      impl_->Reupload(status, {&mesh}, mesh.id, nullptr);
-    } else if (attempt + 1 < impl_->options.max_attempts) {
-      impl_->Backoff(attempt, status);
-    }
-  }
-  return ToAbsl(status, "GetSkinning");
+  } while (retrier.Again(&status));
+  return FromGrpcStatus(status, "GetSkinning");
 }
 
 }  // namespace rigless

@@ -3,8 +3,8 @@
 //   rigless::ClientOptions options;
 //   options.address = "localhost:50051";
 //   auto client = rigless::Client::Create(options).value();
-//   auto source = rigless::Client::PrepareMesh(source_rest, "walk.glb").value();
-//   auto target = rigless::Client::PrepareMesh(target_rest, "knight.obj").value();
+//   auto source = rigless::Client::EncodeMesh(source_rest, "walk.glb").value();
+//   auto target = rigless::Client::EncodeMesh(target_rest, "knight.obj").value();
 //   client->Stream(source, target, {frames.size(), [&](uint64_t i) { return frames[i]; }},
 //                  {}, [&](uint64_t i, rigless::Vertices v) { ...; return absl::OkStatus(); });
 //
@@ -54,21 +54,16 @@ struct ClientOptions {
   std::chrono::milliseconds max_backoff{2'000};
   // Frames sent ahead of the last answer (flow control). Default 4.
   int window = 4;
-  // Draco position bits of uploads. Default 14 (error ≤ height / 16384).
-  int draco_bits = 14;
   // Bits per coordinate of source frames on the wire. Default 16.
   int frame_bits = 16;
   // When > 0: source frames are quantised with a step instead of frame_bits, the one that
   // keeps their error within this fraction of the source rest's height (its Y extent),
-  // e.g. 1e-4, sent as StreamHeader/TransferRequest.source_coding.step. Needs a server
-  // that reads FrameCoding.step (one older than it would misread the frames). Default 0:
+  // e.g. 1e-4, sent as StreamHeader/TransferRequest.source_coding.step. Default 0:
   // frame_bits. At most 0.1.
   double source_max_error_of_height = 0;
-  // The error bound asked of the server's result frames, as a fraction of the target
-  // rest's height, when a call's TransferOptions leaves output_coding unset (the server
-  // resolves it to a step and reports it; set output_coding to choose otherwise). Default
-  // 1e-4 (the server's own default). 0: send no output_coding at all. At most 0.1.
-  double output_max_error_of_height = 1e-4;
+  // The precision of the result frames is the request's: TransferOptions.output_coding, an
+  // error bound (max_error_of_height) the server resolves to a step on the target's box
+  // and reports; unset, the server's default bound 1e-4 of the target's height.
   // Upload chunk size. Default 256 KiB.
   size_t chunk_bytes = 256 << 10;
   // Open a connection of its own instead of sharing one with other Clients of the same
@@ -104,6 +99,9 @@ struct FrameSource {
   std::function<absl::StatusOr<Vertices>(uint64_t index)> frame;
 };
 
+// Called with each result frame, in order, exactly once: index and N_target×3 vertices.
+using FrameCallback = std::function<absl::Status(uint64_t index, Vertices vertices)>;
+
 struct StreamStats {
   uint64_t frames = 0;                // answered frames delivered to the callback
   uint64_t resumes = 0;               // calls reopened after a failure
@@ -120,7 +118,7 @@ class Client {
   ~Client();
 
   // Encodes a rest mesh for upload (no RPC). Errors: those of EncodeDraco/DecodeDraco.
-  static absl::StatusOr<MeshRef> PrepareMesh(const Mesh& rest, const std::string& name,
+  static absl::StatusOr<MeshRef> EncodeMesh(const Mesh& rest, const std::string& name,
                                              int draco_bits = 14);
 
   // Uploads those of `meshes` the replica behind `affinity_id` lacks. Returns how many
@@ -134,11 +132,9 @@ class Client {
 
   // An animation: calls on_frame(index, vertices) for every frame in order, exactly once
   // each, resuming across failures. Stops at the first error of on_frame or the source.
-  absl::Status Stream(
-      const MeshRef& source, const MeshRef& target, const FrameSource& frames,
-      const v1::TransferOptions& options,
-      const std::function<absl::Status(uint64_t index, Vertices vertices)>& on_frame,
-      StreamStats* stats = nullptr);
+  absl::Status Stream(const MeshRef& source, const MeshRef& target, const FrameSource& frames,
+                      const v1::TransferOptions& options, const FrameCallback& on_frame,
+                      StreamStats* stats = nullptr);
 
   absl::StatusOr<v1::ModelInfo> ModelInfo();
   // grpc.health.v1 status of the whole server: "SERVING", "NOT_SERVING", ... Errors: the
@@ -148,6 +144,7 @@ class Client {
 
  private:
   struct Impl;
+  class Retrier;
   explicit Client(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
 };

@@ -19,3 +19,7 @@ target_link_libraries(rigless_stb INTERFACE ${STB_LIBRARY})
 find_package(Protobuf REQUIRED)
 find_package(gRPC REQUIRED CONFIG)
 find_program(RIGLESS_GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+# The server's metrics: prometheus-cpp's registry (core) and pull exposer (prometheus-cpp-dev).
+find_package(prometheus-cpp CONFIG REQUIRED)
+# Every command line: CLI11 (libcli11-dev, header only).
+find_package(CLI11 CONFIG REQUIRED)

@@ -1,6 +1,11 @@
 # Warning flags for rigless' own targets (never for third-party code).
 function(rigless_target_warnings target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-sign-compare)
+  # clang (the asan preset) checks the locks: absl::Mutex members are ABSL_GUARDED_BY the
+  # mutex that protects them, and a function that touches them unlocked does not compile.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    target_compile_options(${target} PRIVATE -Wthread-safety)
+  endif()
   if(RIGLESS_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()

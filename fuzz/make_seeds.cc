@@ -23,11 +23,13 @@
 #include <fstream>
 #include <iterator>
 #include <map>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "cli/cli.h"
 #include "core/codec/content_hash.h"
 #include "core/codec/draco_codec.h"
 #include "core/codec/frame_codec.h"
@@ -423,27 +425,18 @@ int main(int argc, char** argv) {
   fs::path repo = ".";
   fs::path shared;
   bool synthetic_only = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "--out" && i + 1 < argc) {
-      out_root = argv[++i];
-    } else if (arg == "--repo" && i + 1 < argc) {
-      repo = argv[++i];
-    } else if (arg == "--shared" && i + 1 < argc) {
-      shared = argv[++i];
-    } else if (arg == "--synthetic-only") {
-      synthetic_only = true;
-    } else {
-      std::fprintf(stderr,
-                   "usage: rigless_fuzz_seeds --out DIR [--repo DIR] [--shared DIR] "
-                   "[--synthetic-only]\n");
-      return 2;
-    }
-  }
-  if (out_root.empty()) {
-    std::fprintf(stderr, "rigless_fuzz_seeds: --out is required\n");
-    return 2;
-  }
+  std::string out, repo_arg = ".", shared_arg;
+  CLI::App app("Builds the seed corpora of the fuzz targets (docs/fuzzing.md).",
+               "rigless_fuzz_seeds");
+  app.add_option("--out", out, "the corpus folder (one subfolder per target)")->required();
+  app.add_option("--repo", repo_arg, "the repository (models/)")->capture_default_str();
+  app.add_option("--shared", shared_arg,
+                 "the shared assets (default: $RIGLESS_SHARED, else ../shared)");
+  app.add_flag("--synthetic-only", synthetic_only, "only the seeds made in code");
+  if (std::optional<int> exit = rigless::cli::Parse(app, argc, argv)) return *exit;
+  out_root = out;
+  repo = repo_arg;
+  shared = shared_arg;
   if (shared.empty()) {
     const char* env = std::getenv("RIGLESS_SHARED");
     shared = env != nullptr && *env != '\0' ? fs::path(env) : repo / ".." / "shared";

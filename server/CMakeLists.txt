@@ -1,14 +1,15 @@
 # rigless_server: the gRPC service over the core/ libraries (docs/architecture.md), and the
-# rigless-server binary. Metrics are our own Prometheus client (server/metrics/):
-# prometheus-cpp is not packaged in Debian 12.
-add_subdirectory(metrics)
+# rigless-server binary. Metrics: prometheus-cpp (Debian's prometheus-cpp-dev), its pull
+# exposer serving GET /metrics on the metrics port.
 
 add_library(rigless_server STATIC
   call_watchdog.cc errors.cc flags.cc log.cc mesh_cache.cc prepare_queue.cc run.cc server.cc
   service.cc service_metrics.cc worker_pool.cc)
 target_link_libraries(rigless_server
-  PUBLIC rigless_retarget rigless_codec rigless_simd rigless_proto rigless_wire rigless_metrics gRPC::grpc++
-  PRIVATE gRPC::grpc++_reflection OpenSSL::Crypto)
+  PUBLIC rigless_retarget rigless_codec rigless_simd rigless_proto rigless_wire gRPC::grpc++ prometheus-cpp::core
+  PRIVATE gRPC::grpc++_reflection OpenSSL::Crypto prometheus-cpp::pull)
+# flags.h declares the server's flags on a CLI::App (cli/cli.h).
+target_link_libraries(rigless_server PUBLIC rigless_cli)
 rigless_target_warnings(rigless_server)
 
 add_executable(rigless-server main.cc)

@@ -26,17 +26,16 @@ CallWatchdog::CallWatchdog(std::chrono::milliseconds tick)
 
 CallWatchdog::~CallWatchdog() {
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     stop_ = true;
   }
-  wake_.notify_all();
   thread_.join();
 }
 
 std::shared_ptr<CallWatchdog::Watch> CallWatchdog::Add(std::function<void()> on_expiry) {
   auto watch = std::make_shared<Watch>();
   watch->on_expiry_ = std::move(on_expiry);
-  std::lock_guard<std::mutex> lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   watches_.push_back(watch);
   return watch;
 }
@@ -48,25 +47,25 @@ void CallWatchdog::Remove(Watch& watch) {
     watch.on_expiry_ = nullptr;
     watch.deadline_ = Clock::time_point::max();
   }
-  std::lock_guard<std::mutex> lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   watches_.erase(std::remove_if(watches_.begin(), watches_.end(),
                                 [&](const std::shared_ptr<Watch>& w) { return w.get() == &watch; }),
                  watches_.end());
 }
 
 size_t CallWatchdog::size() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return watches_.size();
 }
 
 void CallWatchdog::Loop() {
   std::vector<std::shared_ptr<Watch>> snapshot;
-  std::unique_lock<std::mutex> lock(mutex_);
+  mutex_.Lock();
   while (!stop_) {
-    wake_.wait_for(lock, tick_, [this] { return stop_; });
+    mutex_.AwaitWithTimeout(absl::Condition(&stop_), absl::FromChrono(tick_));
     if (stop_) break;
     snapshot = watches_;  // the shared_ptrs keep every watch alive while it is checked
-    lock.unlock();
+    mutex_.Unlock();
     const Clock::time_point now = Clock::now();
     for (const std::shared_ptr<Watch>& watch : snapshot) {
       // Never under mutex_: the action may end the call inline, which calls Remove.
@@ -78,8 +77,9 @@ void CallWatchdog::Loop() {
       action();
     }
     snapshot.clear();
-    lock.lock();
+    mutex_.Lock();
   }
+  mutex_.Unlock();
 }
 
 }  // namespace rigless::server

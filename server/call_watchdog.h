@@ -9,13 +9,15 @@
 #pragma once
 
 #include <chrono>
-#include <condition_variable>
 #include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 
 namespace rigless::server {
 
@@ -35,7 +37,8 @@ class CallWatchdog {
    private:
     friend class CallWatchdog;
     // Recursive: the expiry action runs under it and gRPC may run the reactor's
-    // reactions (which Disarm, and Remove this watch) inline on the same thread.
+    // reactions (which Disarm, and Remove this watch) inline on the same thread. The one
+    // lock here that is not an absl::Mutex, which is not reentrant (so not annotated).
     mutable std::recursive_mutex mutex_;
     std::function<void()> on_expiry_;
     Clock::time_point deadline_ = Clock::time_point::max();
@@ -59,10 +62,9 @@ class CallWatchdog {
   void Loop();
 
   const std::chrono::milliseconds tick_;
-  mutable std::mutex mutex_;
-  std::condition_variable wake_;
-  bool stop_ = false;
-  std::vector<std::shared_ptr<Watch>> watches_;
+  mutable absl::Mutex mutex_;
+  bool stop_ ABSL_GUARDED_BY(mutex_) = false;
+  std::vector<std::shared_ptr<Watch>> watches_ ABSL_GUARDED_BY(mutex_);
   std::thread thread_;
 };
 

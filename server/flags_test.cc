@@ -23,22 +23,25 @@ TEST(ServerFlagsTest, FlagsOverrideEnvironmentOverrideDefaults) {
   EXPECT_EQ(parsed->options.queue_capacity, ServerOptions().queue_capacity);
 }
 
-TEST(ServerFlagsTest, ErrorsNameTheFlagOrVariable) {
+TEST(ServerFlagsTest, ErrorsNameTheFlag) {
   absl::StatusOr<ServerCommandLine> unknown = ParseServerFlags({"--colour=red"});
   ASSERT_FALSE(unknown.ok());
   EXPECT_NE(unknown.status().message().find("--colour"), std::string::npos);
 
   absl::StatusOr<ServerCommandLine> bad = ParseServerFlags({"--threads=many"});
   ASSERT_FALSE(bad.ok());
-  EXPECT_NE(bad.status().message().find("--threads='many'"), std::string::npos);
+  EXPECT_NE(bad.status().message().find("--threads"), std::string::npos) << bad.status();
+  EXPECT_NE(bad.status().message().find("many"), std::string::npos) << bad.status();
 
+  // A variable's value is checked like the flag's.
   setenv("RIGLESS_QUEUE", "-4", 1);
   absl::StatusOr<ServerCommandLine> env = ParseServerFlags({});
   unsetenv("RIGLESS_QUEUE");
   ASSERT_FALSE(env.ok());
-  EXPECT_NE(env.status().message().find("RIGLESS_QUEUE"), std::string::npos);
+  EXPECT_NE(env.status().message().find("--queue"), std::string::npos) << env.status();
 
   EXPECT_FALSE(ParseServerFlags({"--model"}).ok());  // missing value
+  EXPECT_FALSE(ParseServerFlags({"stray"}).ok());    // no positional arguments
 }
 
 TEST(ServerFlagsTest, TokenComesFromAFileAndIsTrimmed) {
@@ -101,9 +104,29 @@ TEST(ServerFlagsTest, HelpListsEveryFlagWithItsVariable) {
         "--upload-timeout", "--keepalive-time", "--keepalive-timeout", "--max-message-mib"}) {
     EXPECT_NE(help.find(needle), std::string::npos) << needle;
   }
-  absl::StatusOr<ServerCommandLine> parsed = ParseServerFlags({"--help"});
-  ASSERT_TRUE(parsed.ok());
-  EXPECT_TRUE(parsed->help);
+}
+
+TEST(ServerFlagsTest, HelpShowsTheDefaultsOfServerOptions) {
+  // The defaults --help prints are read from ServerOptions, not written beside it.
+  const std::string help = ServerFlagsHelp("rigless-server");
+  const ServerOptions d;
+  // A flag's line: "--name TYPE[:range]=DEFAULT (Env:RIGLESS_...)".
+  auto shown_default = [&help](const std::string& flag) -> std::string {
+    const size_t at = help.find("\n  " + flag + " ");
+    if (at == std::string::npos) return "(no " + flag + ")";
+    const size_t env = help.find(" (Env:", at);
+    const size_t eq = help.rfind('=', env);
+    if (env == std::string::npos || eq == std::string::npos || eq < at) return "(no default)";
+    return help.substr(eq + 1, env - eq - 1);
+  };
+  EXPECT_EQ(shown_default("--drain-delay"), std::to_string(d.drain_delay.count() / 1000)) << help;
+  EXPECT_EQ(shown_default("--max-streams"), std::to_string(d.service.max_concurrent_streams));
+  EXPECT_EQ(shown_default("--cache-prepared-mib"),
+            std::to_string(d.cache.prepared_budget_bytes >> 20));
+  EXPECT_EQ(shown_default("--listen"), d.listen);
+  EXPECT_TRUE(ParseServerFlags({"--log-level=warning"}).ok());
+  EXPECT_EQ(ParseServerFlags({"--log-level=warning"})->log_level, LogLevel::kWarning);
+  EXPECT_FALSE(ParseServerFlags({"--log-level=loud"}).ok());
 }
 
 }  // namespace

@@ -5,15 +5,16 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
-#include <mutex>
 
 #include "absl/strings/str_format.h"
+#include "absl/synchronization/mutex.h"
 
 namespace rigless::server {
 namespace {
 
 std::atomic<int> g_level{static_cast<int>(LogLevel::kInfo)};
-std::mutex g_mutex;
+// Whole lines only: two threads never interleave their log lines.
+ABSL_CONST_INIT absl::Mutex g_mutex(absl::kConstInit);
 
 void AppendJsonString(std::string_view s, std::string* out) {
   out->push_back('"');
@@ -72,16 +73,6 @@ LogValue::LogValue(double v) : quoted(false) {
 
 void SetLogLevel(LogLevel level) { g_level.store(static_cast<int>(level)); }
 
-bool ParseLogLevel(std::string_view text, LogLevel* level) {
-  for (LogLevel l : {LogLevel::kDebug, LogLevel::kInfo, LogLevel::kWarning, LogLevel::kError}) {
-    if (text == LevelName(l)) {
-      *level = l;
-      return true;
-    }
-  }
-  return false;
-}
-
 void Log(LogLevel level, std::string_view event,
          std::initializer_list<std::pair<std::string_view, LogValue>> fields) {
   if (static_cast<int>(level) < g_level.load()) return;
@@ -108,7 +99,7 @@ void Log(LogLevel level, std::string_view event,
     }
   }
   line.append("}\n");
-  std::lock_guard<std::mutex> lock(g_mutex);
+  absl::MutexLock lock(&g_mutex);
   std::fwrite(line.data(), 1, line.size(), stderr);
   std::fflush(stderr);
 }

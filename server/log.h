@@ -33,8 +33,6 @@ struct LogValue {
 
 // Lines below this level are dropped. Default kInfo. Thread-safe.
 void SetLogLevel(LogLevel level);
-// Parses "debug" | "info" | "warning" | "error"; false if unknown.
-bool ParseLogLevel(std::string_view text, LogLevel* level);
 
 // Writes one line atomically (a mutex keeps concurrent lines whole). Thread-safe.
 void Log(LogLevel level, std::string_view event,

@@ -2,10 +2,11 @@
 
 #include <future>
 #include <list>
-#include <mutex>
 #include <unordered_map>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 
 namespace rigless::server {
 
@@ -38,18 +39,20 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
 
   MeshCacheOptions options;
   Builder builder;
-  mutable std::mutex mutex;
-  std::unordered_map<std::string, Entry> entries;
-  std::list<std::string> upload_lru;    // front = most recently used
-  std::list<std::string> prepared_lru;  // front = most recently used
-  MeshCacheStats stats;
+  mutable absl::Mutex mutex;
+  std::unordered_map<std::string, Entry> entries ABSL_GUARDED_BY(mutex);
+  std::list<std::string> upload_lru ABSL_GUARDED_BY(mutex);    // front = most recently used
+  std::list<std::string> prepared_lru ABSL_GUARDED_BY(mutex);  // front = most recently used
+  MeshCacheStats stats ABSL_GUARDED_BY(mutex);
 
-  void TouchPrepared(Entry& e) {
+  void TouchPrepared(Entry& e) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
     prepared_lru.splice(prepared_lru.begin(), prepared_lru, e.prepared_lru);
   }
-  void TouchUpload(Entry& e) { upload_lru.splice(upload_lru.begin(), upload_lru, e.upload_lru); }
+  void TouchUpload(Entry& e) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
+    upload_lru.splice(upload_lru.begin(), upload_lru, e.upload_lru);
+  }
 
-  void MaybeErase(const std::string& id) {
+  void MaybeErase(const std::string& id) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
     auto it = entries.find(id);
     if (it == entries.end()) return;
     const Entry& e = it->second;
@@ -58,14 +61,14 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
     }
   }
 
-  void DropUpload(Entry& e) {
+  void DropUpload(Entry& e) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
     stats.upload_bytes -= e.upload.size();
     upload_lru.erase(e.upload_lru);
     e.upload = std::string();
     e.has_upload = false;
   }
 
-  void DropPrepared(Entry& e) {
+  void DropPrepared(Entry& e) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
     stats.prepared_bytes -= e.prepared_bytes;
     --stats.prepared_entries;
     prepared_lru.erase(e.prepared_lru);
@@ -74,8 +77,8 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
   }
 
   // Evicts least recently used unpinned entries until both budgets hold (or only pinned
-  // entries are left). Called with the mutex held.
-  void Enforce() {
+  // entries are left).
+  void Enforce() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
     auto it = prepared_lru.end();
     while (stats.prepared_bytes > options.prepared_budget_bytes && it != prepared_lru.begin()) {
       auto victim = std::prev(it);
@@ -97,8 +100,8 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
     }
   }
 
-  void StorePrepared(Entry& e, std::shared_ptr<const PreparedMesh> prepared,
-                     const std::string& id) {
+  void StorePrepared(Entry& e, std::shared_ptr<const PreparedMesh> prepared, const std::string& id)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
     if (e.prepared != nullptr) return;
     e.prepared = std::move(prepared);
     e.prepared_bytes = e.prepared->ByteSize();
@@ -108,7 +111,7 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
     e.prepared_lru = prepared_lru.begin();
   }
 
-  PreparedHandle Pin(Entry& e, const std::string& id) {
+  PreparedHandle Pin(Entry& e, const std::string& id) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
     if (e.pins++ == 0) ++stats.pinned_entries;
     std::weak_ptr<State> weak = weak_from_this();
     std::shared_ptr<const PreparedMesh> keep = e.prepared;
@@ -118,8 +121,8 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
     });
   }
 
-  void Unpin(const std::string& id) {
-    std::lock_guard<std::mutex> lock(mutex);
+  void Unpin(const std::string& id) ABSL_LOCKS_EXCLUDED(mutex) {
+    absl::MutexLock lock(&mutex);
     auto it = entries.find(id);
     if (it == entries.end()) return;
     if (--it->second.pins == 0) --stats.pinned_entries;
@@ -130,8 +133,15 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
   // Returns the pinned prepared mesh, building it from `upload` (or the cached upload)
   // once per id. `upload` non-null: an Insert.
   absl::StatusOr<PreparedHandle> Acquire(const std::string& id, std::string* upload,
-                                         const PrepareControl& control) {
-    std::unique_lock<std::mutex> lock(mutex);
+                                         const PrepareControl& control) ABSL_LOCKS_EXCLUDED(mutex) {
+    absl::MutexLock lock(&mutex);
+    return AcquireLocked(id, upload, control);
+  }
+
+  // Acquire's work; releases the mutex while it waits for another caller's build or builds.
+  absl::StatusOr<PreparedHandle> AcquireLocked(const std::string& id, std::string* upload,
+                                               const PrepareControl& control)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
     for (;;) {
       auto it = entries.find(id);
       if (it != entries.end() && it->second.prepared != nullptr) {
@@ -145,18 +155,18 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
       }
       if (it != entries.end() && it->second.building.valid()) {
         std::shared_future<BuildResult> pending = it->second.building;
-        lock.unlock();
+        mutex.Unlock();
         const BuildResult& result = pending.get();
-        lock.lock();
+        mutex.Lock();
         if (!result.ok()) {
           // That build's own caller stopped it: not a verdict on the mesh, so build it for
           // this caller (unless this caller is stopping too).
           const bool stopped =
               absl::IsCancelled(result.status()) || absl::IsDeadlineExceeded(result.status());
           if (!stopped) return Unshared(result.status());
-          lock.unlock();
+          mutex.Unlock();
           absl::Status mine = control.Check();
-          lock.lock();
+          mutex.Lock();
           if (!mine.ok()) return mine;
         }
         continue;  // stored by the builder: pin it on the next pass (or rebuild if evicted)
@@ -172,9 +182,9 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
       std::promise<BuildResult> promise;
       e.building = promise.get_future().share();
       ++stats.builds;
-      lock.unlock();
+      mutex.Unlock();
       BuildResult built = builder(id, bytes, control);
-      lock.lock();
+      mutex.Lock();
       Entry& after = entries[id];
       after.building = std::shared_future<BuildResult>();
       if (built.ok()) {
@@ -192,7 +202,8 @@ struct MeshCache::State : std::enable_shared_from_this<MeshCache::State> {
     }
   }
 
-  void StoreUpload(Entry& e, const std::string& id, std::string bytes) {
+  void StoreUpload(Entry& e, const std::string& id, std::string bytes)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
     stats.upload_bytes += bytes.size();
     e.upload = std::move(bytes);
     e.has_upload = true;
@@ -210,7 +221,7 @@ MeshCache::MeshCache(const MeshCacheOptions& options, Builder builder)
 MeshCache::~MeshCache() = default;
 
 bool MeshCache::Contains(const std::string& id) const {
-  std::lock_guard<std::mutex> lock(state_->mutex);
+  absl::MutexLock lock(&state_->mutex);
   auto it = state_->entries.find(id);
   return it != state_->entries.end() &&
          (it->second.has_upload || it->second.prepared != nullptr || it->second.building.valid());
@@ -227,7 +238,7 @@ absl::StatusOr<PreparedHandle> MeshCache::Get(const std::string& id,
 }
 
 absl::StatusOr<PreparedHandle> MeshCache::Peek(const std::string& id) {
-  std::lock_guard<std::mutex> lock(state_->mutex);
+  absl::MutexLock lock(&state_->mutex);
   auto it = state_->entries.find(id);
   if (it != state_->entries.end() && it->second.prepared != nullptr) {
     State::Entry& e = it->second;
@@ -244,7 +255,7 @@ absl::StatusOr<PreparedHandle> MeshCache::Peek(const std::string& id) {
 }
 
 void MeshCache::Clear() {
-  std::lock_guard<std::mutex> lock(state_->mutex);
+  absl::MutexLock lock(&state_->mutex);
   std::vector<std::string> ids;
   for (auto& [id, e] : state_->entries) ids.push_back(id);
   for (const std::string& id : ids) {
@@ -257,7 +268,7 @@ void MeshCache::Clear() {
 }
 
 MeshCacheStats MeshCache::stats() const {
-  std::lock_guard<std::mutex> lock(state_->mutex);
+  absl::MutexLock lock(&state_->mutex);
   return state_->stats;
 }
 

@@ -48,7 +48,7 @@ PrepareQueue::~PrepareQueue() = default;
 absl::Status PrepareQueue::Submit(const std::string& id, std::optional<std::string> upload,
                                   Waiter waiter) {
   auto shared_waiter = std::make_shared<Waiter>(std::move(waiter));
-  std::lock_guard<std::mutex> lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   if (auto it = jobs_.find(id); it != jobs_.end()) {
     Job& job = *it->second;
     job.waiters.push_back(std::move(shared_waiter));
@@ -79,7 +79,7 @@ std::chrono::milliseconds PrepareQueue::retry_after() const {
   const double ahead = static_cast<double>(pool_.queued()) + pool_.busy();
   double mean;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     mean = mean_build_seconds_;
   }
   const double seconds = ahead / pool_.threads() * mean;
@@ -89,7 +89,7 @@ std::chrono::milliseconds PrepareQueue::retry_after() const {
 PrepareQueueStats PrepareQueue::stats() const {
   PrepareQueueStats s;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     s = stats_;
   }
   s.queued = pool_.queued();
@@ -100,7 +100,7 @@ PrepareQueueStats PrepareQueue::stats() const {
 void PrepareQueue::DropGoneWaiters(const std::shared_ptr<Job>& job) {
   std::vector<std::shared_ptr<Waiter>> waiters;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     waiters = job->waiters;
   }
   // `gone` may take the caller's own locks (gRPC's): never call it under ours.
@@ -111,7 +111,7 @@ void PrepareQueue::DropGoneWaiters(const std::shared_ptr<Job>& job) {
   if (left.empty()) return;
   std::vector<std::shared_ptr<Waiter>> removed;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     auto& list = job->waiters;
     for (const std::shared_ptr<Waiter>& w : left) {
       // Not there any more: Finish took it and tells it the result.
@@ -129,7 +129,7 @@ void PrepareQueue::DropGoneWaiters(const std::shared_ptr<Job>& job) {
 
 absl::Status PrepareQueue::Check(const std::shared_ptr<Job>& job) {
   DropGoneWaiters(job);
-  std::lock_guard<std::mutex> lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   if (Clock::now() > job->deadline) {
     return absl::DeadlineExceededError(
         absl::StrCat("preparing mesh ", ShortId(job->id), " took longer than --prepare-timeout ",
@@ -151,7 +151,7 @@ absl::Status PrepareQueue::Check(const std::shared_ptr<Job>& job) {
 void PrepareQueue::Run(const std::shared_ptr<Job>& job) {
   const double queue_seconds = Since(job->queued_at);
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     job->started_at = Clock::now();
   }
   // Before any work: callers that gave up while it was queued, a deadline passed there.
@@ -164,7 +164,7 @@ void PrepareQueue::Run(const std::shared_ptr<Job>& job) {
   const PrepareControl control{[this, job] { return Check(job); }};
   std::optional<std::string> upload;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     upload = std::move(job->upload);
     job->upload.reset();
   }
@@ -188,7 +188,7 @@ void PrepareQueue::Finish(const std::shared_ptr<Job>& job,
                           double build_seconds) {
   std::vector<std::shared_ptr<Waiter>> waiters;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     if (!job->ended) {
       job->ended = true;
       jobs_.erase(job->id);

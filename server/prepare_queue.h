@@ -24,13 +24,14 @@
 #include <functional>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "server/mesh_cache.h"
 #include "server/worker_pool.h"
 
@@ -114,10 +115,13 @@ class PrepareQueue {
   MeshCache* const cache_;
   const PrepareQueueOptions options_;
   const Observer observer_;
-  mutable std::mutex mutex_;
-  std::map<std::string, std::shared_ptr<Job>> jobs_;  // queued or running, by mesh id
-  PrepareQueueStats stats_;
-  double mean_build_seconds_ = 1.0;  // exponentially weighted, for retry_after
+  // Guards the members below and every Job's fields (waiters, upload, times).
+  mutable absl::Mutex mutex_;
+  // Queued or running, by mesh id.
+  std::map<std::string, std::shared_ptr<Job>> jobs_ ABSL_GUARDED_BY(mutex_);
+  PrepareQueueStats stats_ ABSL_GUARDED_BY(mutex_);
+  // Exponentially weighted, for retry_after.
+  double mean_build_seconds_ ABSL_GUARDED_BY(mutex_) = 1.0;
   // Last member: destroyed (and joined) first, while the rest is still there.
   WorkerPool pool_;
 };

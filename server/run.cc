@@ -2,17 +2,15 @@
 
 #include <atomic>
 #include <csignal>
-#include <cstdio>
 #include <ctime>
 #include <thread>
 
-#include "server/flags.h"
 #include "server/log.h"
 #include "server/server.h"
 
 namespace rigless::server {
 
-int RunServerProcess(const std::string& program, const std::vector<std::string>& args) {
+int RunServerProcess(const ServerCommandLine& command_line) {
   // Block the stop signals in every thread (gRPC's included) before any is created, so
   // that sigwait below receives them and the server drains in order.
   sigset_t stop_signals;
@@ -21,19 +19,9 @@ int RunServerProcess(const std::string& program, const std::vector<std::string>&
   sigaddset(&stop_signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
 
-  absl::StatusOr<ServerCommandLine> command_line = ParseServerFlags(args);
-  if (!command_line.ok()) {
-    std::fprintf(stderr, "%s: %s\n", program.c_str(),
-                 std::string(command_line.status().message()).c_str());
-    return 2;
-  }
-  if (command_line->help) {
-    std::fputs(ServerFlagsHelp(program).c_str(), stdout);
-    return 0;
-  }
-  SetLogLevel(command_line->log_level);
+  SetLogLevel(command_line.log_level);
   absl::StatusOr<std::unique_ptr<RiglessServer>> server =
-      RiglessServer::Start(command_line->options);
+      RiglessServer::Start(command_line.options);
   if (!server.ok()) {
     Log(LogLevel::kError, "start_failed", {{"error", std::string(server.status().message())}});
     return 1;

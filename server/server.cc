@@ -4,17 +4,18 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <netinet/in.h>
+#include <prometheus/exposer.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #include <cerrno>
-#include <condition_variable>
 #include <cstring>
-#include <mutex>
 #include <thread>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "core/base/read_file.h"
 #include "core/base/status_macros.h"
 #include "core/base/version.h"
@@ -23,8 +24,6 @@
 #include "core/model/weights.h"
 #include "core/simd/simd_kernels.h"
 #include "server/log.h"
-#include "server/metrics/http_exposer.h"
-#include "server/metrics/registry.h"
 
 namespace rigless::server {
 namespace {
@@ -64,13 +63,27 @@ std::string ListenFailure(const std::string& address) {
   return std::strerror(error);
 }
 
+// The Prometheus endpoint (prometheus-cpp's pull exposer: GET /metrics) on `address`.
+// civetweb reports a failed bind only as an exception without the reason: binding the
+// address ourselves tells it.
+absl::StatusOr<std::unique_ptr<prometheus::Exposer>> StartExposer(const std::string& address) {
+  try {
+    // Four threads and a request timeout: a client that connects and sends nothing, or reads
+    // slowly, holds one thread for at most 5 s and never blocks Prometheus' scrapes.
+    return std::make_unique<prometheus::Exposer>(std::vector<std::string>{
+        "listening_ports", address, "num_threads", "4", "request_timeout_ms", "5000"});
+  } catch (const std::exception&) {
+    return absl::UnavailableError(
+        absl::StrCat("cannot serve metrics on '", address, "': ", ListenFailure(address)));
+  }
+}
+
 }  // namespace
 
 struct RiglessServer::Parts {
   std::unique_ptr<Retargeter> retargeter;
   std::unique_ptr<WorkerPool> pool;
   std::unique_ptr<MeshCache> cache;
-  metrics::Registry registry;
   std::unique_ptr<ServiceMetrics> metrics;
   // Destroyed before the cache it prepares into and the metrics its observer reports to
   // (its threads finish what is queued first); the scrapes that read it stop with the
@@ -78,13 +91,13 @@ struct RiglessServer::Parts {
   std::unique_ptr<PrepareQueue> prepare;
   std::unique_ptr<RetargetService> service;
   std::unique_ptr<grpc::Server> server;
-  std::unique_ptr<metrics::Exposer> exposer;
-  std::mutex shutdown_mutex;
-  bool shut_down = false;
+  std::unique_ptr<prometheus::Exposer> exposer;
+  int metrics_port = 0;
+  absl::Mutex shutdown_mutex;
+  bool shut_down ABSL_GUARDED_BY(shutdown_mutex) = false;
   // The drain delay's wait, which EndDrainDelay cuts short.
-  std::mutex delay_mutex;
-  std::condition_variable delay_cv;
-  bool end_delay = false;
+  absl::Mutex delay_mutex;
+  bool end_delay ABSL_GUARDED_BY(delay_mutex) = false;
 };
 
 RiglessServer::RiglessServer(ServerOptions options)
@@ -94,9 +107,7 @@ RiglessServer::RiglessServer(ServerOptions options)
 // server) has no proxy to wait for.
 RiglessServer::~RiglessServer() { Shutdown(std::chrono::milliseconds(0), options_.grace); }
 
-int RiglessServer::metrics_port() const {
-  return parts_->exposer != nullptr ? parts_->exposer->port() : 0;
-}
+int RiglessServer::metrics_port() const { return parts_->metrics_port; }
 
 absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const ServerOptions& options) {
   std::unique_ptr<RiglessServer> self(new RiglessServer(options));
@@ -162,8 +173,8 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
 
   const std::string weights_sha = Sha256Hex(weights_bytes);
   p.metrics = std::make_unique<ServiceMetrics>(
-      &p.registry, ModelLabels{kVersion, weights_sha, std::string(kWeightsFormatVersion)},
-      p.cache.get(), p.pool.get(), p.prepare.get());
+      ModelLabels{kVersion, weights_sha, std::string(kWeightsFormatVersion)}, p.cache.get(),
+      p.pool.get(), p.prepare.get());
 
   v1::ModelInfo info;
   info.set_server_version(kVersion);
@@ -240,13 +251,15 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
         absl::StrCat("cannot listen on '", o.listen, "': ", ListenFailure(o.listen)));
   }
   if (!o.metrics_listen.empty()) {
-    absl::StatusOr<std::unique_ptr<metrics::Exposer>> exposer =
-        metrics::Exposer::Start(o.metrics_listen, p.registry);
+    absl::StatusOr<std::unique_ptr<prometheus::Exposer>> exposer = StartExposer(o.metrics_listen);
     if (!exposer.ok()) {
       p.server->Shutdown();
       return exposer.status();
     }
     p.exposer = *std::move(exposer);
+    p.exposer->RegisterCollectable(p.metrics->registry());
+    p.exposer->RegisterCollectable(p.metrics->scrape_time());
+    p.metrics_port = p.exposer->GetListeningPorts().front();
   }
   p.server->GetHealthCheckService()->SetServingStatus(true);
   self->cache_ = p.cache.get();
@@ -271,7 +284,7 @@ absl::StatusOr<std::unique_ptr<RiglessServer>> RiglessServer::Start(const Server
 void RiglessServer::Shutdown(std::chrono::milliseconds drain_delay,
                              std::chrono::milliseconds grace) {
   Parts& p = *parts_;
-  std::lock_guard<std::mutex> lock(p.shutdown_mutex);
+  absl::MutexLock lock(&p.shutdown_mutex);
   if (p.shut_down || p.server == nullptr) return;
   p.shut_down = true;
   // NOT_SERVING first, while calls are still accepted: a proxy's health check takes this
@@ -284,8 +297,8 @@ void RiglessServer::Shutdown(std::chrono::milliseconds drain_delay,
        {"drain_delay_seconds", static_cast<double>(drain_delay.count()) / 1000},
        {"grace_seconds", static_cast<double>(grace.count()) / 1000}});
   if (drain_delay.count() > 0) {
-    std::unique_lock<std::mutex> delay(p.delay_mutex);
-    p.delay_cv.wait_for(delay, drain_delay, [&p] { return p.end_delay; });
+    absl::MutexLock delay(&p.delay_mutex);
+    p.delay_mutex.AwaitWithTimeout(absl::Condition(&p.end_delay), absl::FromChrono(drain_delay));
   }
   p.service->StartDraining();
   Log(LogLevel::kInfo, "refusing_new_calls",
@@ -307,11 +320,8 @@ void RiglessServer::Shutdown(std::chrono::milliseconds drain_delay,
 
 void RiglessServer::EndDrainDelay() {
   Parts& p = *parts_;
-  {
-    std::lock_guard<std::mutex> lock(p.delay_mutex);
-    p.end_delay = true;
-  }
-  p.delay_cv.notify_all();
+  absl::MutexLock lock(&p.delay_mutex);
+  p.end_delay = true;
 }
 
 void RiglessServer::Wait() {

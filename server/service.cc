@@ -6,11 +6,12 @@
 #include <chrono>
 #include <functional>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "core/codec/content_hash.h"
 #include "core/codec/frame_codec.h"
 #include "server/errors.h"
@@ -32,13 +33,13 @@ constexpr size_t kMaxChunkBytes = size_t{1} << 20;
 std::string ShortId(const std::string& id) { return id.substr(0, 12); }
 
 grpc::Status InvalidRequest(const std::string& message, const std::string& field) {
-  v1::ErrorDetail detail = Detail(kInvalidRequest);
+  v1::ErrorDetail detail = Detail(wire::kInvalidRequest);
   detail.set_field(field);
   return MakeError(grpc::StatusCode::INVALID_ARGUMENT, message, std::move(detail));
 }
 
 grpc::Status LimitExceeded(const std::string& message, uint64_t limit) {
-  v1::ErrorDetail detail = Detail(kLimitExceeded);
+  v1::ErrorDetail detail = Detail(wire::kLimitExceeded);
   detail.set_limit(limit);
   return MakeError(grpc::StatusCode::RESOURCE_EXHAUSTED, message, std::move(detail));
 }
@@ -49,7 +50,7 @@ constexpr uint64_t kQueueFullRetryMs = 100;
 constexpr uint64_t kStreamsFullRetryMs = 1000;
 
 grpc::Status QueueFull(uint64_t resume_index) {
-  v1::ErrorDetail detail = Detail(kQueueFull);
+  v1::ErrorDetail detail = Detail(wire::kQueueFull);
   detail.set_last_frame_index(resume_index);
   detail.set_retry_after_ms(kQueueFullRetryMs);
   return MakeError(grpc::StatusCode::RESOURCE_EXHAUSTED,
@@ -62,7 +63,7 @@ grpc::Status QueueFull(uint64_t resume_index) {
 // full frame queue, with the queue's own estimate of when to come back.
 grpc::Status PrepareQueueFull(const PrepareQueue& queue, const absl::Status& refusal) {
   const std::chrono::milliseconds after = queue.retry_after();
-  v1::ErrorDetail detail = Detail(kQueueFull);
+  v1::ErrorDetail detail = Detail(wire::kQueueFull);
   detail.set_limit(static_cast<uint64_t>(queue.options().queue_capacity));
   detail.set_retry_after_ms(static_cast<uint64_t>(after.count()));
   return MakeError(
@@ -80,11 +81,11 @@ grpc::Status PrepareError(const absl::Status& status, const std::string& id,
     return grpc::Status(grpc::StatusCode::CANCELLED, std::string(status.message()));
   }
   if (absl::IsDeadlineExceeded(status)) {
-    v1::ErrorDetail detail = Detail(kLimitExceeded);
+    v1::ErrorDetail detail = Detail(wire::kLimitExceeded);
     detail.set_limit(static_cast<uint64_t>(queue.options().timeout.count()));
-    return FromAbsl(status, std::move(detail));
+    return ToGrpcStatus(status, std::move(detail));
   }
-  return FromAbsl(status, Detail(kInvalidMesh));
+  return ToGrpcStatus(status, Detail(wire::kInvalidMesh));
 }
 
 // Logs a refused or failed call at warning, with what an operator needs to find the cause
@@ -127,7 +128,7 @@ grpc::Status ClientTimedOut(std::string_view method, const std::string& what) {
       {{"method", std::string(method)}, {"waiting_for", what}});
   return MakeError(grpc::StatusCode::DEADLINE_EXCEEDED,
                    absl::StrCat("cancelled: the client sent nothing in time; waited for ", what),
-                   Detail(kLimitExceeded));
+                   Detail(wire::kLimitExceeded));
 }
 
 grpc::Status CheckMeshId(const std::string& id, const std::string& field) {
@@ -151,20 +152,43 @@ using Acquired = std::function<void(const grpc::Status&, std::vector<PreparedHan
 void AcquireMeshes(RetargetService& service, const std::vector<std::string>& ids,
                    std::function<bool()> gone, Acquired done) {
   struct Acquisition {
-    std::mutex mutex;
-    std::vector<PreparedHandle> handles;
-    int pending = 0;
-    grpc::Status error;
+    absl::Mutex mutex;
+    std::vector<PreparedHandle> handles ABSL_GUARDED_BY(mutex);
+    int pending ABSL_GUARDED_BY(mutex) = 0;
+    grpc::Status error ABSL_GUARDED_BY(mutex);
     Acquired done;
+
+    // The preparation of `id` ended: `prepared` for every place of `id` in `ids`, or
+    // `failure` (the first one is kept). The last one calls `done` (outside the mutex) with
+    // the handles or that first failure.
+    void Finished(const std::vector<std::string>& ids, const std::string& id,
+                  const PreparedHandle& prepared, const grpc::Status& failure)
+        ABSL_LOCKS_EXCLUDED(mutex) {
+      std::vector<PreparedHandle> result;
+      grpc::Status status;
+      {
+        absl::MutexLock lock(&mutex);
+        if (!failure.ok()) {
+          if (error.ok()) error = failure;
+        } else {
+          for (size_t i = 0; i < ids.size(); ++i) {
+            if (ids[i] == id) handles[i] = prepared;
+          }
+        }
+        if (--pending > 0) return;
+        status = error;
+        result = std::move(handles);
+      }
+      if (!status.ok()) return done(status, {});
+      done(grpc::Status::OK, std::move(result));
+    }
   };
-  auto a = std::make_shared<Acquisition>();
-  a->handles.resize(ids.size());
-  a->done = std::move(done);
+  std::vector<PreparedHandle> handles(ids.size());
   std::vector<std::string> missing, to_build;
   for (size_t i = 0; i < ids.size(); ++i) {
     absl::StatusOr<PreparedHandle> got = service.cache().Peek(ids[i]);
     if (got.ok()) {
-      a->handles[i] = *std::move(got);
+      handles[i] = *std::move(got);
     } else if (absl::IsNotFound(got.status())) {
       if (std::find(missing.begin(), missing.end(), ids[i]) == missing.end())
         missing.push_back(ids[i]);
@@ -172,38 +196,25 @@ void AcquireMeshes(RetargetService& service, const std::vector<std::string>& ids
       to_build.push_back(ids[i]);
     }
   }
-  if (!missing.empty()) return a->done(MeshNotFound(missing), {});
-  if (to_build.empty()) return a->done(grpc::Status::OK, std::move(a->handles));
-  a->pending = static_cast<int>(to_build.size());
+  if (!missing.empty()) return done(MeshNotFound(missing), {});
+  if (to_build.empty()) return done(grpc::Status::OK, std::move(handles));
+  auto a = std::make_shared<Acquisition>();
+  a->done = std::move(done);
+  {
+    absl::MutexLock lock(&a->mutex);
+    a->handles = std::move(handles);
+    a->pending = static_cast<int>(to_build.size());
+  }
   PrepareQueue& queue = service.prepare();
   for (const std::string& id : to_build) {
     PrepareQueue::Waiter waiter;
     waiter.gone = gone;
     waiter.done = [a, ids, id, &queue](absl::StatusOr<PreparedHandle> result) {
-      bool last = false;
-      {
-        std::lock_guard<std::mutex> lock(a->mutex);
-        if (result.ok()) {
-          for (size_t i = 0; i < ids.size(); ++i) {
-            if (ids[i] == id) a->handles[i] = *result;
-          }
-        } else if (a->error.ok()) {
-          a->error = PrepareError(result.status(), id, queue);
-        }
-        last = --a->pending == 0;
-      }
-      if (!last) return;
-      if (!a->error.ok()) return a->done(a->error, {});
-      a->done(grpc::Status::OK, std::move(a->handles));
+      if (result.ok()) return a->Finished(ids, id, *result, grpc::Status::OK);
+      a->Finished(ids, id, nullptr, PrepareError(result.status(), id, queue));
     };
     if (absl::Status refused = queue.Submit(id, std::nullopt, std::move(waiter)); !refused.ok()) {
-      bool last = false;
-      {
-        std::lock_guard<std::mutex> lock(a->mutex);
-        if (a->error.ok()) a->error = PrepareQueueFull(queue, refused);
-        last = --a->pending == 0;
-      }
-      if (last) a->done(a->error, {});
+      a->Finished(ids, id, nullptr, PrepareQueueFull(queue, refused));
     }
   }
 }
@@ -254,7 +265,7 @@ grpc::Status RunFrame(RetargetService& service, const PreparedMesh& source,
                       FrameEncoder& encoder, double queue_seconds, v1::EncodedPositions* out,
                       v1::StageTimings* timings) {
   auto frame_error = [&](const std::string& message) {
-    v1::ErrorDetail detail = Detail(kInvalidFrame);
+    v1::ErrorDetail detail = Detail(wire::kInvalidFrame);
     detail.set_frame_index(index);
     detail.set_last_frame_index(index);
     return MakeError(grpc::StatusCode::INVALID_ARGUMENT, message, std::move(detail));
@@ -283,7 +294,7 @@ grpc::Status RunFrame(RetargetService& service, const PreparedMesh& source,
   start = Clock::now();
   absl::StatusOr<EncodedFrame> coded = encoder.Encode(*result);
   if (!coded.ok()) {
-    v1::ErrorDetail detail = Detail(kInternal);
+    v1::ErrorDetail detail = Detail(wire::kInternal);
     detail.set_frame_index(index);
     return MakeError(grpc::StatusCode::INTERNAL,
                      absl::StrCat("frame ", index, ": result encoding: ", coded.status().message()),
@@ -349,6 +360,55 @@ grpc::Status MakeTargetEncoder(const PreparedMesh& target, const v1::TransferOpt
   return grpc::Status::OK;
 }
 
+// What a transfer needs once its meshes are here, the same for Transfer (one key frame) and
+// StreamTransfer: the options, the decoder of the source frames (a quantised frame needs the
+// request's box, `source_box_required`), the encoder of the results in the resolved output
+// coding (box and coding written to `target_box` / `target_coding` for the answer), and for
+// a stream the temporal filter. `stream` also allows delta coding of the results and names
+// the fields "header.…" in errors.
+struct TransferSetup {
+  TransferOptions options;
+  std::optional<FrameDecoder> decoder;
+  std::optional<FrameEncoder> encoder;
+  std::optional<PartTransformFilter> filter;  // options.filter points here
+};
+
+grpc::Status SetUpTransfer(const RetargetService& service, const PreparedMesh& target,
+                           const v1::TransferOptions& options,
+                           const v1::QuantizationBox& source_box,
+                           const v1::FrameCoding& source_coding, bool source_box_required,
+                           bool stream, TransferSetup* out, v1::QuantizationBox* target_box,
+                           v1::FrameCoding* target_coding) {
+  if (grpc::Status s =
+          ToTransferOptions(options, service.options().max_refine_iterations, &out->options);
+      !s.ok()) {
+    return s;
+  }
+  // The decoder follows the encoding each frame announces; box and bits come from here.
+  const std::string field = stream ? "header.source_coding" : "source_coding";
+  absl::StatusOr<FrameCodecOptions> coding = wire::CodingFromProto(source_coding, field);
+  if (!coding.ok()) return InvalidRequest(std::string(coding.status().message()), field);
+  if (grpc::Status s = MakeSourceDecoder(source_box, source_box_required, *coding, &out->decoder);
+      !s.ok()) {
+    return s;
+  }
+  if (grpc::Status s = MakeTargetEncoder(target, options, /*allow_delta=*/stream, &out->encoder,
+                                         target_box, target_coding);
+      !s.ok()) {
+    return s;
+  }
+  if (stream && options.temporal_smoothing() > 0) {
+    absl::StatusOr<PartTransformFilter> filter =
+        PartTransformFilter::Create({.smoothing = options.temporal_smoothing()});
+    if (!filter.ok()) {
+      return InvalidRequest(std::string(filter.status().message()), "options.temporal_smoothing");
+    }
+    out->filter.emplace(*std::move(filter));
+    out->options.filter = &*out->filter;
+  }
+  return grpc::Status::OK;
+}
+
 // Finishes a unary call, counts it and logs a failure.
 void FinishUnary(RetargetService& service, grpc::ServerUnaryReactor* reactor,
                  const grpc::CallbackServerContext* context, std::string_view method,
@@ -365,15 +425,64 @@ void FinishUnary(RetargetService& service, grpc::ServerUnaryReactor* reactor,
 }
 
 // ---------------------------------------------------------------------------------------
+// What both streaming reactors do around their own protocol: the call counts in
+// calls_in_flight from construction to OnDone; a watchdog watch cancels it when the client
+// makes no progress in time; its end is counted by method and code. Base is gRPC's
+// ServerReadReactor or ServerBidiReactor.
+
+template <typename Base>
+class CallReactor : public Base {
+ public:
+  void OnCancel() override { cancelled_.store(true); }
+
+ protected:
+  CallReactor(RetargetService* service, grpc::CallbackServerContext* context,
+              std::string_view method)
+      : service_(*service),
+        context_(context),
+        method_(method),
+        opened_(Clock::now()),
+        watch_(service_.watchdog().Add([context] { context->TryCancel(); })) {
+    service_.CallStarted();
+  }
+
+  // After a failed read or write: the error when the watchdog's deadline cut the call or
+  // the client cancelled it; nullopt otherwise (a read that failed because the client
+  // half-closed).
+  std::optional<grpc::Status> Interrupted() const {
+    if (std::string what = watch_->expired(); !what.empty()) return ClientTimedOut(method_, what);
+    if (context_->IsCancelled()) return grpc::Status::CANCELLED;
+    return std::nullopt;
+  }
+
+  // Counts the call by method and code and finishes it.
+  void FinishCall(const grpc::Status& status) {
+    service_.metrics().Request(method_, status.error_code(), Since(opened_));
+    this->Finish(status);
+  }
+
+  // OnDone's share: the watch can no longer fire, the call is no longer in flight.
+  void EndCall() {
+    service_.watchdog().Remove(*watch_);
+    service_.CallFinished();
+  }
+
+  RetargetService& service_;
+  grpc::CallbackServerContext* const context_;
+  const std::string_view method_;
+  const Clock::time_point opened_;
+  std::atomic<bool> cancelled_{false};
+  const std::shared_ptr<CallWatchdog::Watch> watch_;
+};
+
+// ---------------------------------------------------------------------------------------
 // UploadMesh
 
-class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest> {
+class UploadReactor final : public CallReactor<grpc::ServerReadReactor<v1::UploadMeshRequest>> {
  public:
   UploadReactor(RetargetService* service, grpc::CallbackServerContext* context,
                 v1::UploadMeshResponse* response)
-      : service_(*service), context_(context), response_(response), opened_(Clock::now()) {
-    watch_ = service_.watchdog().Add([context] { context->TryCancel(); });
-    service_.CallStarted();
+      : CallReactor(service, context, "UploadMesh"), response_(response) {
     if (grpc::Status auth = service_.Admit(context); !auth.ok()) {
       Done(auth);
       return;
@@ -390,10 +499,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
   void OnReadDone(bool ok) override {
     watch_->Disarm();
     if (!ok) {
-      if (std::string what = watch_->expired(); !what.empty()) {
-        return Done(ClientTimedOut("UploadMesh", what));
-      }
-      if (context_->IsCancelled()) return Done(grpc::Status::CANCELLED);
+      if (std::optional<grpc::Status> interrupted = Interrupted()) return Done(*interrupted);
       return EndOfUpload();
     }
     service_.metrics().Received(request_.ByteSizeLong());
@@ -439,11 +545,8 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
     ReadNextChunk();
   }
 
-  void OnCancel() override { cancelled_.store(true); }
-
   void OnDone() override {
-    service_.watchdog().Remove(*watch_);
-    service_.CallFinished();
+    EndCall();
     delete this;
   }
 
@@ -477,7 +580,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
     }
     const std::string actual = Sha256Hex(bytes_);
     if (actual != header_.mesh_id()) {
-      v1::ErrorDetail detail = Detail(kHashMismatch);
+      v1::ErrorDetail detail = Detail(wire::kHashMismatch);
       detail.set_field("header.mesh_id");
       return Done(MakeError(grpc::StatusCode::INVALID_ARGUMENT,
                             absl::StrCat("upload of ", Name(), ": the bytes hash to ", actual,
@@ -525,7 +628,6 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
   }
 
   void Done(const grpc::Status& status) {
-    service_.metrics().Request("UploadMesh", status.error_code(), Since(opened_));
     if (status.ok()) {
       service_.metrics().Sent(response_->ByteSizeLong());
     } else {
@@ -533,19 +635,14 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
       LogFailure("upload_failed", "UploadMesh", status, context_,
                  header_.mesh_id().empty() ? std::string() : Name());
     }
-    Finish(status);
+    FinishCall(status);
   }
 
-  RetargetService& service_;
-  grpc::CallbackServerContext* context_;
   v1::UploadMeshResponse* response_;
-  const Clock::time_point opened_;
-  std::atomic<bool> cancelled_{false};
   v1::UploadMeshRequest request_;
   v1::UploadHeader header_;
   bool have_header_ = false;
   std::string bytes_;
-  std::shared_ptr<CallWatchdog::Watch> watch_;
   Clock::time_point upload_deadline_ = Clock::time_point::max();
 };
 
@@ -553,12 +650,11 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadMeshRequest
 // StreamTransfer
 
 class StreamReactor final
-    : public grpc::ServerBidiReactor<v1::StreamTransferRequest, v1::StreamTransferResponse> {
+    : public CallReactor<
+          grpc::ServerBidiReactor<v1::StreamTransferRequest, v1::StreamTransferResponse>> {
  public:
   StreamReactor(RetargetService* service, grpc::CallbackServerContext* context)
-      : service_(*service), context_(context), opened_(Clock::now()) {
-    watch_ = service_.watchdog().Add([context] { context->TryCancel(); });
-    service_.CallStarted();
+      : CallReactor(service, context, "StreamTransfer") {
     if (grpc::Status auth = service_.Admit(context); !auth.ok()) {
       Done(auth);
       return;
@@ -587,10 +683,7 @@ class StreamReactor final
   void OnReadDone(bool ok) override {
     watch_->Disarm();
     if (!ok) {
-      if (std::string what = watch_->expired(); !what.empty()) {
-        return Done(ClientTimedOut("StreamTransfer", what));
-      }
-      if (context_->IsCancelled()) return Done(grpc::Status::CANCELLED);
+      if (std::optional<grpc::Status> interrupted = Interrupted()) return Done(*interrupted);
       if (!started_) return Done(InvalidRequest("stream closed before its header", "header"));
       return Done(grpc::Status::OK);  // the client half-closed after its last frame
     }
@@ -607,7 +700,7 @@ class StreamReactor final
     }
     const uint64_t index = request_.frame().index();
     if (index != next_index_) {
-      v1::ErrorDetail detail = Detail(kFrameOutOfOrder);
+      v1::ErrorDetail detail = Detail(wire::kFrameOutOfOrder);
       detail.set_frame_index(index);
       detail.set_last_frame_index(next_index_);
       return Done(
@@ -635,9 +728,7 @@ class StreamReactor final
   void OnWriteDone(bool ok) override {
     watch_->Disarm();
     if (!ok) {
-      if (std::string what = watch_->expired(); !what.empty()) {
-        return Done(ClientTimedOut("StreamTransfer", what));
-      }
+      if (std::optional<grpc::Status> interrupted = Interrupted()) return Done(*interrupted);
       return Done(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
     }
     const std::chrono::milliseconds idle = service_.options().idle_timeout;
@@ -646,10 +737,7 @@ class StreamReactor final
     StartRead(&request_);
   }
 
-  void OnCancel() override { cancelled_.store(true); }
-
   void OnDone() override {
-    service_.watchdog().Remove(*watch_);
     if (holds_slot_) {
       service_.CloseStream();
       service_.metrics().StreamsInFlight(-1);
@@ -677,7 +765,7 @@ class StreamReactor final
                                  ShortId(header_.target_mesh_id()))},
            {"client", client_}});
     }
-    service_.CallFinished();
+    EndCall();
     delete this;
   }
 
@@ -714,8 +802,9 @@ class StreamReactor final
   // worker and the StreamStarted answer.
   void Begin(const v1::StreamHeader& header) {
     header_ = header;
-    if (grpc::Status s = ToTransferOptions(header.options(),
-                                           service_.options().max_refine_iterations, &options_);
+    TransferOptions checked;
+    if (grpc::Status s =
+            ToTransferOptions(header.options(), service_.options().max_refine_iterations, &checked);
         !s.ok()) {
       return Done(s);
     }
@@ -740,33 +829,15 @@ class StreamReactor final
         });
   }
 
-  // Codecs and filter for the stream, once its meshes are here; fills StreamStarted.
+  // The stream's setup once its meshes are here; fills StreamStarted.
   grpc::Status Start(const v1::StreamHeader& header) {
-    // The decoder follows the encoding each frame announces; box and bits come from here.
-    absl::StatusOr<FrameCodecOptions> source_coding =
-        wire::CodingFromProto(header.source_coding(), "header.source_coding");
-    if (!source_coding.ok()) {
-      return InvalidRequest(std::string(source_coding.status().message()), "header.source_coding");
-    }
-    if (grpc::Status s = MakeSourceDecoder(header.source_box(), /*box_required=*/false,
-                                           *source_coding, &decoder_);
-        !s.ok()) {
-      return s;
-    }
     v1::StreamStarted* started = response_.mutable_started();
-    if (grpc::Status s =
-            MakeTargetEncoder(*target_, header.options(), /*allow_delta=*/true, &encoder_,
-                              started->mutable_target_box(), started->mutable_target_coding());
+    if (grpc::Status s = SetUpTransfer(service_, *target_, header.options(), header.source_box(),
+                                       header.source_coding(), /*source_box_required=*/false,
+                                       /*stream=*/true, &setup_, started->mutable_target_box(),
+                                       started->mutable_target_coding());
         !s.ok()) {
       return s;
-    }
-    if (header.options().temporal_smoothing() > 0) {
-      absl::StatusOr<PartTransformFilter> filter =
-          PartTransformFilter::Create({.smoothing = header.options().temporal_smoothing()});
-      if (!filter.ok())
-        return InvalidRequest(std::string(filter.status().message()), "options.temporal_smoothing");
-      filter_.emplace(*std::move(filter));
-      options_.filter = &*filter_;
     }
     started->set_target_vertex_count(static_cast<uint32_t>(target_->mesh.num_vertices()));
     started->set_replica(service_.options().replica);
@@ -779,9 +850,10 @@ class StreamReactor final
     const uint64_t index = next_index_;
     v1::TargetFrame* out = response_.mutable_frame();
     out->set_index(index);
-    grpc::Status status = RunFrame(
-        service_, *source_, *target_, options_, request_.frame().positions(), index, *decoder_,
-        *encoder_, queue_seconds_, out->mutable_positions(), out->mutable_timings());
+    grpc::Status status =
+        RunFrame(service_, *source_, *target_, setup_.options, request_.frame().positions(), index,
+                 *setup_.decoder, *setup_.encoder, queue_seconds_, out->mutable_positions(),
+                 out->mutable_timings());
     if (!status.ok()) return status;
     ++next_index_;
     ++frames_;
@@ -795,14 +867,9 @@ class StreamReactor final
     }
     final_status_ = status;
     if (!status.ok()) client_ = context_->peer();
-    service_.metrics().Request("StreamTransfer", status.error_code(), Since(opened_));
-    Finish(status);
+    FinishCall(status);
   }
 
-  RetargetService& service_;
-  grpc::CallbackServerContext* context_;
-  const Clock::time_point opened_;
-  std::atomic<bool> cancelled_{false};
   bool holds_slot_ = false;
   bool started_ = false;
   bool frame_in_flight_ = false;
@@ -816,11 +883,7 @@ class StreamReactor final
   v1::StreamTransferResponse response_;
   PreparedHandle source_;
   PreparedHandle target_;
-  TransferOptions options_;
-  std::optional<FrameDecoder> decoder_;
-  std::optional<FrameEncoder> encoder_;
-  std::optional<PartTransformFilter> filter_;
-  std::shared_ptr<CallWatchdog::Watch> watch_;
+  TransferSetup setup_;  // set by Start, before the first frame
 };
 
 // Deadlines are enforced at most a tick late: an eighth of the shortest, 5-250 ms.
@@ -850,7 +913,7 @@ grpc::Status RetargetService::Admit(const grpc::CallbackServerContext* context) 
   if (draining_.load()) {
     return MakeError(grpc::StatusCode::UNAVAILABLE,
                      "replica " + options_.replica + " is shutting down; retry elsewhere",
-                     Detail(kShuttingDown));
+                     Detail(wire::kShuttingDown));
   }
   if (options_.auth_token.empty()) return grpc::Status::OK;
   const std::string expected = absl::StrCat("Bearer ", options_.auth_token);
@@ -863,7 +926,7 @@ grpc::Status RetargetService::Admit(const grpc::CallbackServerContext* context) 
   }
   return MakeError(grpc::StatusCode::UNAUTHENTICATED,
                    "missing or wrong bearer token (metadata 'authorization: Bearer <token>')",
-                   Detail(kUnauthenticated));
+                   Detail(wire::kUnauthenticated));
 }
 
 bool RetargetService::TryOpenStream() {
@@ -951,36 +1014,20 @@ grpc::ServerUnaryReactor* RetargetService::Transfer(grpc::CallbackServerContext*
           const double queue_seconds = Since(queued);
           metrics_->Queue(queue_seconds);
           auto run = [&]() -> grpc::Status {
-            TransferOptions options;
-            if (grpc::Status s =
-                    ToTransferOptions(request->options(), options_.max_refine_iterations, &options);
-                !s.ok()) {
-              return s;
-            }
-            std::optional<FrameDecoder> decoder;
             const bool quantized =
                 request->source_positions().encoding() != v1::POSITION_ENCODING_RAW_FLOAT32;
-            absl::StatusOr<FrameCodecOptions> coding =
-                wire::CodingFromProto(request->source_coding(), "source_coding");
-            if (!coding.ok()) {
-              return InvalidRequest(std::string(coding.status().message()), "source_coding");
-            }
+            TransferSetup setup;
             if (grpc::Status s =
-                    MakeSourceDecoder(request->source_box(), quantized, *coding, &decoder);
+                    SetUpTransfer(*this, *target, request->options(), request->source_box(),
+                                  request->source_coding(), /*source_box_required=*/quantized,
+                                  /*stream=*/false, &setup, response->mutable_target_box(),
+                                  response->mutable_target_coding());
                 !s.ok()) {
               return s;
             }
-            std::optional<FrameEncoder> encoder;
-            if (grpc::Status s = MakeTargetEncoder(*target, request->options(),
-                                                   /*allow_delta=*/false, &encoder,
-                                                   response->mutable_target_box(),
-                                                   response->mutable_target_coding());
-                !s.ok()) {
-              return s;
-            }
-            return RunFrame(*this, *source, *target, options, request->source_positions(), 0,
-                            *decoder, *encoder, queue_seconds, response->mutable_target_positions(),
-                            response->mutable_timings());
+            return RunFrame(*this, *source, *target, setup.options, request->source_positions(), 0,
+                            *setup.decoder, *setup.encoder, queue_seconds,
+                            response->mutable_target_positions(), response->mutable_timings());
           };
           metrics_->FramesInFlight(1);
           const grpc::Status result = run();

@@ -1,6 +1,6 @@
 // The rigless.v1.Retarget service on gRPC's callback API.
 //
-// Handlers only translate between proto and core (STYLE.md rule 9): wire decoding,
+// Handlers only translate between proto and core (docs/architecture.md): wire decoding,
 // validation of request fields, cache lookups, then core's Retargeter on a worker thread,
 // then wire encoding. Frames of one stream run one at a time and in order (the handler
 // reads the next frame only after the previous answer was written, which is also the

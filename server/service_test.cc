@@ -61,8 +61,8 @@ std::unique_ptr<Client> Connect(const RiglessServer& server, ClientOptions optio
 float Height(const Mesh& m) { return m.vertices.col(1).maxCoeff() - m.vertices.col(1).minCoeff(); }
 
 struct Fixture {
-  MeshRef source = *Client::PrepareMesh(testing::StickFigure(2), "stick figure");
-  MeshRef target = *Client::PrepareMesh(testing::Jittered(testing::StickFigure(2), 0.002f, 3),
+  MeshRef source = *Client::EncodeMesh(testing::StickFigure(2), "stick figure");
+  MeshRef target = *Client::EncodeMesh(testing::Jittered(testing::StickFigure(2), 0.002f, 3),
                                         "jittered stick figure");
 };
 
@@ -74,7 +74,8 @@ Vertices Reference(const RiglessServer& server, const MeshRef& source, const Ver
   return *server.service().retargeter().Transfer(*src, posed, *tgt);
 }
 
-std::string Scrape(int port) {
+// GET `path` from the metrics port; the whole answer, status line included.
+std::string HttpGet(int port, const std::string& path) {
   const int fd = socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in addr{};
   addr.sin_family = AF_INET;
@@ -84,7 +85,8 @@ std::string Scrape(int port) {
     close(fd);
     return "";
   }
-  const std::string request = "GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n";
+  // HTTP/1.0: the server closes the connection after its answer, which ends the read loop.
+  const std::string request = "GET " + path + " HTTP/1.0\r\n\r\n";
   (void)!write(fd, request.data(), request.size());
   std::string response;
   char buffer[4096];
@@ -92,6 +94,8 @@ std::string Scrape(int port) {
   close(fd);
   return response;
 }
+
+std::string Scrape(int port) { return HttpGet(port, "/metrics"); }
 
 double MetricValue(const std::string& text, const std::string& series) {
   const size_t at = text.find("\n" + series + " ");
@@ -198,7 +202,7 @@ TEST(ServiceTest, StreamWithStepCodingsOnBothSides) {
   EXPECT_LT((*one - Reference(*server, f.source, pose(4), f.target)).cwiseAbs().maxCoeff(),
             3e-4 * height);
   ClientOptions bad = options;
-  bad.output_max_error_of_height = -1;
+  bad.source_max_error_of_height = -1;
   EXPECT_FALSE(Client::Create(bad).ok());
 }
 
@@ -336,7 +340,7 @@ TEST_F(BadInputTest, MalformedDracoIsRejected) {
 
 TEST_F(BadInputTest, OversizeMeshIsRejected) {
   const MeshRef big =
-      *Client::PrepareMesh(testing::Icosphere(5, Eigen::Vector3f::Zero(), 1), "big");
+      *Client::EncodeMesh(testing::Icosphere(5, Eigen::Vector3f::Zero(), 1), "big");
   ASSERT_GT(big.mesh.num_vertices(), 5000);
   v1::UploadMeshResponse response;
   grpc::Status s = Upload(big.id, big.draco, &response);
@@ -653,8 +657,8 @@ TEST(ServiceMetricsTest, ScrapedValuesMoveAsRequestsAreServed) {
     after = Scrape(server->metrics_port());
   }
   EXPECT_EQ(MetricValue(after, "rigless_frames_total"), 3);
-  EXPECT_EQ(MetricValue(after, "rigless_requests_total{method=\"StreamTransfer\",code=\"OK\"}"), 1);
-  EXPECT_EQ(MetricValue(after, "rigless_requests_total{method=\"UploadMesh\",code=\"OK\"}"), 2);
+  EXPECT_EQ(MetricValue(after, "rigless_requests_total{code=\"OK\",method=\"StreamTransfer\"}"), 1);
+  EXPECT_EQ(MetricValue(after, "rigless_requests_total{code=\"OK\",method=\"UploadMesh\"}"), 2);
   EXPECT_EQ(MetricValue(after, "rigless_stage_seconds_count{stage=\"encoder\"}"), 3);
   EXPECT_EQ(MetricValue(after, "rigless_stage_seconds_count{stage=\"prepare\"}"), 2);
   EXPECT_EQ(MetricValue(after, "rigless_stage_seconds_count{stage=\"decode\"}"), 2 + 3);
@@ -679,6 +683,9 @@ TEST(ServiceMetricsTest, ScrapedValuesMoveAsRequestsAreServed) {
       std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   EXPECT_LE(started, now + 1);
   EXPECT_GT(started, now - 24 * 3600) << "not this process's start";
+  // Liveness and readiness are gRPC health's (docs/service.md): the metrics port serves
+  // /metrics only.
+  EXPECT_NE(HttpGet(server->metrics_port(), "/healthz").find(" 404 "), std::string::npos);
 }
 
 TEST(ServiceShutdownTest, InFlightStreamDrainsBeforeExit) {
@@ -969,7 +976,7 @@ TEST(ServiceQueueTest, FullQueueAnswersResourceExhausted) {
     v1::GetSkinningResponse response;
     s = stub->GetSkinning(&context, request, &response);
     // Preparation does not wait for the frame workers: a new mesh is accepted meanwhile.
-    const MeshRef other = *Client::PrepareMesh(testing::Jittered(f.source.mesh, 0.01f, 7), "other");
+    const MeshRef other = *Client::EncodeMesh(testing::Jittered(f.source.mesh, 0.01f, 7), "other");
     EXPECT_TRUE(RawUpload(*stub, other).ok());
   }
   EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
@@ -985,9 +992,9 @@ TEST(ServiceQueueTest, FullQueueAnswersResourceExhausted) {
 // retry hint, while frames of meshes already prepared keep flowing; once the gate opens the
 // client library's retry uploads it.
 TEST(ServicePrepareTest, FullPrepareQueueAnswersResourceExhaustedWithARetryHint) {
-  const MeshRef first = *Client::PrepareMesh(testing::StickFigure(3), "first");
+  const MeshRef first = *Client::EncodeMesh(testing::StickFigure(3), "first");
   const MeshRef second =
-      *Client::PrepareMesh(testing::Jittered(testing::StickFigure(3), 0.01f, 5), "second");
+      *Client::EncodeMesh(testing::Jittered(testing::StickFigure(3), 0.01f, 5), "second");
   PrepareGate held(first.id);
   ServerOptions options = TestOptions();
   options.prepare.threads = 1;

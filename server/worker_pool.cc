@@ -14,56 +14,53 @@ WorkerPool::WorkerPool(int threads, int queue_capacity)
 
 WorkerPool::~WorkerPool() {
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     stopping_ = true;
   }
-  ready_.notify_all();
   for (std::thread& t : workers_) t.join();
 }
 
 bool WorkerPool::TrySubmit(std::function<void()> task) {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (stopping_) return false;
-    // Idle workers take queued tasks at once, so they add to the capacity.
-    if (queue_.size() >= capacity_ + static_cast<size_t>(idle_)) return false;
-    queue_.push_back(std::move(task));
-  }
-  ready_.notify_one();
+  absl::MutexLock lock(&mutex_);
+  if (stopping_) return false;
+  // Idle workers take queued tasks at once, so they add to the capacity.
+  if (queue_.size() >= capacity_ + static_cast<size_t>(idle_)) return false;
+  queue_.push_back(std::move(task));
   return true;
 }
 
 size_t WorkerPool::queued() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return queue_.size();
 }
 
 int WorkerPool::busy() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return busy_;
 }
 
 int WorkerPool::idle() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return idle_;
 }
 
 void WorkerPool::Run() {
-  std::unique_lock<std::mutex> lock(mutex_);
+  mutex_.Lock();
   for (;;) {
     // This worker is counted in idle_ here (by the constructor, or after its last task).
-    ready_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
+    mutex_.Await(absl::Condition(this, &WorkerPool::HasWorkOrStopping));
     --idle_;
-    if (queue_.empty()) return;  // stopping and drained
+    if (queue_.empty()) break;  // stopping and drained
     std::function<void()> task = std::move(queue_.front());
     queue_.pop_front();
     ++busy_;
-    lock.unlock();
+    mutex_.Unlock();
     task();
-    lock.lock();
+    mutex_.Lock();
     --busy_;
     ++idle_;
   }
+  mutex_.Unlock();
 }
 
 }  // namespace rigless::server

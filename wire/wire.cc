@@ -177,6 +177,24 @@ void FrameToProto(const EncodedFrame& frame, v1::EncodedPositions* out) {
   out->set_data(frame.bytes);
 }
 
+grpc::Status MakeError(grpc::StatusCode code, const std::string& message, v1::ErrorDetail detail) {
+  google::rpc::Status rich;
+  rich.set_code(static_cast<int>(code));
+  rich.set_message(message);
+  rich.add_details()->PackFrom(detail);
+  return grpc::Status(code, message, rich.SerializeAsString());
+}
+
+grpc::Status ToGrpcStatus(const absl::Status& status, v1::ErrorDetail detail) {
+  return MakeError(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()),
+                   std::move(detail));
+}
+
+absl::Status FromGrpcStatus(const grpc::Status& status, absl::string_view what) {
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
+                      absl::StrCat(what, ": ", status.error_message()));
+}
+
 bool ErrorDetailOf(const grpc::Status& status, v1::ErrorDetail* detail) {
   google::rpc::Status rich;
   if (status.error_details().empty() || !rich.ParseFromString(status.error_details())) return false;

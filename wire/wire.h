@@ -9,6 +9,7 @@
 #include <string_view>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "core/codec/frame_codec.h"
 #include "rigless/v1/rigless.pb.h"
 
@@ -55,8 +56,35 @@ double MeshHeight(const Vertices& rest);
 absl::StatusOr<EncodedFrame> FrameFromProto(const v1::EncodedPositions& positions);
 void FrameToProto(const EncodedFrame& frame, v1::EncodedPositions* out);
 
-// The rigless.v1.ErrorDetail a server error carries (grpc-status-details-bin); false if
-// the status has none.
+// Errors on the wire, both directions. Every error the service returns carries, besides
+// code and message, a google.rpc.Status in the `grpc-status-details-bin` trailer whose
+// details hold one rigless.v1.ErrorDetail; clients decide on its reason and fields, never
+// on the message text.
+
+// ErrorDetail.reason values (rigless.proto documents each).
+inline constexpr char kMeshNotFound[] = "MESH_NOT_FOUND";
+inline constexpr char kHashMismatch[] = "HASH_MISMATCH";
+inline constexpr char kInvalidMesh[] = "INVALID_MESH";
+inline constexpr char kInvalidFrame[] = "INVALID_FRAME";
+inline constexpr char kFrameOutOfOrder[] = "FRAME_OUT_OF_ORDER";
+inline constexpr char kLimitExceeded[] = "LIMIT_EXCEEDED";
+inline constexpr char kQueueFull[] = "QUEUE_FULL";
+inline constexpr char kUnauthenticated[] = "UNAUTHENTICATED";
+inline constexpr char kInvalidRequest[] = "INVALID_REQUEST";
+inline constexpr char kShuttingDown[] = "SHUTTING_DOWN";
+inline constexpr char kInternal[] = "INTERNAL";
+
+// Server side: the status a handler answers with `detail` attached.
+grpc::Status MakeError(grpc::StatusCode code, const std::string& message, v1::ErrorDetail detail);
+// A core error as that status: the same code and message (absl and gRPC codes share their
+// numbers).
+grpc::Status ToGrpcStatus(const absl::Status& status, v1::ErrorDetail detail);
+
+// Client side: a failed call as the library reports it: the same code, message
+// "<what>: <server message>".
+absl::Status FromGrpcStatus(const grpc::Status& status, absl::string_view what);
+// The rigless.v1.ErrorDetail a server error carries; false if the status has none (an error
+// of the transport or of a proxy).
 bool ErrorDetailOf(const grpc::Status& status, v1::ErrorDetail* detail);
 
 }  // namespace rigless::wire

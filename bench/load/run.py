@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Load benchmark: `rigless load` at concurrency 1, 2, 4, 8 against (a) one replica directly
+"""Load benchmark: `rigless_load` at concurrency 1, 2, 4, 8 against (a) one replica directly
 and (b) three replicas behind HAProxy (deploy/haproxy/haproxy.cfg), all on this machine.
 
     /usr/bin/python3 bench/load/run.py [--frames 60] [--rounds 2] [--targets 8] [--threads 1]
@@ -13,7 +13,7 @@ concurrency C: C workers, each `--rounds` streams of `--frames` frames, `--windo
 frame in flight per stream: latency is one frame's round trip), over `--targets` targets.
 
 Prints a markdown table (frames/s and per-frame latency p50/p90/p99 in ms per setup and
-concurrency) and writes it with every run's `rigless load --json` output, the machine
+concurrency) and writes it with every run's `rigless_load --json` output, the machine
 (cores, load average before/after) and the options to out/load/load-<UTC time>.json.
 The processes are managed by tests/deploy/cluster.py (shared with the deploy tests).
 """
@@ -47,7 +47,7 @@ def run_setup(name: str, address: str, args, folder: Path, replicas) -> list[dic
                              rounds=args.rounds, frames=args.frames, targets=args.targets,
                              window=1)
         if result.returncode != 0 or not result.summary:
-            raise SystemExit(f"{name}, concurrency {c}: rigless load failed\n{result.describe()}")
+            raise SystemExit(f"{name}, concurrency {c}: rigless_load failed\n{result.describe()}")
         frames = {r.name: r.metric("rigless_frames_total") - before[r.name] for r in replicas}
         print(f"  {name} c={c}: {result.output.splitlines()[0]}", file=sys.stderr)
         rows.append({"setup": name, "concurrency": c, "load": result.summary,
@@ -107,7 +107,7 @@ def main() -> int:
     table = markdown(rows)
     machine = (f"{os.cpu_count()} cores ({platform.processor() or platform.machine()}), load "
                f"average {load_before[0]:.2f} before, {load_after[0]:.2f} after")
-    print(f"rigless load: {args.rounds} rounds x {args.frames} frames per worker, "
+    print(f"rigless_load: {args.rounds} rounds x {args.frames} frames per worker, "
           f"{args.targets} targets, window 1, {args.threads} worker thread(s) per replica; "
           f"{machine}\n")
     print(table)

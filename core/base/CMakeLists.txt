@@ -6,5 +6,6 @@ target_include_directories(rigless_base PUBLIC
   $<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>
   $<INSTALL_INTERFACE:include/rigless>)
 target_link_libraries(rigless_base
-  PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings absl::str_format Threads::Threads)
+  PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings absl::str_format
+         absl::synchronization Threads::Threads)
 rigless_target_warnings(rigless_base)

@@ -1,4 +1,4 @@
-// Evaluation-case manifests (docs/EVALUATION.md): a folder with manifest.jsonl, one
+// Evaluation-case manifests (docs/evaluation.md): a folder with manifest.jsonl, one
 // JSON object per line naming the meshes of one pose-transfer case.
 #pragma once
 

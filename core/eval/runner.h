@@ -1,5 +1,5 @@
 // Runs a Predictor over evaluation cases and aggregates the metrics of
-// docs/EVALUATION.md per group and overall.
+// docs/evaluation.md per group and overall.
 #pragma once
 
 #include <functional>

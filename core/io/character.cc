@@ -376,17 +376,17 @@ bool IsGltfExtension(const std::string& lower_extension) {
 // are ours (aiProcess_PreTransformVertices would discard the bones).
 constexpr unsigned kImportFlags = aiProcess_Triangulate;
 
-// The character of an imported scene. `file` names it in messages, `extension` is its
-// lower-case extension with the dot (".x" changes how skins are anchored), `name`
-// becomes Character::name.
-absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::string& file,
-                                             const std::string& extension, std::string name,
-                                             const CharacterLoadOptions& options) {
-  NodeTable table;
-  table.Add(scene->mRootNode, -1);
-  const int num_nodes = static_cast<int>(table.nodes.size());
+// CharacterFromScene's phases, in order; what one phase finds, the next ones read from the
+// members (a struct: the phases are its only users).
+struct SceneReader {
+  SceneReader(const aiScene* scene, const std::string& file, const std::string& extension,
+              const CharacterLoadOptions& options)
+      : scene(scene), file(file), options(options), skin_ignores_mesh_node(extension == ".x") {
+    table.Add(scene->mRootNode, -1);
+    num_nodes = static_cast<int>(table.nodes.size());
+  }
 
-  auto find_node = [&](const std::string& name, const char* what) -> absl::StatusOr<int> {
+  absl::StatusOr<int> FindNode(const std::string& name, const char* what) {
     const auto it = table.by_name.find(name);
     if (it == table.by_name.end()) {
       return absl::InvalidArgumentError(
@@ -400,382 +400,438 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
                                                      " nodes; bone names must be unique"));
     }
     return it->second;
-  };
+  }
 
-  // Skin joints and their rest world transforms. A skinned mesh's vertices are
-  // in the space of its node, so a joint's rest world transform is that node's
-  // world transform times the inverse of the joint's inverse bind matrix (the
-  // first mesh instance that lists the joint defines it). The node transforms of
-  // the joints themselves are not used: they are not the bind pose in every file.
-  //
-  // DirectX is the exception: D3DX skins a mesh with offset · combined bone
-  // matrix and ignores the transform of the frame that holds a skinned mesh, so
-  // its vertices are in the space of the frame hierarchy's top (assimp's root
-  // node). The exporters of BCN_Epileptic.X and Testwuson.X put a Z-up→Y-up
-  // rotation (and, for BCN's head, a translation) on those frames; anchoring
-  // there would turn the rest pose away from the clips' frames, which the bone
-  // frames alone define, and give joints first listed by the head a different
-  // anchor from the others.
-  const bool skin_ignores_mesh_node = extension == ".x";
-  auto skinned_mesh_space = [&](int mesh_node) {
+  // A skinned mesh's vertices are in the space of its node, except in DirectX files (see
+  // FindSkinJoints).
+  const Affine3d& SkinnedMeshSpace(int mesh_node) const {
     return skin_ignores_mesh_node ? table.global[0] : table.global[mesh_node];
-  };
-  std::vector<char> is_skin(num_nodes, 0);
-  std::vector<std::optional<Affine3d>> skin_bind_world(num_nodes);
-  for (int n = 0; n < num_nodes; ++n) {
-    const aiNode* node = table.nodes[n];
-    for (unsigned k = 0; k < node->mNumMeshes; ++k) {
-      const aiMesh* mesh = scene->mMeshes[node->mMeshes[k]];
-      for (unsigned b = 0; b < mesh->mNumBones; ++b) {
-        const aiBone* bone = mesh->mBones[b];
-        RIGLESS_ASSIGN_OR_RETURN(const int joint_node, find_node(bone->mName.C_Str(), "bone"));
-        const Affine3d off = ToEigen(bone->mOffsetMatrix);
-        if (!IsFiniteAffine(off) || std::abs(off.linear().determinant()) < 1e-15) {
-          return absl::InvalidArgumentError(
-              absl::StrCat(file, ": inverse bind matrix of bone '", bone->mName.C_Str(),
-                           "' in mesh '", mesh->mName.C_Str(), "' is singular or not finite"));
-        }
-        is_skin[joint_node] = 1;
-        if (!skin_bind_world[joint_node])
-          skin_bind_world[joint_node] = skinned_mesh_space(n) * off.inverse();
-      }
-    }
-  }
-  if (std::find(is_skin.begin(), is_skin.end(), 1) == is_skin.end()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(file, " has no skinned mesh (no bones): not a character"));
   }
 
-  // Joints: skin nodes plus the nodes on a path between two of them, in
-  // pre-order so that parents precede children.
-  std::vector<char> included = is_skin;
-  for (int n = 0; n < num_nodes; ++n) {
-    if (!is_skin[n]) continue;
-    std::vector<int> path;
-    int p = table.parent[n];
-    while (p >= 0 && !is_skin[p]) {
-      path.push_back(p);
-      p = table.parent[p];
-    }
-    if (p >= 0) {
-      for (int q : path) included[q] = 1;
-    }
-  }
-  std::vector<int> joint_of_node(num_nodes, -1);
-  std::vector<int> node_of_joint;
-  for (int n = 0; n < num_nodes; ++n) {
-    if (!included[n]) continue;
-    joint_of_node[n] = static_cast<int>(node_of_joint.size());
-    node_of_joint.push_back(n);
-  }
-  const int num_joints = static_cast<int>(node_of_joint.size());
-  auto nearest_joint_above = [&](int node) {
+  int NearestJointAbove(int node) const {
     for (int p = node; p >= 0; p = table.parent[p]) {
       if (joint_of_node[p] >= 0) return joint_of_node[p];
     }
     return -1;
-  };
+  }
 
-  Character character;
-  character.name = std::move(name);
-  Skeleton& skeleton = character.skeleton;
-  skeleton.joint_names.resize(num_joints);
-  skeleton.parents.resize(num_joints);
-  skeleton.rest_local.resize(num_joints);
-  skeleton.inverse_bind.resize(num_joints);
-  skeleton.root_offset.assign(num_joints, Eigen::Affine3f::Identity());
-  skeleton.node_translation.resize(num_joints);
-  skeleton.node_rotation.resize(num_joints);
-  skeleton.node_scale.resize(num_joints);
+  absl::Status FindSkinJoints() {
+    // Skin joints and their rest world transforms. A skinned mesh's vertices are
+    // in the space of its node, so a joint's rest world transform is that node's
+    // world transform times the inverse of the joint's inverse bind matrix (the
+    // first mesh instance that lists the joint defines it). The node transforms of
+    // the joints themselves are not used: they are not the bind pose in every file.
+    //
+    // DirectX is the exception: D3DX skins a mesh with offset · combined bone
+    // matrix and ignores the transform of the frame that holds a skinned mesh, so
+    // its vertices are in the space of the frame hierarchy's top (assimp's root
+    // node). The exporters of BCN_Epileptic.X and Testwuson.X put a Z-up→Y-up
+    // rotation (and, for BCN's head, a translation) on those frames; anchoring
+    // there would turn the rest pose away from the clips' frames, which the bone
+    // frames alone define, and give joints first listed by the head a different
+    // anchor from the others.
+    is_skin.assign(num_nodes, 0);
+    skin_bind_world.assign(num_nodes, std::nullopt);
+    for (int n = 0; n < num_nodes; ++n) {
+      const aiNode* node = table.nodes[n];
+      for (unsigned k = 0; k < node->mNumMeshes; ++k) {
+        const aiMesh* mesh = scene->mMeshes[node->mMeshes[k]];
+        for (unsigned b = 0; b < mesh->mNumBones; ++b) {
+          const aiBone* bone = mesh->mBones[b];
+          RIGLESS_ASSIGN_OR_RETURN(const int joint_node, FindNode(bone->mName.C_Str(), "bone"));
+          const Affine3d off = ToEigen(bone->mOffsetMatrix);
+          if (!IsFiniteAffine(off) || std::abs(off.linear().determinant()) < 1e-15) {
+            return absl::InvalidArgumentError(
+                absl::StrCat(file, ": inverse bind matrix of bone '", bone->mName.C_Str(),
+                             "' in mesh '", mesh->mName.C_Str(), "' is singular or not finite"));
+          }
+          is_skin[joint_node] = 1;
+          if (!skin_bind_world[joint_node])
+            skin_bind_world[joint_node] = SkinnedMeshSpace(n) * off.inverse();
+        }
+      }
+    }
+    if (std::find(is_skin.begin(), is_skin.end(), 1) == is_skin.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, " has no skinned mesh (no bones): not a character"));
+    }
+    return absl::OkStatus();
+  }
 
-  std::vector<Affine3d> bind_world(num_joints);
-  for (int j = 0; j < num_joints; ++j) {
-    const int node = node_of_joint[j];
-    const int parent_joint = table.parent[node] >= 0 ? nearest_joint_above(table.parent[node]) : -1;
-    skeleton.joint_names[j] = NodeName(table.nodes[node]);
-    skeleton.parents[j] = parent_joint;
-    const Affine3d node_local = ToEigen(table.nodes[node]->mTransformation);
-    if (skin_bind_world[node]) {
-      bind_world[j] = *skin_bind_world[node];
-    } else {
-      // Path nodes always have a skin joint above them.
-      bind_world[j] = bind_world[parent_joint] * node_local;
+  void ChooseJoints() {
+    // Joints: skin nodes plus the nodes on a path between two of them, in
+    // pre-order so that parents precede children.
+    std::vector<char> included = is_skin;
+    for (int n = 0; n < num_nodes; ++n) {
+      if (!is_skin[n]) continue;
+      std::vector<int> path;
+      int p = table.parent[n];
+      while (p >= 0 && !is_skin[p]) {
+        path.push_back(p);
+        p = table.parent[p];
+      }
+      if (p >= 0) {
+        for (int q : path) included[q] = 1;
+      }
     }
-    if (parent_joint < 0) {
-      const int above = table.parent[node];
-      if (above >= 0) skeleton.root_offset[j] = table.global[above].cast<float>();
-      skeleton.rest_local[j] = bind_world[j].cast<float>();
-    } else {
-      skeleton.rest_local[j] = (bind_world[parent_joint].inverse() * bind_world[j]).cast<float>();
+    joint_of_node.assign(num_nodes, -1);
+    for (int n = 0; n < num_nodes; ++n) {
+      if (!included[n]) continue;
+      joint_of_node[n] = static_cast<int>(node_of_joint.size());
+      node_of_joint.push_back(n);
     }
-    skeleton.inverse_bind[j] = bind_world[j].inverse().cast<float>();
-    aiVector3D scaling, position;
-    aiQuaternion rotation;
-    table.nodes[node]->mTransformation.Decompose(scaling, rotation, position);
-    skeleton.node_translation[j] = Eigen::Vector3f(position.x, position.y, position.z);
-    skeleton.node_rotation[j] =
-        Eigen::Quaternionf(rotation.w, rotation.x, rotation.y, rotation.z).normalized();
-    skeleton.node_scale[j] = Eigen::Vector3f(scaling.x, scaling.y, scaling.z);
+    num_joints = static_cast<int>(node_of_joint.size());
+  }
+
+  // The skeleton of the chosen joints in its bind pose.
+  void BuildSkeleton() {
+    Skeleton& skeleton = character.skeleton;
+    skeleton.joint_names.resize(num_joints);
+    skeleton.parents.resize(num_joints);
+    skeleton.rest_local.resize(num_joints);
+    skeleton.inverse_bind.resize(num_joints);
+    skeleton.root_offset.assign(num_joints, Eigen::Affine3f::Identity());
+    skeleton.node_translation.resize(num_joints);
+    skeleton.node_rotation.resize(num_joints);
+    skeleton.node_scale.resize(num_joints);
+
+    bind_world.resize(num_joints);
+    for (int j = 0; j < num_joints; ++j) {
+      const int node = node_of_joint[j];
+      const int parent_joint = table.parent[node] >= 0 ? NearestJointAbove(table.parent[node]) : -1;
+      skeleton.joint_names[j] = NodeName(table.nodes[node]);
+      skeleton.parents[j] = parent_joint;
+      const Affine3d node_local = ToEigen(table.nodes[node]->mTransformation);
+      if (skin_bind_world[node]) {
+        bind_world[j] = *skin_bind_world[node];
+      } else {
+        // Path nodes always have a skin joint above them.
+        bind_world[j] = bind_world[parent_joint] * node_local;
+      }
+      if (parent_joint < 0) {
+        const int above = table.parent[node];
+        if (above >= 0) skeleton.root_offset[j] = table.global[above].cast<float>();
+        skeleton.rest_local[j] = bind_world[j].cast<float>();
+      } else {
+        skeleton.rest_local[j] = (bind_world[parent_joint].inverse() * bind_world[j]).cast<float>();
+      }
+      skeleton.inverse_bind[j] = bind_world[j].inverse().cast<float>();
+      aiVector3D scaling, position;
+      aiQuaternion rotation;
+      table.nodes[node]->mTransformation.Decompose(scaling, rotation, position);
+      skeleton.node_translation[j] = Eigen::Vector3f(position.x, position.y, position.z);
+      skeleton.node_rotation[j] =
+          Eigen::Quaternionf(rotation.w, rotation.x, rotation.y, rotation.z).normalized();
+      skeleton.node_scale[j] = Eigen::Vector3f(scaling.x, scaling.y, scaling.z);
+    }
   }
 
   // Meshes, in node order.
-  RawMesh raw;
-  CharacterLoadReport& report = character.report;
-  std::vector<MeshSource>& sources = character.sources;
-  std::vector<int> source_base;  // per source: its first raw vertex, -1 if dropped
-  for (int n = 0; n < num_nodes; ++n) {
-    const aiNode* node = table.nodes[n];
-    for (unsigned k = 0; k < node->mNumMeshes; ++k) {
-      const aiMesh* mesh = scene->mMeshes[node->mMeshes[k]];
-      const std::string label = absl::StrCat(NodeName(node), "/", mesh->mName.C_Str(), " (",
-                                             mesh->mNumVertices, " vertices, ");
-      const int base = static_cast<int>(raw.positions.size());
-      const int nv = static_cast<int>(mesh->mNumVertices);
-      sources.emplace_back();
-      MeshSource& source = sources.back();
-      source.node_name = NodeName(node);
-      source.mesh_name = mesh->mName.C_Str();
-      source.scene_node = n;
-      source.mesh_index = static_cast<int>(node->mMeshes[k]);
-      source.rest_vertex.assign(nv, -1);
-      source.dominant_joint.assign(nv, -1);
-      source_base.push_back(base);
-      if (mesh->mNumBones > 0) {
-        source.binding = MeshSource::Binding::kSkinned;
-        source.to_rest = skinned_mesh_space(n).cast<float>();
-        std::vector<Affine3d> skin(mesh->mNumBones);
-        std::vector<int> bone_joint(mesh->mNumBones);
-        for (unsigned b = 0; b < mesh->mNumBones; ++b) {
-          const int bnode = table.by_name.at(mesh->mBones[b]->mName.C_Str());
-          bone_joint[b] = joint_of_node[bnode];
-          skin[b] = bind_world[bone_joint[b]] * ToEigen(mesh->mBones[b]->mOffsetMatrix);
-        }
-        std::vector<std::vector<std::pair<int, float>>> vw(nv);
-        std::vector<std::vector<int>> vb(nv);
-        for (unsigned b = 0; b < mesh->mNumBones; ++b) {
-          const aiBone* bone = mesh->mBones[b];
-          for (unsigned w = 0; w < bone->mNumWeights; ++w) {
-            const aiVertexWeight& vwt = bone->mWeights[w];
-            if (vwt.mWeight <= 0 || vwt.mVertexId >= mesh->mNumVertices) continue;
-            vw[vwt.mVertexId].emplace_back(bone_joint[b], vwt.mWeight);
-            vb[vwt.mVertexId].push_back(static_cast<int>(b));
+  absl::Status ReadMeshes() {
+    CharacterLoadReport& report = character.report;
+    const Skeleton& skeleton = character.skeleton;
+    std::vector<MeshSource>& sources = character.sources;
+    for (int n = 0; n < num_nodes; ++n) {
+      const aiNode* node = table.nodes[n];
+      for (unsigned k = 0; k < node->mNumMeshes; ++k) {
+        const aiMesh* mesh = scene->mMeshes[node->mMeshes[k]];
+        const std::string label = absl::StrCat(NodeName(node), "/", mesh->mName.C_Str(), " (",
+                                               mesh->mNumVertices, " vertices, ");
+        const int base = static_cast<int>(raw.positions.size());
+        const int nv = static_cast<int>(mesh->mNumVertices);
+        sources.emplace_back();
+        MeshSource& source = sources.back();
+        source.node_name = NodeName(node);
+        source.mesh_name = mesh->mName.C_Str();
+        source.scene_node = n;
+        source.mesh_index = static_cast<int>(node->mMeshes[k]);
+        source.rest_vertex.assign(nv, -1);
+        source.dominant_joint.assign(nv, -1);
+        source_base.push_back(base);
+        if (mesh->mNumBones > 0) {
+          source.binding = MeshSource::Binding::kSkinned;
+          source.to_rest = SkinnedMeshSpace(n).cast<float>();
+          std::vector<Affine3d> skin(mesh->mNumBones);
+          std::vector<int> bone_joint(mesh->mNumBones);
+          for (unsigned b = 0; b < mesh->mNumBones; ++b) {
+            const int bnode = table.by_name.at(mesh->mBones[b]->mName.C_Str());
+            bone_joint[b] = joint_of_node[bnode];
+            skin[b] = bind_world[bone_joint[b]] * ToEigen(mesh->mBones[b]->mOffsetMatrix);
           }
-        }
-        for (int v = 0; v < nv; ++v) {
-          const aiVector3D& p = mesh->mVertices[v];
-          const Eigen::Vector3d x(p.x, p.y, p.z);
-          double total = 0;
-          for (const auto& [joint, w] : vw[v]) total += w;
-          Eigen::Vector3d pos = Eigen::Vector3d::Zero();
-          std::vector<std::pair<int, float>> weights;
-          if (total <= 0) {
-            // No weights: keep the vertex where the mesh space puts it and let
-            // the first root carry it, rather than collapsing it to the origin.
-            ++report.unweighted_vertices;
-            pos = skinned_mesh_space(n) * x;
-            weights.emplace_back(0, 1.0f);
-          } else {
-            for (size_t i = 0; i < vw[v].size(); ++i) {
-              const double w = vw[v][i].second / total;
-              pos += w * (skin[vb[v][i]] * x);
-              weights.emplace_back(vw[v][i].first, static_cast<float>(w));
+          std::vector<std::vector<std::pair<int, float>>> vw(nv);
+          std::vector<std::vector<int>> vb(nv);
+          for (unsigned b = 0; b < mesh->mNumBones; ++b) {
+            const aiBone* bone = mesh->mBones[b];
+            for (unsigned w = 0; w < bone->mNumWeights; ++w) {
+              const aiVertexWeight& vwt = bone->mWeights[w];
+              if (vwt.mWeight <= 0 || vwt.mVertexId >= mesh->mNumVertices) continue;
+              vw[vwt.mVertexId].emplace_back(bone_joint[b], vwt.mWeight);
+              vb[vwt.mVertexId].push_back(static_cast<int>(b));
             }
           }
-          raw.positions.push_back(pos.cast<float>());
-          source.dominant_joint[v] =
-              std::max_element(weights.begin(), weights.end(), [](const auto& a, const auto& b) {
-                return a.second < b.second;
-              })->first;
-          raw.weights.push_back(std::move(weights));
+          for (int v = 0; v < nv; ++v) {
+            const aiVector3D& p = mesh->mVertices[v];
+            const Eigen::Vector3d x(p.x, p.y, p.z);
+            double total = 0;
+            for (const auto& [joint, w] : vw[v]) total += w;
+            Eigen::Vector3d pos = Eigen::Vector3d::Zero();
+            std::vector<std::pair<int, float>> weights;
+            if (total <= 0) {
+              // No weights: keep the vertex where the mesh space puts it and let
+              // the first root carry it, rather than collapsing it to the origin.
+              ++report.unweighted_vertices;
+              pos = SkinnedMeshSpace(n) * x;
+              weights.emplace_back(0, 1.0f);
+            } else {
+              for (size_t i = 0; i < vw[v].size(); ++i) {
+                const double w = vw[v][i].second / total;
+                pos += w * (skin[vb[v][i]] * x);
+                weights.emplace_back(vw[v][i].first, static_cast<float>(w));
+              }
+            }
+            raw.positions.push_back(pos.cast<float>());
+            source.dominant_joint[v] =
+                std::max_element(weights.begin(), weights.end(), [](const auto& a, const auto& b) {
+                  return a.second < b.second;
+                })->first;
+            raw.weights.push_back(std::move(weights));
+          }
+          report.kept_meshes.push_back(absl::StrCat(label, "skinned)"));
+        } else {
+          const int joint = NearestJointAbove(n);
+          Affine3d to_world = table.global[n];
+          int bound = 0;
+          if (joint >= 0) {
+            const int jnode = node_of_joint[joint];
+            to_world = bind_world[joint] * table.global[jnode].inverse() * table.global[n];
+            source.joint = joint;
+            source.to_rest = to_world.cast<float>();
+            source.dominant_joint.assign(nv, joint);
+            if (options.drop_held_props &&
+                HangsFromHeldPropJoint(table, jnode, n, options.held_prop_joint_names)) {
+              source.binding = MeshSource::Binding::kDropped;
+              source.drop_reason =
+                  absl::StrCat("held prop under joint '", skeleton.joint_names[joint], "'");
+              report.dropped_meshes.push_back(absl::StrCat(label, source.drop_reason, ")"));
+              source_base.back() = -1;
+              continue;
+            }
+            source.binding = MeshSource::Binding::kRigid;
+            bound = joint;
+            report.kept_meshes.push_back(
+                absl::StrCat(label, "rigid on joint '", skeleton.joint_names[joint], "')"));
+          } else {
+            source.binding = MeshSource::Binding::kStatic;
+            source.joint = 0;
+            source.to_rest = to_world.cast<float>();
+            source.dominant_joint.assign(nv, 0);
+            report.kept_meshes.push_back(absl::StrCat(label, "static, on joint 0)"));
+          }
+          for (int v = 0; v < nv; ++v) {
+            const aiVector3D& p = mesh->mVertices[v];
+            raw.positions.push_back((to_world * Eigen::Vector3d(p.x, p.y, p.z)).cast<float>());
+            raw.weights.push_back({{bound, 1.0f}});
+          }
         }
-        report.kept_meshes.push_back(absl::StrCat(label, "skinned)"));
-      } else {
-        const int joint = nearest_joint_above(n);
-        Affine3d to_world = table.global[n];
-        int bound = 0;
-        if (joint >= 0) {
-          const int jnode = node_of_joint[joint];
-          to_world = bind_world[joint] * table.global[jnode].inverse() * table.global[n];
-          source.joint = joint;
-          source.to_rest = to_world.cast<float>();
-          source.dominant_joint.assign(nv, joint);
-          if (options.drop_held_props &&
-              HangsFromHeldPropJoint(table, jnode, n, options.held_prop_joint_names)) {
-            source.binding = MeshSource::Binding::kDropped;
-            source.drop_reason =
-                absl::StrCat("held prop under joint '", skeleton.joint_names[joint], "'");
-            report.dropped_meshes.push_back(absl::StrCat(label, source.drop_reason, ")"));
-            source_base.back() = -1;
+        for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
+          const aiFace& face = mesh->mFaces[f];
+          if (face.mNumIndices != 3) {
+            ++report.dropped_faces;
             continue;
           }
-          source.binding = MeshSource::Binding::kRigid;
-          bound = joint;
-          report.kept_meshes.push_back(
-              absl::StrCat(label, "rigid on joint '", skeleton.joint_names[joint], "')"));
-        } else {
-          source.binding = MeshSource::Binding::kStatic;
-          source.joint = 0;
-          source.to_rest = to_world.cast<float>();
-          source.dominant_joint.assign(nv, 0);
-          report.kept_meshes.push_back(absl::StrCat(label, "static, on joint 0)"));
+          raw.faces.emplace_back(base + static_cast<int>(face.mIndices[0]),
+                                 base + static_cast<int>(face.mIndices[1]),
+                                 base + static_cast<int>(face.mIndices[2]));
         }
-        for (int v = 0; v < nv; ++v) {
-          const aiVector3D& p = mesh->mVertices[v];
-          raw.positions.push_back((to_world * Eigen::Vector3d(p.x, p.y, p.z)).cast<float>());
-          raw.weights.push_back({{bound, 1.0f}});
-        }
-      }
-      for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
-        const aiFace& face = mesh->mFaces[f];
-        if (face.mNumIndices != 3) {
-          ++report.dropped_faces;
-          continue;
-        }
-        raw.faces.emplace_back(base + static_cast<int>(face.mIndices[0]),
-                               base + static_cast<int>(face.mIndices[1]),
-                               base + static_cast<int>(face.mIndices[2]));
       }
     }
-  }
-  if (raw.faces.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(file, " has no triangles in its kept meshes"));
+    if (raw.faces.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(file, " has no triangles in its kept meshes"));
+    }
+    return absl::OkStatus();
   }
 
-  report.source_vertices = static_cast<int>(raw.positions.size());
-  // Raw vertex (as appended above) -> vertex after held_prop_bones, -1 if removed.
-  std::vector<int> after_drop(raw.positions.size());
-  std::iota(after_drop.begin(), after_drop.end(), 0);
-  if (!options.held_prop_bones.empty()) {
-    std::vector<int> bones;
-    for (const std::string& name : options.held_prop_bones) {
-      const int joint = skeleton.FindJoint(name);
-      if (joint < 0) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            file, ": CharacterLoadOptions::held_prop_bones names '", name, "', not a joint"));
+  // The rest mesh: props held rigidly dropped, seams merged, faces remapped.
+  absl::Status BuildRestMesh() {
+    CharacterLoadReport& report = character.report;
+    const Skeleton& skeleton = character.skeleton;
+    std::vector<MeshSource>& sources = character.sources;
+    report.source_vertices = static_cast<int>(raw.positions.size());
+    // Raw vertex (as appended above) -> vertex after held_prop_bones, -1 if removed.
+    std::vector<int> after_drop(raw.positions.size());
+    std::iota(after_drop.begin(), after_drop.end(), 0);
+    if (!options.held_prop_bones.empty()) {
+      std::vector<int> bones;
+      for (const std::string& name : options.held_prop_bones) {
+        const int joint = skeleton.FindJoint(name);
+        if (joint < 0) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              file, ": CharacterLoadOptions::held_prop_bones names '", name, "', not a joint"));
+        }
+        bones.push_back(joint);
       }
-      bones.push_back(joint);
+      report.dropped_prop_vertices = DropRigidComponents(bones, &raw, &after_drop);
+      if (report.dropped_prop_vertices > 0) {
+        report.dropped_meshes.push_back(
+            absl::StrCat(report.dropped_prop_vertices,
+                         " vertices of skinned meshes rigidly on held_prop_bones"));
+      }
     }
-    report.dropped_prop_vertices = DropRigidComponents(bones, &raw, &after_drop);
-    if (report.dropped_prop_vertices > 0) {
-      report.dropped_meshes.push_back(absl::StrCat(
-          report.dropped_prop_vertices, " vertices of skinned meshes rigidly on held_prop_bones"));
+    const int num_raw = static_cast<int>(raw.positions.size());
+    Eigen::MatrixXf dense = Eigen::MatrixXf::Zero(num_raw, num_joints);
+    for (int v = 0; v < num_raw; ++v) {
+      for (const auto& [joint, w] : raw.weights[v]) dense(v, joint) += w;
     }
-  }
-  const int num_raw = static_cast<int>(raw.positions.size());
-  Eigen::MatrixXf dense = Eigen::MatrixXf::Zero(num_raw, num_joints);
-  for (int v = 0; v < num_raw; ++v) {
-    for (const auto& [joint, w] : raw.weights[v]) dense(v, joint) += w;
-  }
-  std::vector<int> old_to_new(num_raw);
-  std::vector<int> representative;
-  if (options.merge_seam_vertices) {
-    Eigen::Vector3f lo = raw.positions[0], hi = raw.positions[0];
-    for (const Eigen::Vector3f& p : raw.positions) {
-      lo = lo.cwiseMin(p);
-      hi = hi.cwiseMax(p);
+    std::vector<int> old_to_new(num_raw);
+    std::vector<int> representative;
+    if (options.merge_seam_vertices) {
+      Eigen::Vector3f lo = raw.positions[0], hi = raw.positions[0];
+      for (const Eigen::Vector3f& p : raw.positions) {
+        lo = lo.cwiseMin(p);
+        hi = hi.cwiseMax(p);
+      }
+      const float position_tolerance = options.seam_position_tolerance * (hi - lo).norm();
+      old_to_new = MergeSeams(raw, dense, position_tolerance, options.seam_weight_tolerance,
+                              &representative);
+    } else {
+      std::iota(old_to_new.begin(), old_to_new.end(), 0);
+      representative = old_to_new;
     }
-    const float position_tolerance = options.seam_position_tolerance * (hi - lo).norm();
-    old_to_new =
-        MergeSeams(raw, dense, position_tolerance, options.seam_weight_tolerance, &representative);
-  } else {
-    std::iota(old_to_new.begin(), old_to_new.end(), 0);
-    representative = old_to_new;
-  }
-  const int num_vertices = static_cast<int>(representative.size());
-  report.merged_vertices = num_raw - num_vertices;
-  for (size_t s = 0; s < sources.size(); ++s) {
-    if (source_base[s] < 0) continue;
-    for (int v = 0; v < sources[s].num_vertices(); ++v) {
-      const int kept = after_drop[source_base[s] + v];
-      sources[s].rest_vertex[v] = kept < 0 ? -1 : old_to_new[kept];
+    const int num_vertices = static_cast<int>(representative.size());
+    report.merged_vertices = num_raw - num_vertices;
+    for (size_t s = 0; s < sources.size(); ++s) {
+      if (source_base[s] < 0) continue;
+      for (int v = 0; v < sources[s].num_vertices(); ++v) {
+        const int kept = after_drop[source_base[s] + v];
+        sources[s].rest_vertex[v] = kept < 0 ? -1 : old_to_new[kept];
+      }
     }
-  }
-  character.rest.vertices.resize(num_vertices, 3);
-  character.weights.resize(num_vertices, num_joints);
-  for (int v = 0; v < num_vertices; ++v) {
-    character.rest.vertices.row(v) = raw.positions[representative[v]].transpose();
-    character.weights.row(v) = dense.row(representative[v]);
-  }
-  std::vector<Eigen::Vector3i> faces;
-  faces.reserve(raw.faces.size());
-  for (const Eigen::Vector3i& f : raw.faces) {
-    const Eigen::Vector3i g(old_to_new[f[0]], old_to_new[f[1]], old_to_new[f[2]]);
-    if (g[0] == g[1] || g[1] == g[2] || g[0] == g[2]) {
-      ++report.dropped_faces;
-      continue;
+    character.rest.vertices.resize(num_vertices, 3);
+    character.weights.resize(num_vertices, num_joints);
+    for (int v = 0; v < num_vertices; ++v) {
+      character.rest.vertices.row(v) = raw.positions[representative[v]].transpose();
+      character.weights.row(v) = dense.row(representative[v]);
     }
-    faces.push_back(g);
-  }
-  if (faces.empty()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(file, ": all ", raw.faces.size(),
-                     " triangles are degenerate once coincident vertices are merged"));
-  }
-  character.rest.faces.resize(static_cast<Eigen::Index>(faces.size()), 3);
-  for (size_t f = 0; f < faces.size(); ++f) character.rest.faces.row(f) = faces[f].transpose();
-
-  // Clips.
-  for (unsigned a = 0; a < scene->mNumAnimations; ++a) {
-    const aiAnimation* anim = scene->mAnimations[a];
-    // assimp's documented meaning of 0 ticks per second: unknown, assume 25.
-    const double ticks = anim->mTicksPerSecond > 0 ? anim->mTicksPerSecond : 25.0;
-    AnimationClip clip;
-    clip.name = anim->mName.C_Str();
-    clip.tracks.resize(num_joints);
-    double first = std::numeric_limits<double>::infinity();
-    double last = 0;
-    for (unsigned c = 0; c < anim->mNumChannels; ++c) {
-      const aiNodeAnim* channel = anim->mChannels[c];
-      const auto it = table.by_name.find(channel->mNodeName.C_Str());
-      if (it == table.by_name.end() || joint_of_node[it->second] < 0) {
-        ++report.ignored_channels;
+    std::vector<Eigen::Vector3i> faces;
+    faces.reserve(raw.faces.size());
+    for (const Eigen::Vector3i& f : raw.faces) {
+      const Eigen::Vector3i g(old_to_new[f[0]], old_to_new[f[1]], old_to_new[f[2]]);
+      if (g[0] == g[1] || g[1] == g[2] || g[0] == g[2]) {
+        ++report.dropped_faces;
         continue;
       }
-      JointTrack& track = clip.tracks[joint_of_node[it->second]];
-      for (unsigned k = 0; k < channel->mNumPositionKeys; ++k) {
-        const aiVectorKey& key = channel->mPositionKeys[k];
-        track.translation_times.push_back(key.mTime / ticks);
-        track.translations.emplace_back(key.mValue.x, key.mValue.y, key.mValue.z);
-      }
-      for (unsigned k = 0; k < channel->mNumRotationKeys; ++k) {
-        const aiQuatKey& key = channel->mRotationKeys[k];
-        track.rotation_times.push_back(key.mTime / ticks);
-        track.rotations.push_back(
-            Eigen::Quaternionf(key.mValue.w, key.mValue.x, key.mValue.y, key.mValue.z)
-                .normalized());
-      }
-      for (unsigned k = 0; k < channel->mNumScalingKeys; ++k) {
-        const aiVectorKey& key = channel->mScalingKeys[k];
-        track.scale_times.push_back(key.mTime / ticks);
-        track.scales.emplace_back(key.mValue.x, key.mValue.y, key.mValue.z);
-      }
-      // Interpolate and the clip's range need ascending, finite key times; assimp passes
-      // on whatever the file says (glTF requires increasing times, a broken file may not
-      // have them), and a second channel for the same node would append its keys.
-      const std::pair<const std::vector<double>*, const char*> components[] = {
-          {&track.translation_times, "translation"},
-          {&track.rotation_times, "rotation"},
-          {&track.scale_times, "scale"}};
-      for (const auto& [times, what] : components) {
-        for (size_t k = 0; k < times->size(); ++k) {
-          if (!std::isfinite((*times)[k]) || (k > 0 && (*times)[k] < (*times)[k - 1])) {
-            return absl::InvalidArgumentError(
-                absl::StrCat(file, ": clip '", clip.name, "' keys ", what, " of node '",
-                             channel->mNodeName.C_Str(), "' at time ", (*times)[k], " (key ", k,
-                             k > 0 ? absl::StrCat(", after ", (*times)[k - 1]) : std::string(),
-                             "): key times must be finite and ascending, one channel per node"));
-          }
-        }
-        if (times->empty()) continue;
-        first = std::min(first, times->front());
-        last = std::max(last, times->back());
-      }
+      faces.push_back(g);
     }
-    clip.start_s = std::isfinite(first) ? first : 0.0;
-    clip.duration_s = last > 0 ? last : anim->mDuration / ticks;
-    character.clips.push_back(std::move(clip));
+    if (faces.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": all ", raw.faces.size(),
+                       " triangles are degenerate once coincident vertices are merged"));
+    }
+    character.rest.faces.resize(static_cast<Eigen::Index>(faces.size()), 3);
+    for (size_t f = 0; f < faces.size(); ++f) character.rest.faces.row(f) = faces[f].transpose();
+
+    return absl::OkStatus();
   }
-  return character;
+
+  // Clips.
+  absl::Status ReadClips() {
+    CharacterLoadReport& report = character.report;
+    for (unsigned a = 0; a < scene->mNumAnimations; ++a) {
+      const aiAnimation* anim = scene->mAnimations[a];
+      // assimp's documented meaning of 0 ticks per second: unknown, assume 25.
+      const double ticks = anim->mTicksPerSecond > 0 ? anim->mTicksPerSecond : 25.0;
+      AnimationClip clip;
+      clip.name = anim->mName.C_Str();
+      clip.tracks.resize(num_joints);
+      double first = std::numeric_limits<double>::infinity();
+      double last = 0;
+      for (unsigned c = 0; c < anim->mNumChannels; ++c) {
+        const aiNodeAnim* channel = anim->mChannels[c];
+        const auto it = table.by_name.find(channel->mNodeName.C_Str());
+        if (it == table.by_name.end() || joint_of_node[it->second] < 0) {
+          ++report.ignored_channels;
+          continue;
+        }
+        JointTrack& track = clip.tracks[joint_of_node[it->second]];
+        for (unsigned k = 0; k < channel->mNumPositionKeys; ++k) {
+          const aiVectorKey& key = channel->mPositionKeys[k];
+          track.translation_times.push_back(key.mTime / ticks);
+          track.translations.emplace_back(key.mValue.x, key.mValue.y, key.mValue.z);
+        }
+        for (unsigned k = 0; k < channel->mNumRotationKeys; ++k) {
+          const aiQuatKey& key = channel->mRotationKeys[k];
+          track.rotation_times.push_back(key.mTime / ticks);
+          track.rotations.push_back(
+              Eigen::Quaternionf(key.mValue.w, key.mValue.x, key.mValue.y, key.mValue.z)
+                  .normalized());
+        }
+        for (unsigned k = 0; k < channel->mNumScalingKeys; ++k) {
+          const aiVectorKey& key = channel->mScalingKeys[k];
+          track.scale_times.push_back(key.mTime / ticks);
+          track.scales.emplace_back(key.mValue.x, key.mValue.y, key.mValue.z);
+        }
+        // Interpolate and the clip's range need ascending, finite key times; assimp passes
+        // on whatever the file says (glTF requires increasing times, a broken file may not
+        // have them), and a second channel for the same node would append its keys.
+        const std::pair<const std::vector<double>*, const char*> components[] = {
+            {&track.translation_times, "translation"},
+            {&track.rotation_times, "rotation"},
+            {&track.scale_times, "scale"}};
+        for (const auto& [times, what] : components) {
+          for (size_t k = 0; k < times->size(); ++k) {
+            if (!std::isfinite((*times)[k]) || (k > 0 && (*times)[k] < (*times)[k - 1])) {
+              return absl::InvalidArgumentError(
+                  absl::StrCat(file, ": clip '", clip.name, "' keys ", what, " of node '",
+                               channel->mNodeName.C_Str(), "' at time ", (*times)[k], " (key ", k,
+                               k > 0 ? absl::StrCat(", after ", (*times)[k - 1]) : std::string(),
+                               "): key times must be finite and ascending, one channel per node"));
+            }
+          }
+          if (times->empty()) continue;
+          first = std::min(first, times->front());
+          last = std::max(last, times->back());
+        }
+      }
+      clip.start_s = std::isfinite(first) ? first : 0.0;
+      clip.duration_s = last > 0 ? last : anim->mDuration / ticks;
+      character.clips.push_back(std::move(clip));
+    }
+    return absl::OkStatus();
+  }
+
+  const aiScene* const scene;
+  const std::string& file;
+  const CharacterLoadOptions& options;
+  // DirectX skins ignore the transform of the frame that holds a skinned mesh.
+  const bool skin_ignores_mesh_node;
+  NodeTable table;
+  int num_nodes = 0;
+  std::vector<char> is_skin;                             // per node
+  std::vector<std::optional<Affine3d>> skin_bind_world;  // per node: rest world of a skin joint
+  std::vector<int> joint_of_node;                        // per node, -1 if not a joint
+  std::vector<int> node_of_joint;
+  int num_joints = 0;
+  std::vector<Affine3d> bind_world;  // per joint
+  RawMesh raw;
+  std::vector<int> source_base;  // per source: its first raw vertex, -1 if dropped
+  Character character;
+};
+
+// The character of an imported scene. `file` names it in messages, `extension` is its
+// lower-case extension with the dot (".x" changes how skins are anchored), `name`
+// becomes Character::name.
+absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::string& file,
+                                             const std::string& extension, std::string name,
+                                             const CharacterLoadOptions& options) {
+  SceneReader reader(scene, file, extension, options);
+  RIGLESS_RETURN_IF_ERROR(reader.FindSkinJoints());
+  reader.ChooseJoints();
+  reader.BuildSkeleton();
+  RIGLESS_RETURN_IF_ERROR(reader.ReadMeshes());
+  RIGLESS_RETURN_IF_ERROR(reader.BuildRestMesh());
+  RIGLESS_RETURN_IF_ERROR(reader.ReadClips());
+  reader.character.name = std::move(name);
+  return std::move(reader.character);
 }
 
 }  // namespace

@@ -8,7 +8,6 @@
 #include <cctype>
 #include <cstdint>
 #include <fstream>
-#include <mutex>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -20,6 +19,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "absl/synchronization/mutex.h"
 
 namespace rigless {
 namespace {
@@ -29,8 +29,8 @@ namespace omio = OpenMesh::IO;
 // OpenMesh keeps one reader and one writer object per format for the whole
 // process, with per-call member state (the PLY reader's element list, the OBJ
 // reader's materials), so concurrent calls would corrupt each other.
-std::mutex& OpenMeshIoMutex() {
-  static std::mutex mutex;
+absl::Mutex& OpenMeshIoMutex() {
+  static absl::Mutex mutex;
   return mutex;
 }
 
@@ -530,7 +530,7 @@ absl::StatusOr<Mesh> ReadMesh(const std::filesystem::path& path) {
   MeshImporter importer;
   bool parsed = false;
   {
-    std::lock_guard<std::mutex> lock(OpenMeshIoMutex());
+    absl::MutexLock lock(&OpenMeshIoMutex());
     omio::Options options = omio::Options::Default;
     parsed = omio::IOManager().read(path.string(), importer, options);
   }
@@ -575,7 +575,7 @@ absl::Status WriteMesh(const std::filesystem::path& path, const Mesh& mesh) {
   MeshExporter exporter(mesh);
   bool written = false;
   {
-    std::lock_guard<std::mutex> lock(OpenMeshIoMutex());
+    absl::MutexLock lock(&OpenMeshIoMutex());
     // OpenMesh's writers announce every file on its info log ("[OBJWriter] :
     // write file"), which buries a tool's own progress output; its error log
     // (omerr) stays on. Restored afterwards, under the same lock.

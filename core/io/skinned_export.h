@@ -42,6 +42,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "core/base/matrix.h"
 #include "core/geometry/mesh.h"
 #include "core/io/character.h"
 #include "core/skinning/articulation.h"
@@ -57,8 +58,8 @@ struct PartSkin {
   // Per row of the rest mesh: `influences` (joint index, weight) pairs, largest first,
   // weights summing to 1 (unused trailing slots: joint 0, weight 0).
   int influences = 8;
-  Eigen::Matrix<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> vertex_joints;
-  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> vertex_weights;
+  RowMatrixXi vertex_joints;
+  RowMatrixXf vertex_weights;
   // Per bone (Skeleton joint) of the target: the output joint that unskinned pieces hanging
   // under it, and vertices the network did not see that it moved most, follow. Empty for
   // a plain mesh.

@@ -12,6 +12,6 @@ rigless_add_test(tensor_names_test SOURCES tensor_names_test.cc
 rigless_add_test(network_test SOURCES network_test.cc LIBS rigless_model rigless_io)
 if(RIGLESS_BUILD_TESTS)
   add_executable(network_benchmark network_benchmark.cc)
-  target_link_libraries(network_benchmark PRIVATE rigless_model rigless_io)
+  target_link_libraries(network_benchmark PRIVATE rigless_model rigless_io rigless_cli)
   rigless_target_warnings(network_benchmark)
 endif()

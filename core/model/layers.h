@@ -33,7 +33,7 @@ struct ChannelAffine {
 };
 
 // y = x Wᵀ + b (PyTorch nn.Linear), optionally followed by ReLU and a folded BN
-// (the MLP layer of docs/MODEL.md: Linear → ReLU → BN).
+// (the MLP layer of docs/network.md: Linear → ReLU → BN).
 class DenseLayer {
  public:
   // weight out×in, bias 1×out; `bn` absent for a plain Linear (no ReLU either).

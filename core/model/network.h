@@ -1,4 +1,4 @@
-// The pose-transfer network in its inference form (docs/MODEL.md, forward
+// The pose-transfer network in its inference form (docs/network.md, forward
 // order: docs/weights-format.md §Inference): skinning predictor g_s, mesh
 // encoder g_e and decoder g_d, float32 on the CPU with Eigen.
 //

@@ -7,8 +7,11 @@
 #include <chrono>
 #include <cstdio>
 #include <functional>
+#include <optional>
+#include <string>
 #include <vector>
 
+#include "cli/cli.h"
 #include "core/io/mesh_io.h"
 #include "core/model/network.h"
 #include "core/model/transfer.h"
@@ -32,14 +35,19 @@ double MedianSeconds(const std::function<void()>& fn, int repeats) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 3) {
-    std::fprintf(stderr, "usage: %s WEIGHTS MESH.obj [REPEATS]\n", argv[0]);
-    return 2;
-  }
+  std::string weights, mesh_path;
+  int repeats = 7;
+  CLI::App app("Median time of each network stage on one mesh, single thread.",
+               "network_benchmark");
+  app.add_option("WEIGHTS", weights, "the model (safetensors)")->required();
+  app.add_option("MESH", mesh_path, "the mesh (OBJ, PLY, OFF, STL)")->required();
+  app.add_option("REPEATS", repeats, "timed runs per stage")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  if (std::optional<int> exit = rigless::cli::Parse(app, argc, argv)) return *exit;
   Eigen::setNbThreads(1);
-  const int repeats = argc > 3 ? std::atoi(argv[3]) : 7;
-  auto net = rigless::PoseTransferNetwork::Load(argv[1]);
-  auto mesh = rigless::ReadMesh(argv[2]);
+  auto net = rigless::PoseTransferNetwork::Load(weights);
+  auto mesh = rigless::ReadMesh(mesh_path);
   if (!net.ok() || !mesh.ok()) {
     std::fprintf(stderr, "%s\n", (!net.ok() ? net.status() : mesh.status()).ToString().c_str());
     return 1;

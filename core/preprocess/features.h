@@ -1,4 +1,4 @@
-// Per-vertex input features of the network (docs/MODEL.md):
+// Per-vertex input features of the network (docs/network.md):
 // [position(3), unit normal(3)] in the normalised frame of the mesh's REST
 // pose. Used identically by serving and (through the Python bindings) by
 // training, so that both see the same inputs.

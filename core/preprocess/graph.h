@@ -1,5 +1,5 @@
 // The vertex graph the network's EdgeConv layers aggregate over
-// (docs/MODEL.md): one-ring mesh edges in both directions plus one self-loop
+// (docs/network.md): one-ring mesh edges in both directions plus one self-loop
 // per vertex.
 //
 // Stored as CSR: row i lists the neighbours j of vertex i (i itself

@@ -1,4 +1,4 @@
-// Normalisation of a character into the network's frame (docs/MODEL.md):
+// Normalisation of a character into the network's frame (docs/network.md):
 // subtract the rest mesh's bounding-box centre, divide by its height (Y
 // extent). Posed frames of a mesh use their REST mesh's normalisation, so that
 // motion is not normalised away.

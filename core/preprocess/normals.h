@@ -1,4 +1,4 @@
-// Per-vertex unit normals as the network's input feature (docs/MODEL.md):
+// Per-vertex unit normals as the network's input feature (docs/network.md):
 // the normalised sum of the UNIT normals of the faces incident to a vertex
 // (unweighted by area or angle, so that tessellation density of a part does
 // not tilt it). Face normals follow the counter-clockwise winding of Faces.

@@ -1,6 +1,6 @@
 // Proxy meshes: a decimated stand-in for a mesh larger than the network's face
 // budget, and the map that carries per-vertex results (skinning weights) from
-// the proxy back to every vertex of the original mesh (docs/MODEL.md: the
+// the proxy back to every vertex of the original mesh (docs/network.md: the
 // network runs on the proxy, LBS on the full mesh). docs/proxy.md has the
 // design and the measured times.
 //
@@ -42,7 +42,7 @@ struct ProxyOptions {
   // own proxy. Otherwise the proxy has about this many faces: it can exceed it
   // when the per-component floors below add up to more, or when the decimaters
   // run out of legal collapses; it is a few under it when faces are left out.
-  // Default 5000, the size the paper's network was trained on (docs/MODEL.md).
+  // Default 5000, the size the paper's network was trained on (docs/network.md).
   int max_faces = 5000;
   // Each connected component keeps at least min(its faces, this) faces (≥ 1;
   // fewer only where faces are left out).
@@ -64,7 +64,7 @@ struct Proxy {
   // component, in order of first use by the input's faces.
   Mesh mesh;
   // True when `mesh` is the input itself: then proxy vertex i is original
-  // vertex i and TransferToOriginal returns its input unchanged.
+  // vertex i and ProxyToOriginal returns its input unchanged.
   bool identity = false;
   // Per PROXY vertex: the original vertex it sits on (proxy vertices are a
   // subset of the original positions). Lets per-frame work pose the proxy by
@@ -80,7 +80,7 @@ struct Proxy {
   std::vector<int32_t> triangle;
   // Per ORIGINAL vertex (N_original×3): barycentric weights of the closest point
   // on `triangle`, in the corner order of mesh.faces; each ≥ 0, rows sum to 1.
-  Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor> barycentric;
+  RowMatrix<float, 3> barycentric;
   // Faces left out (see file comment): input faces that repeat a vertex, plus
   // faces OpenMesh's halfedge mesh refused (for a component coarsened by stage
   // 1, faces of its coarse version). 0 when identity.
@@ -117,7 +117,6 @@ absl::StatusOr<Proxy> BuildProxy(const Mesh& mesh, const ProxyOptions& options =
 // DenseWeights: seconds for a million vertices).
 // Precondition: proxy_values.rows() == proxy.mesh.num_vertices() (checked;
 // the process aborts with a message otherwise, as for an out-of-range index).
-RowMatrixXf TransferToOriginal(const Proxy& proxy,
-                               const Eigen::Ref<const RowMatrixXf>& proxy_values);
+RowMatrixXf ProxyToOriginal(const Proxy& proxy, const Eigen::Ref<const RowMatrixXf>& proxy_values);
 
 }  // namespace rigless

@@ -86,7 +86,7 @@ TEST(ProxyTest, MeshWithinBudgetIsItsOwnProxy) {
   const int top = proxy->triangle[mesh.num_vertices() - 1];
   EXPECT_GT(mesh.vertices(mesh.faces(top, 0), 1), 0.8f);
   const Eigen::MatrixXf values = RandomWeights(mesh.num_vertices(), 5, 1);
-  EXPECT_TRUE(TransferToOriginal(*proxy, values) == values);
+  EXPECT_TRUE(ProxyToOriginal(*proxy, values) == values);
 }
 
 TEST(ProxyTest, DecimatesToBudgetAndKeepsEveryComponent) {
@@ -129,7 +129,7 @@ TEST(ProxyTest, TransferKeepsWeightsOnTheSimplex) {
   absl::StatusOr<Proxy> proxy = BuildProxy(mesh, {.max_faces = 600});
   ASSERT_TRUE(proxy.ok()) << proxy.status();
   const Eigen::MatrixXf weights = RandomWeights(proxy->mesh.num_vertices(), 40, 2);
-  const Eigen::MatrixXf full = TransferToOriginal(*proxy, weights);
+  const Eigen::MatrixXf full = ProxyToOriginal(*proxy, weights);
   ASSERT_EQ(full.rows(), mesh.num_vertices());
   ASSERT_EQ(full.cols(), 40);
   EXPECT_GE(full.minCoeff(), 0);
@@ -150,7 +150,7 @@ TEST(ProxyTest, SmoothFieldSurvivesTheRoundTrip) {
   const Mesh mesh = Icosphere(5, {0, 0, 0}, 1);  // 10242 vertices, 20480 faces
   absl::StatusOr<Proxy> proxy = BuildProxy(mesh, {.max_faces = 2000});
   ASSERT_TRUE(proxy.ok()) << proxy.status();
-  const Eigen::MatrixXf back = TransferToOriginal(*proxy, SmoothField(proxy->mesh.vertices));
+  const Eigen::MatrixXf back = ProxyToOriginal(*proxy, SmoothField(proxy->mesh.vertices));
   const Eigen::MatrixXf truth = SmoothField(mesh.vertices);
   const Eigen::ArrayXXf err = (back - truth).array().abs();
   // The field varies by ~4 over the sphere; proxy edges are ~0.1 long.
@@ -271,7 +271,7 @@ TEST(ProxyTest, RejectsBadInput) {
 TEST(ProxyDeathTest, TransferChecksRowCount) {
   const Mesh sphere = Icosphere(1, {0, 0, 0}, 1);
   const Proxy proxy = *BuildProxy(sphere);
-  EXPECT_DEATH(TransferToOriginal(proxy, Eigen::MatrixXf::Zero(3, 2)), "proxy has 42 vertices");
+  EXPECT_DEATH(ProxyToOriginal(proxy, Eigen::MatrixXf::Zero(3, 2)), "proxy has 42 vertices");
 }
 
 TEST(ProxyTest, LargeMultiComponentMesh) {
@@ -291,7 +291,7 @@ TEST(ProxyTest, LargeMultiComponentMesh) {
   EXPECT_GE(proxy->mesh.num_faces(), 4900);
   ExpectValidMapping(mesh, *proxy);
   const Eigen::MatrixXf weights = RandomWeights(proxy->mesh.num_vertices(), 40, 3);
-  const Eigen::MatrixXf full = TransferToOriginal(*proxy, weights);
+  const Eigen::MatrixXf full = ProxyToOriginal(*proxy, weights);
   EXPECT_GE(full.minCoeff(), 0);
   EXPECT_LE((full.rowwise().sum().array() - 1).abs().maxCoeff(), 1e-5);
   // Collapsed vertices lie close to the proxy surface they map to: a torus of

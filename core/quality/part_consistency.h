@@ -1,4 +1,4 @@
-// Part consistency (docs/EVALUATION.md, paper §4.4): do predicted parts mean the same
+// Part consistency (docs/evaluation.md, paper §4.4): do predicted parts mean the same
 // body part on every character of a group?
 //
 // In each character every predicted part is linked to the ground-truth part it

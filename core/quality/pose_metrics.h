@@ -1,4 +1,4 @@
-// Per-case pose-transfer metrics (docs/EVALUATION.md): MVE, PMD and edge error of a
+// Per-case pose-transfer metrics (docs/evaluation.md): MVE, PMD and edge error of a
 // predicted posed target against its ground truth.
 //
 // All functions are pure, thread-safe and allocate only their result (EdgeLengthError

@@ -1,6 +1,6 @@
 // A small CPU rasteriser for looking at meshes: orthographic views, z-buffer, flat shading.
 //
-// Conventions: meshes are +Y up and face +Z (docs/EVALUATION.md). A view maps world
+// Conventions: meshes are +Y up and face +Z (docs/evaluation.md). A view maps world
 // coordinates to view coordinates (x right, y up, z towards the viewer); the image has its
 // origin at the top-left and y growing downwards.
 #pragma once

@@ -1,4 +1,4 @@
-// Inference-time refinement of predicted part transforms T̂ (docs/MODEL.md,
+// Inference-time refinement of predicted part transforms T̂ (docs/network.md,
 // last bullet of Losses): a short as-rigid-as-possible style optimisation that
 // keeps the edge lengths of the LBS output close to those of the rest mesh
 // while staying close to what the decoder predicted.
@@ -13,7 +13,7 @@
 //
 // with L² the mean squared rest edge length (so r_e is dimensionless and E
 // does not depend on the mesh's resolution). Squared residuals, not the
-// training loss's |·| of docs/MODEL.md: they make E smooth at r_e = 0 and the
+// training loss's |·| of docs/network.md: they make E smooth at r_e = 0 and the
 // problem a least-squares one that Gauss-Newton solves in a few steps.
 // Translations are in the frame of `rest` (the normalised frame: units of the
 // target's height), rotation deviations in radians.

@@ -140,7 +140,7 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   RIGLESS_RETURN_IF_ERROR(control.Check());
   // Weights of every original vertex, barycentric from the proxy; the network
   // never sees the full mesh, only LBS does.
-  const DenseWeights full_weights = TransferToOriginal(prepared->proxy, prepared->proxy_weights);
+  const DenseWeights full_weights = ProxyToOriginal(prepared->proxy, prepared->proxy_weights);
   absl::StatusOr<SparseWeights> sparse = TopK(full_weights, options_.lbs_top_k);
   lap(t.weights);
   if (!sparse.ok()) return Named(name, sparse.status());

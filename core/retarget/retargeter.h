@@ -1,4 +1,4 @@
-// The one entry point of pose transfer (docs/ARCHITECTURE.md):
+// The one entry point of pose transfer (docs/architecture.md):
 //
 //   PrepareMesh(mesh) -> PreparedMesh       once per rest mesh; immutable, cacheable
 //   Transfer(source, posed frame, target)   per frame
@@ -84,7 +84,7 @@ struct PrepareControl {
 };
 
 struct TransferOptions {
-  // false: the analytic baseline of docs/EVALUATION.md (T̂ = Tˢ, no decoder).
+  // false: the analytic baseline of docs/evaluation.md (T̂ = Tˢ, no decoder).
   bool use_decoder = true;
   // Inference-time refinement of the part transforms on the target's proxy
   // (core/retarget/refine.h) before the full-resolution LBS. Default

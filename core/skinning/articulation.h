@@ -1,4 +1,4 @@
-// The articulation model of docs/MODEL.md: K deformation parts, skinning
+// The articulation model of docs/network.md: K deformation parts, skinning
 // weights W (N×K), part centres C (K×3) and per-part transforms (R_k, t_k):
 //
 //   v_i = Σ_k W_ik ( R_k (v̄_i − C_k) + C_k + t_k )
@@ -90,10 +90,9 @@ inline constexpr int kMaxInfluences = 8;
 // renormalised to sum to 1. Row-major N×k arrays; entry (i, j) is vertex i's
 // j-th influence, in decreasing weight order (ties: lower part index first).
 struct SparseWeights {
-  int num_parts = 0;                                                              // K
-  Eigen::Matrix<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> parts;  // N×k, in [0, K)
-  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>
-      weights;  // N×k, rows sum to 1
+  int num_parts = 0;    // K
+  RowMatrixXi parts;    // N×k, in [0, K)
+  RowMatrixXf weights;  // N×k, rows sum to 1
 
   int num_vertices() const { return static_cast<int>(parts.rows()); }
   int influences() const { return static_cast<int>(parts.cols()); }  // k

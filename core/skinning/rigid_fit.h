@@ -1,4 +1,4 @@
-// Per-part rigid fit: the analytic source transform T^s of docs/MODEL.md.
+// Per-part rigid fit: the analytic source transform T^s of docs/network.md.
 //
 // Given a rest mesh, a posed frame of it (same vertex order) and the rest
 // mesh's skinning weights W (N×K), part k gets
@@ -8,7 +8,7 @@
 //     and an empty part stays at the origin: no translation);
 //   rotation R_k = the rotation (det +1, never a reflection) minimising
 //     Σ_i ω_ik |(v_i − C_k) − R_k (v̄_i − C̄_k)|²  (Kabsch),
-//     ω_ik = 1 if argmax_j W_ij = k else 0 (MODEL.md; ties: lower part index),
+//     ω_ik = 1 if argmax_j W_ij = k else 0 (docs/network.md; ties: lower part index),
 //     or ω_ik = W_ik with RigidFitWeighting::kSoft.
 // The result plugs into LBS (articulation.h) with centres C̄: part k maps v̄ to
 // R_k (v̄ − C̄_k) + C̄_k + t_k.
@@ -31,7 +31,7 @@
 namespace rigless {
 
 enum class RigidFitWeighting {
-  // Unweighted over the vertices whose largest weight is part k (MODEL.md).
+  // Unweighted over the vertices whose largest weight is part k (docs/network.md).
   kArgmax,
   // Every vertex weighted by W_ik. Weighting by H_ik instead gives the same
   // rotation: H_ik = W_ik / Σ_j W_jk differs from W_ik by a positive factor
@@ -40,7 +40,7 @@ enum class RigidFitWeighting {
 };
 
 struct RigidFitOptions {
-  // Which vertices drive each part's rotation. Default: kArgmax (MODEL.md).
+  // Which vertices drive each part's rotation. Default: kArgmax (docs/network.md).
   RigidFitWeighting weighting = RigidFitWeighting::kArgmax;
   // kArgmax only: parts with fewer vertices get the identity rotation.
   // Default 3 (fewer points do not determine a rotation). Must be ≥ 1.

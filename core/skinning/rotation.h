@@ -1,4 +1,4 @@
-// Rotation representations used by the articulation model (docs/MODEL.md).
+// Rotation representations used by the articulation model (docs/network.md).
 //
 // Quaternions are stored as Eigen::Vector4f in the order (w, x, y, z), the
 // order of the [t(3), q(4)] part-transform encoding the network predicts.

@@ -35,8 +35,8 @@ int main(int argc, char** argv) {
   std::printf("server %s, weights %s, %u parts\n", info->server_version().c_str(),
               info->weights_sha256().substr(0, 12).c_str(), info->num_parts());
 
-  auto source = rigless::Client::PrepareMesh(Box(2), "source box");
-  auto target = rigless::Client::PrepareMesh(Box(3), "target box");
+  auto source = rigless::Client::EncodeMesh(Box(2), "source box");
+  auto target = rigless::Client::EncodeMesh(Box(3), "target box");
   if (!source.ok() || !target.ok()) return 1;
   rigless::Vertices posed = source->mesh.vertices;
   posed.col(0).array() += 0.3f * posed.col(1).array();  // lean

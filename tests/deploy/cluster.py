@@ -59,6 +59,10 @@ def rigless_binary() -> Path:
     return build_dir() / "tools" / "rigless" / "rigless"
 
 
+def load_binary() -> Path:
+    return build_dir() / "bench" / "rigless_load"
+
+
 def haproxy_binary() -> str | None:
     return shutil.which("haproxy") or (
         "/usr/sbin/haproxy" if os.access("/usr/sbin/haproxy", os.X_OK) else None
@@ -74,7 +78,8 @@ def prometheus_binary() -> str | None:
 def missing_prerequisites(need_prometheus: bool = True) -> list[str]:
     """What is missing to run a cluster, each with how to get it (empty: nothing)."""
     out = []
-    for path, target in ((server_binary(), "rigless-server"), (rigless_binary(), "rigless")):
+    for path, target in ((server_binary(), "rigless-server"), (rigless_binary(), "rigless"),
+                         (load_binary(), "rigless_load")):
         if not (path.is_file() and os.access(path, os.X_OK)):
             out.append(
                 f"{path} is not built (cmake --preset release && cmake --build --preset release "
@@ -90,7 +95,7 @@ def missing_prerequisites(need_prometheus: bool = True) -> list[str]:
         out.append("prometheus is not installed (apt-get install prometheus)")
     for name in ("/usr/share/assimp/models/X/BCN_Epileptic.X", "/usr/share/assimp/models/X/Testwuson.X"):
         if not Path(name).is_file():
-            out.append(f"{name} (rigless load's default meshes) is missing (apt-get install assimp-testmodels)")
+            out.append(f"{name} (rigless_load's default meshes) is missing (apt-get install assimp-testmodels)")
     return out
 
 
@@ -736,7 +741,7 @@ def _stop_processes(processes: list[Process]) -> None:
 
 
 # ---------------------------------------------------------------------------------------
-# rigless load
+# rigless_load
 
 
 @dataclass
@@ -746,23 +751,23 @@ class LoadResult:
     summary: dict[str, Any]  # the --json file ({} if it was not written)
 
     def describe(self) -> str:
-        return f"rigless load exited with {self.returncode}:\n{self.output}\njson: {self.summary}"
+        return f"rigless_load exited with {self.returncode}:\n{self.output}\njson: {self.summary}"
 
 
 def load_command(server: str, json_path: Path, streams: int, rounds: int, frames: int,
                  targets: int, window: int | None = None, attempts: int | None = None) -> list[str]:
-    command = [str(rigless_binary()), "load", "--server", server, "--streams", str(streams),
+    command = [str(load_binary()), "--server", server, "--streams", str(streams),
                "--rounds", str(rounds), "--frames", str(frames), "--targets", str(targets),
                "--json", str(json_path)]
     if window is not None:
         command += ["--window", str(window)]
-    if attempts is not None:  # per call / broken stream (rigless load --attempts)
+    if attempts is not None:  # per call / broken stream (rigless_load --attempts)
         command += ["--attempts", str(attempts)]
     return command
 
 
 class LoadRun:
-    """`rigless load` in the background; result() waits for it (with a timeout)."""
+    """`rigless_load` in the background; result() waits for it (with a timeout)."""
 
     def __init__(self, server: str, json_path: Path, timeout: float, **kwargs):
         self.json_path = json_path
@@ -782,7 +787,7 @@ class LoadRun:
         except subprocess.TimeoutExpired:
             self.process.kill()
             raise AssertionError(
-                f"rigless load did not finish in {self.timeout:.0f} s:\n{self.process.log_text()}")
+                f"rigless_load did not finish in {self.timeout:.0f} s:\n{self.process.log_text()}")
         summary = {}
         if self.json_path.is_file():
             try:

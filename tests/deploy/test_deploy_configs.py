@@ -363,8 +363,8 @@ def server_flag_envs() -> set[str]:
     server = build_dir() / "server" / "rigless-server"
     if server.is_file():
         text = subprocess.run([str(server), "--help"], capture_output=True, text=True, check=True).stdout
-        return set(re.findall(r"\benv (RIGLESS_[A-Z0-9_]+)", text))
-    names = re.findall(r'^\s*\{"([a-z0-9-]+)",', (REPO / "server" / "flags.cc").read_text(), re.MULTILINE)
+        return set(re.findall(r"\(Env:(RIGLESS_[A-Z0-9_]+)\)", text))
+    names = re.findall(r'"--([a-z0-9-]+)"', (REPO / "server" / "flags.cc").read_text())
     return {"RIGLESS_" + n.upper().replace("-", "_") for n in names}
 
 
@@ -374,9 +374,9 @@ def server_default(flag: str) -> str:
     server = build_dir() / "server" / "rigless-server"
     if server.is_file():
         text = subprocess.run([str(server), "--help"], capture_output=True, text=True, check=True).stdout
-        m = re.search(rf"--{re.escape(flag)}=VALUE.*\n\s*env \S+, default '([^']*)'", text)
+        m = re.search(rf"--{re.escape(flag)} [A-Z]+(?::[^=(]*)?(?:=(\S*))? \(Env:", text)
         assert m, f"rigless-server --help does not list --{flag}"
-        return m.group(1)
+        return m.group(1) or ""
     fallback = {"drain-delay": "6"}
     return fallback[flag]
 

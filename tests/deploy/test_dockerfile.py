@@ -298,9 +298,9 @@ def test_entrypoint_flags_are_rigless_server_flags(runtime: Stage) -> None:
     server = build_dir() / "server" / "rigless-server"
     if server.is_file():
         text = subprocess.run([str(server), "--help"], capture_output=True, text=True, check=True).stdout
-        known = set(re.findall(r"^\s+--([a-z0-9-]+)=", text, re.MULTILINE))
+        known = set(re.findall(r"^\s+--([a-z0-9-]+)[ =]", text, re.MULTILINE))
     else:
-        known = set(re.findall(r'^\s*\{"([a-z0-9-]+)",', (REPO / "server/flags.cc").read_text(), re.MULTILINE))
+        known = set(re.findall(r'"--([a-z0-9-]+)"', (REPO / "server/flags.cc").read_text()))
     assert known, "could not list rigless-server's flags"
     assert used <= known, f"unknown rigless-server flags in ENTRYPOINT: {sorted(used - known)}"
 

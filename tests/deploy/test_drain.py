@@ -1,7 +1,7 @@
 """A replica drained behind the real HAProxy, and a second server started on a port in use.
 
 Real processes (tests/deploy/cluster.py): rigless-server replicas on loopback, HAProxy on
-deploy/haproxy/haproxy.cfg with its shipped health-check interval (1 s), `rigless load` (the
+deploy/haproxy/haproxy.cfg with its shipped health-check interval (1 s), `rigless_load` (the
 C++ client library) and `rigless info` as clients. Needs the built rigless-server and
 rigless (RIGLESS_BUILD_DIR, default build/release), haproxy and assimp-testmodels; a missing
 one skips with a message saying how to get it, and fails under CI=true.
@@ -52,9 +52,9 @@ def test_new_calls_during_a_drain_all_succeed(tmp_path: Path) -> None:
     """SIGTERM on the replica that a target hashes to, while a client keeps opening new calls
     for that target through HAProxy: every call succeeds.
 
-    The client is `rigless load` with one target and two workers, each opening stream after
+    The client is `rigless_load` with one target and two workers, each opening stream after
     stream (HasMeshes, then StreamTransfer; 5 frames each), so new calls start every few
-    milliseconds from before the signal until well after it. A second `rigless load` holds
+    milliseconds from before the signal until well after it. A second `rigless_load` holds
     one long stream on the replica meanwhile, as real streams do: the replica is then still
     draining (up to --grace) when new calls arrive. HAProxy (health check every 1 s,
     fall 2) needs 2-4 s to see NOT_SERVING, and its consistent hashing sends every call for

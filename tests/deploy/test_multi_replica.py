@@ -1,14 +1,14 @@
 """Several rigless-server replicas behind a real HAProxy, scraped by a real Prometheus.
 
-The multi-replica story of docs (ARCHITECTURE.md, "Scaling out") on one machine: three
+The multi-replica story of docs/architecture.md ("Scaling out") on one machine: three
 `rigless-server` processes on 127.0.0.1 (r1..r3, tiny model, one worker thread each), HAProxy
 running deploy/haproxy/haproxy.cfg unchanged (h2c in and out, `balance hdr(x-rigless-target)`,
 `hash-type consistent`, `hash-balance-factor`; its variables point it at the replicas), and
-Prometheus scraping the replicas' metrics ports every second. `rigless load` is the client.
+Prometheus scraping the replicas' metrics ports every second. `rigless_load` is the client.
 The processes are managed by tests/deploy/cluster.py (also used by bench/load/run.py).
 
 Needs the built rigless-server and rigless (RIGLESS_BUILD_DIR, default build/release),
-haproxy, prometheus and assimp-testmodels (rigless load's default meshes). A missing one skips
+haproxy, prometheus and assimp-testmodels (rigless_load's default meshes). A missing one skips
 the module with a message saying how to get it; under CI=true it fails instead.
 
 The tests share one cluster and leave it serving (test 2 restarts the replica it kills; test 3
@@ -30,7 +30,7 @@ import cluster as cl  # noqa: E402  (tests/deploy/cluster.py, shared with bench/
 
 CI = os.environ.get("CI") == "true"
 TEST_TIMEOUT_SECONDS = 100  # a hard bound per test (SIGALRM), on top of every wait's own
-LOAD_TIMEOUT_SECONDS = 60  # one `rigless load` run
+LOAD_TIMEOUT_SECONDS = 60  # one `rigless_load` run
 
 
 @pytest.fixture(scope="module")
@@ -184,7 +184,7 @@ def test_killed_replica_streams_resume_elsewhere(cluster: cl.Cluster, tmp_path: 
     replica whose rigless_streams_in_flight is highest is killed. The client resumes each
     broken stream from its first unanswered frame through HAProxy (which retries a refused
     connection on another replica and takes the dead one out after two failed health
-    checks), re-uploading the meshes on NOT_FOUND. rigless load checks that each stream's
+    checks), re-uploading the meshes on NOT_FOUND. rigless_load checks that each stream's
     frames arrive exactly once, in order. The killed replica is restarted on the same ports
     afterwards.
     """

@@ -5,7 +5,7 @@ no other folder's conftest can shadow.
 
 Nothing is copied: the generated stubs, the server process and its start-up come from
 tests/python/conftest.py, the meshes, Draco writer and frame helpers from
-tests/python/test_wire_protocol.py, and the replica / HAProxy / `rigless load` helpers from
+tests/python/test_wire_protocol.py, and the replica / HAProxy / `rigless_load` helpers from
 tests/deploy/cluster.py. A missing binary or tool skips with a message saying how to get it;
 under CI=true it fails instead (the convention of tests/python and tests/deploy).
 

@@ -15,7 +15,7 @@ freeing its slot (service_test.cc BadInputTest.CancelledStreamFreesItsSlot); a c
 in process (service_test.cc ServiceStartTest.CorruptModelFailsToStart); SIGTERM drain
 (ServiceShutdownTest). Clients that stall or send oversized messages: test_slow_clients.py.
 
-The client is `rigless load` (it checks that each stream's frames arrive exactly once and in
+The client is `rigless_load` (it checks that each stream's frames arrive exactly once and in
 order), with --attempts 12 (backoff 50 ms doubling to 2 s: ~13 s of retrying) so that it
 outlasts a restart.
 """

@@ -3,7 +3,7 @@
 * The bearer token is read from a file and never logged: calls without it, with a near miss
   (same length, last character changed) and with the right one; the server runs at
   --log-level=debug and neither the token nor the guess appears in its log, nor in the
-  output of `rigless load --token-file` (the client).
+  output of `rigless_load --token-file` (the client).
 * The metrics endpoint is a separate port: /metrics answers there and not on the API port,
   gRPC answers on the API port and not there, and no mesh id appears in the metrics.
 
@@ -56,11 +56,11 @@ def test_bearer_token_is_required_and_never_logged(
         stub.UploadMesh(iter(requests), timeout=30, metadata=good)
         channel.close()
 
-        client_output = ""  # `rigless load` needs the CLI and assimp-testmodels' meshes
-        if cl.rigless_binary().is_file() and Path(
+        client_output = ""  # `rigless_load` needs the load binary and assimp-testmodels' meshes
+        if cl.load_binary().is_file() and Path(
                 "/usr/share/assimp/models/X/BCN_Epileptic.X").is_file():
             load = subprocess.run(
-                [str(cl.rigless_binary()), "load", "--server", server.address, "--streams", "1",
+                [str(cl.load_binary()), "--server", server.address, "--streams", "1",
                  "--rounds", "1", "--frames", "3", "--targets", "1", "--token-file",
                  str(token_file)], capture_output=True, text=True, timeout=120)
             client_output = load.stdout + load.stderr

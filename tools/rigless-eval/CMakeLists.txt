@@ -1,5 +1,5 @@
 add_executable(rigless-eval main.cc)
-target_link_libraries(rigless-eval PRIVATE rigless_eval)
+target_link_libraries(rigless-eval PRIVATE rigless_eval rigless_cli)
 rigless_target_warnings(rigless-eval)
 
 if(RIGLESS_BUILD_TESTS)

@@ -9,11 +9,11 @@
 #include <utility>
 #include <vector>
 
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/string_view.h"
+#include "cli/cli.h"
 #include "core/eval/manifest.h"
 #include "core/eval/predictor.h"
 #include "core/eval/runner.h"
@@ -36,7 +36,6 @@ struct Args {
   float temporal_filter = 0;
   float temporal_speed_scale = rigless::TemporalFilterOptions{}.speed_scale;
   rigless::EvalOptions options;
-  bool help = false;
 };
 
 // The command-line flag of each PredictorOptions field.
@@ -69,133 +68,85 @@ std::string Wrapped(const std::string& text, int indent, int width) {
   return out;
 }
 
-std::string Usage() {
-  std::string usage =
-      "usage: rigless-eval (--manifest FILE | --sequences FILE)\n"
-      "                    (--predictions DIR | --model WEIGHTS | --baseline NAME [--model "
-      "WEIGHTS]\n"
-      "                    [--library MANIFEST]) [--json OUT.json] [--limit N] [--group PREFIX]\n"
-      "                    [--refine N] [--smooth N] [--temporal-filter S]\n"
-      "\n"
-      "Scores predicted posed targets against the ground truth of an evaluation set\n"
-      "(manifest.jsonl) and prints MVE x100, PMD x1000, edge error, part consistency and\n"
-      "parts used per group and overall; with --sequences, clips frame by frame: MVE, edge\n"
-      "error, acceleration error x100 and jitter ratio (docs/evaluation.md).\n"
-      "\n"
-      "  --manifest FILE     the set's manifest.jsonl (paths in it are relative to it)\n"
-      "  --sequences FILE    a clip manifest instead (source_frames/target_frames folders of\n"
-      "                      frame_NNNN.obj, e.g. ../shared/eval/dev-seq/manifest.jsonl)\n"
-      "  --predictions DIR   read predictions from DIR: <case id with / -> __>.obj (clips:\n"
-      "                      one file per frame, id <clip id>/frame_NNNN)\n"
-      "  --model WEIGHTS     run the network in WEIGHTS (e.g. models/default/model.safetensors)\n"
-      "  --baseline NAME     run a baseline instead; NAME is one of:\n";
+constexpr char kDescription[] =
+    "Scores predicted posed targets against the ground truth of an evaluation set\n"
+    "(manifest.jsonl) and prints MVE x100, PMD x1000, edge error, part consistency and\n"
+    "parts used per group and overall; with --sequences, clips frame by frame: MVE, edge\n"
+    "error, acceleration error x100 and jitter ratio (docs/evaluation.md).\n"
+    "Give one of --predictions DIR, --model WEIGHTS or --baseline NAME; the baselines:\n";
+
+std::string Description() {
+  std::string text = kDescription;
   for (const rigless::PredictorKind& kind : rigless::PredictorKinds()) {
     if (kind.name == "predictions" || kind.name == "model") continue;  // their own flags
     const unsigned optional = kind.accepts & ~kind.needs;
     absl::StrAppend(
-        &usage,
+        &text,
         Wrapped(
             absl::StrCat(kind.name, ": ", kind.help,
                          kind.needs != 0 ? absl::StrCat(" (give ", FlagNames(kind.needs), ")") : "",
                          optional != 0 ? absl::StrCat(" [", FlagNames(optional), "]") : ""),
-            24, 92));
+            2, 92));
   }
-  absl::StrAppend(
-      &usage,
-      "  --library MANIFEST  nn-parts: the labelled characters (rest meshes with\n"
-      "                      *_parts) of MANIFEST vote; oracle: parts of rest meshes\n"
-      "                      a case has no parts for, from identical library meshes\n"
-      "  --json OUT.json     also write groups, overall and every case as JSON\n"
-      "  --write-predictions DIR\n"
-      "                      also write every prediction as an OBJ into DIR (named as\n"
-      "                      --predictions reads them; for pictures: rigless-render)\n"
-      "  --limit N           only the first N cases or clips (after --group); 0 = all\n"
-      "  --group PREFIX      only cases whose group starts with PREFIX\n"
-      "  --refine N          with --model or --baseline analytic: refine the part\n"
-      "                      transforms on the target proxy by N Levenberg-Marquardt\n"
-      "                      steps of the edge-length objective before LBS\n"
-      "                      (core/retarget/refine.h); 0 = off (default)\n"
-      "  --smooth N          oracle, nn-parts, self-fit: diffuse the target's parts N\n"
-      "                      times over its mesh edges and blend the part motions\n"
-      "                      with the diffused weights (LBS); 0 = hard parts (default)\n"
-      "  --temporal-filter S with --sequences: exponential smoothing of the part\n"
-      "                      transforms from frame to frame (the service's\n"
-      "                      temporal_smoothing, 0..0.95); 0 = off (default)\n"
-      "  --temporal-speed-scale V\n"
-      "                      the filter's speed scale (height units per frame): the\n"
-      "                      weight falls as a part moves faster; 0 = a fixed weight\n"
-      "  --help              this text\n");
-  return usage;
+  return text;
 }
 
-// Accepts "--flag value" and "--flag=value". Returns an error message or "".
-std::string ParseArgs(int argc, char** argv, Args& args) {
-  for (int i = 1; i < argc; ++i) {
-    absl::string_view arg = argv[i];
-    if (arg == "--help" || arg == "-h") {
-      args.help = true;
-      continue;
-    }
-    absl::string_view name = arg;
-    std::optional<std::string> value;
-    if (const size_t eq = arg.find('='); eq != absl::string_view::npos) {
-      name = arg.substr(0, eq);
-      value = std::string(arg.substr(eq + 1));
-    }
-    const bool known = name == "--manifest" || name == "--sequences" || name == "--predictions" ||
-                       name == "--baseline" || name == "--model" || name == "--library" ||
-                       name == "--json" || name == "--write-predictions" || name == "--limit" ||
-                       name == "--group" || name == "--refine" || name == "--smooth" ||
-                       name == "--temporal-filter" || name == "--temporal-speed-scale";
-    if (!known) return absl::StrCat("unknown argument \"", arg, "\"");
-    if (!value) {
-      if (i + 1 >= argc) return absl::StrCat(name, " needs a value");
-      value = argv[++i];
-    }
-    if (name == "--manifest") {
-      args.manifest = *value;
-    } else if (name == "--sequences") {
-      args.sequences = *value;
-    } else if (name == "--predictions") {
-      args.predictions = *value;
-    } else if (name == "--baseline") {
-      args.baseline = *value;
-    } else if (name == "--model") {
-      args.model = *value;
-    } else if (name == "--library") {
-      args.library = *value;
-    } else if (name == "--json") {
-      args.json = *value;
-    } else if (name == "--write-predictions") {
-      args.write_predictions = *value;
-    } else if (name == "--group") {
-      args.options.group_prefix = *value;
-    } else if (name == "--refine") {
-      if (!absl::SimpleAtoi(*value, &args.refine) || args.refine < 0) {
-        return absl::StrCat("--refine must be an integer >= 0, got \"", *value, "\"");
-      }
-    } else if (name == "--smooth") {
-      if (!absl::SimpleAtoi(*value, &args.smooth) || args.smooth < 0) {
-        return absl::StrCat("--smooth must be an integer >= 0, got \"", *value, "\"");
-      }
-    } else if (name == "--temporal-speed-scale") {
-      if (!absl::SimpleAtof(*value, &args.temporal_speed_scale) ||
-          !(args.temporal_speed_scale >= 0)) {
-        return absl::StrCat("--temporal-speed-scale must be a number >= 0, got \"", *value, "\"");
-      }
-    } else if (name == "--temporal-filter") {
-      if (!absl::SimpleAtof(*value, &args.temporal_filter) ||
-          !(args.temporal_filter >= 0 && args.temporal_filter <= 0.95f)) {
-        return absl::StrCat("--temporal-filter must be a number in [0, 0.95], got \"", *value,
-                            "\"");
-      }
-    } else if (name == "--limit") {
-      if (!absl::SimpleAtoi(*value, &args.options.limit) || args.options.limit < 0) {
-        return absl::StrCat("--limit must be an integer >= 0, got \"", *value, "\"");
-      }
-    }
-  }
-  if (args.help) return "";
+// Declares the flags; what CLI11 cannot check (which flags go together) is CheckArgs'.
+void AddFlags(CLI::App& app, Args& args) {
+  CLI::Option* manifest = app.add_option(
+      "--manifest", args.manifest, "the set's manifest.jsonl (paths in it are relative to it)");
+  CLI::Option* sequences = app.add_option(
+      "--sequences", args.sequences,
+      "a clip manifest instead (source_frames/target_frames folders of frame_NNNN.obj, e.g. "
+      "../shared/eval/dev-seq/manifest.jsonl)");
+  manifest->excludes(sequences);
+  app.add_option_function<std::string>(
+      "--predictions", [&args](const std::string& v) { args.predictions = v; },
+      "read predictions from DIR: <case id with / -> __>.obj (clips: one file per frame, id "
+      "<clip id>/frame_NNNN)");
+  app.add_option_function<std::string>(
+      "--model", [&args](const std::string& v) { args.model = v; },
+      "run the network in WEIGHTS (e.g. models/default/model.safetensors)");
+  app.add_option_function<std::string>(
+      "--baseline", [&args](const std::string& v) { args.baseline = v; },
+      "run a baseline instead (listed above)");
+  app.add_option("--library", args.library,
+                 "nn-parts: the labelled characters (rest meshes with *_parts) of MANIFEST vote; "
+                 "oracle: parts of rest meshes a case has no parts for, from identical library "
+                 "meshes");
+  app.add_option("--json", args.json, "also write groups, overall and every case as JSON");
+  app.add_option("--write-predictions", args.write_predictions,
+                 "also write every prediction as an OBJ into DIR (named as --predictions reads "
+                 "them; for pictures: rigless-render)");
+  app.add_option("--limit", args.options.limit,
+                 "only the first N cases or clips (after --group); 0 = all")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--group", args.options.group_prefix, "only cases whose group starts with PREFIX");
+  app.add_option("--refine", args.refine,
+                 "with --model or --baseline analytic: refine the part transforms on the target "
+                 "proxy by N Levenberg-Marquardt steps of the edge-length objective before LBS "
+                 "(core/retarget/refine.h); 0 = off")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--smooth", args.smooth,
+                 "oracle, nn-parts, self-fit: diffuse the target's parts N times over its mesh "
+                 "edges and blend the part motions with the diffused weights (LBS); 0 = hard parts")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--temporal-filter", args.temporal_filter,
+                 "with --sequences: exponential smoothing of the part transforms from frame to "
+                 "frame (the service's temporal_smoothing); 0 = off")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0f, 0.95f));
+  app.add_option("--temporal-speed-scale", args.temporal_speed_scale,
+                 "the filter's speed scale (height units per frame): the weight falls as a part "
+                 "moves faster; 0 = a fixed weight")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+}
+
+// Returns an error message or "".
+std::string CheckArgs(const Args& args) {
   if (args.manifest.empty() == args.sequences.empty()) {
     return "give exactly one of --manifest FILE or --sequences FILE";
   }
@@ -309,13 +260,12 @@ int RunSequences(const Args& args, rigless::Predictor& predictor) {
 
 int main(int argc, char** argv) {
   Args args;
-  if (const std::string error = ParseArgs(argc, argv, args); !error.empty()) {
-    std::cerr << "rigless-eval: " << error << "\n\n" << Usage();
-    return 2;
-  }
-  if (args.help) {
-    std::cout << Usage();
-    return 0;
+  CLI::App app(Description(), "rigless-eval");
+  AddFlags(app, args);
+  if (std::optional<int> exit = rigless::cli::Parse(app, argc, argv)) return *exit;
+  if (const std::string error = CheckArgs(args); !error.empty()) {
+    std::cerr << "rigless-eval: " << error << " (see --help)\n";
+    return rigless::cli::kExitUsage;
   }
 
   auto predictor = MakePredictor(args);

@@ -5,7 +5,7 @@
 //                                         several quantisation settings and both
 //                                         Draco methods, totalled over MESH...
 //   rigless-measure-draco proxy FACES MESH...
-//                                         BuildProxy + TransferToOriginal times
+//                                         BuildProxy + ProxyToOriginal times
 //
 // MESH is anything ReadMesh reads, or a skinned character file (its rest mesh,
 // loaded by core/io/character.h) for characters that have no OBJ.
@@ -17,10 +17,12 @@
 #include <cstdlib>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "cli/cli.h"
 #include "core/codec/draco_codec.h"
 #include "core/io/character.h"
 #include "core/io/mesh_io.h"
@@ -47,10 +49,10 @@ absl::StatusOr<rigless::Mesh> Load(const std::filesystem::path& path) {
   return std::move(character->rest);
 }
 
-std::vector<rigless::Mesh> LoadAll(int argc, char** argv, int first) {
+std::vector<rigless::Mesh> LoadAll(const std::vector<std::string>& paths) {
   std::vector<rigless::Mesh> meshes;
-  for (int i = first; i < argc; ++i) {
-    absl::StatusOr<rigless::Mesh> mesh = Load(argv[i]);
+  for (const std::string& path : paths) {
+    absl::StatusOr<rigless::Mesh> mesh = Load(path);
     if (!mesh.ok()) {
       std::fprintf(stderr, "%s\n", mesh.status().ToString().c_str());
       std::exit(1);
@@ -135,7 +137,8 @@ int Draco(const std::vector<rigless::Mesh>& meshes) {
   return 0;
 }
 
-int Proxy(int max_faces, const std::vector<rigless::Mesh>& meshes, char** names) {
+int Proxy(int max_faces, const std::vector<rigless::Mesh>& meshes,
+          const std::vector<std::string>& names) {
   std::printf(
       "| mesh | vertices | faces | proxy faces | components | refused | BuildProxy ms | "
       "Transfer (40 ch) ms |\n|---|---:|---:|---:|---:|---:|---:|---:|\n");
@@ -145,11 +148,11 @@ int Proxy(int max_faces, const std::vector<rigless::Mesh>& meshes, char** names)
     const double build =
         MedianSeconds(3, [&] { proxy = rigless::BuildProxy(m, {.max_faces = max_faces}); });
     if (!proxy.ok()) {
-      std::fprintf(stderr, "%s: %s\n", names[i], proxy.status().ToString().c_str());
+      std::fprintf(stderr, "%s: %s\n", names[i].c_str(), proxy.status().ToString().c_str());
       return 1;
     }
     const Eigen::MatrixXf w = Eigen::MatrixXf::Constant(proxy->mesh.num_vertices(), 40, 1.0f / 40);
-    const double transfer = MedianSeconds(5, [&] { (void)rigless::TransferToOriginal(*proxy, w); });
+    const double transfer = MedianSeconds(5, [&] { (void)rigless::ProxyToOriginal(*proxy, w); });
     std::printf("| %s | %d | %d | %d | %d | %d | %.1f | %.2f |\n",
                 std::filesystem::path(names[i]).filename().c_str(), m.num_vertices(), m.num_faces(),
                 proxy->mesh.num_faces(), proxy->num_components, proxy->refused_faces, 1e3 * build,
@@ -161,10 +164,23 @@ int Proxy(int max_faces, const std::vector<rigless::Mesh>& meshes, char** names)
 }  // namespace
 
 int main(int argc, char** argv) {
-  const std::string mode = argc > 1 ? argv[1] : "";
-  if (mode == "draco" && argc > 2) return Draco(LoadAll(argc, argv, 2));
-  if (mode == "proxy" && argc > 3)
-    return Proxy(std::atoi(argv[2]), LoadAll(argc, argv, 3), argv + 3);
-  std::fprintf(stderr, "usage: %s draco MESH... | %s proxy FACES MESH...\n", argv[0], argv[0]);
-  return 2;
+  CLI::App app("Measures what docs/draco.md and docs/proxy.md report.", "rigless-measure-draco");
+  app.require_subcommand(1);
+  std::vector<std::string> paths;
+  int faces = 0;
+  CLI::App* draco = app.add_subcommand(
+      "draco",
+      "size, ratio to raw float32, encode and decode times, max error / height, for several "
+      "quantisation settings and both Draco methods, totalled over MESH...");
+  draco->add_option("MESH", paths, "meshes (ReadMesh) or skinned characters (their rest mesh)")
+      ->required();
+  CLI::App* proxy = app.add_subcommand("proxy", "BuildProxy + ProxyToOriginal times");
+  proxy->add_option("FACES", faces, "the proxy's face budget")
+      ->required()
+      ->check(CLI::PositiveNumber);
+  proxy->add_option("MESH", paths, "meshes (ReadMesh) or skinned characters (their rest mesh)")
+      ->required();
+  if (std::optional<int> exit = rigless::cli::Parse(app, argc, argv)) return *exit;
+  if (draco->parsed()) return Draco(LoadAll(paths));
+  return Proxy(faces, LoadAll(paths), paths);
 }

@@ -1,6 +1,6 @@
 # rigless-render: contact sheets of meshes, clip frame strips and evaluation cases (docs/rendering.md).
 add_executable(rigless-render main.cc)
-target_link_libraries(rigless-render PRIVATE rigless_eval rigless_render)
+target_link_libraries(rigless-render PRIVATE rigless_eval rigless_render rigless_cli)
 rigless_target_warnings(rigless-render)
 
 if(RIGLESS_BUILD_TESTS)

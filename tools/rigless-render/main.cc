@@ -1,7 +1,6 @@
 // rigless-render: draws meshes, clip frames or an evaluation case as a PNG contact sheet.
 // Run with --help for usage; docs/rendering.md has examples.
 #include <algorithm>
-#include <charconv>
 #include <cstdio>
 #include <filesystem>
 #include <optional>
@@ -14,6 +13,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "cli/cli.h"
 #include "core/base/status_macros.h"
 #include "core/eval/manifest.h"
 #include "core/geometry/mesh.h"
@@ -31,12 +31,11 @@ using render::Rgb8;
 using render::SheetTile;
 using render::View;
 
-constexpr char kUsage[] = R"(rigless-render: draw meshes as a PNG contact sheet.
-
-Usage:
-  rigless-render --out sheet.png [options] MESH[:LABEL] [--parts PARTS.txt] MESH[:LABEL] ...
-      Meshes side by side (OBJ, PLY, OFF, STL), one column each. --parts after a mesh colours
-      that mesh by a per-vertex part file (one integer per line).
+constexpr char kDescription[] =
+    R"(rigless-render: draw meshes as a PNG contact sheet, in one of three modes.
+  rigless-render --out sheet.png [options] MESH[:LABEL] ... [--parts MESH=PARTS.txt]
+      Meshes side by side (OBJ, PLY, OFF, STL), one column each; --parts colours the mesh
+      MESH (as given, without its label) by a per-vertex part file (one integer per line).
   rigless-render --out strip.png [options] --character FILE.glb --clip NAME [--frames 8]
       A clip's frames at evenly spaced times from its first to its last key, labelled with the
       time in seconds.
@@ -44,20 +43,11 @@ Usage:
       An evaluation case: source posed | target rest | prediction | ground truth (the
       prediction column is left out without --prediction). Coloured by the case's
       ground-truth parts when the manifest has them (--no-parts: plain grey). The target
-      columns share one scale; the source is fitted on its own (its units may differ).
+      columns share one scale; the source is fitted on its own (its units may differ).)";
 
-Options:
-  --views LIST   comma-separated views, one row each: front, side (from +X), three-quarter (3q),
-                 back, top. Default: front.
-  --size N       tile size in pixels, square, 16..4096. Default: 384.
-  --scale MODE   which tiles share one scale: sheet (default, all sizes comparable), row, tile.
-  --title TEXT   line above the grid. Default: the case id, or character and clip.
-  --no-parts     do not colour by parts (manifest mode).
-  --help         this text.
-
-Exit status: 0 on success, 1 when rendering fails (unreadable file, unknown clip or case),
-2 for a usage error.
-)";
+constexpr char kFooter[] =
+    "Exit status: 0 on success, 1 when rendering fails (unreadable file, unknown clip or "
+    "case), 2 for a usage error.";
 
 struct MeshArg {
   std::filesystem::path path;
@@ -91,91 +81,85 @@ MeshArg ParseMeshArg(const std::string& arg) {
   return {path, path.filename().string(), {}};
 }
 
-absl::StatusOr<int> ParseInt(const std::string& flag, const std::string& value, int lo, int hi) {
-  int v = 0;
-  const auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
-  if (ec != std::errc() || end != value.data() + value.size() || v < lo || v > hi) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(flag, " needs an integer in [", lo, ", ", hi, "], got '", value, "'"));
-  }
-  return v;
+// The flags as given, before they are checked against each other (Resolve).
+struct Flags {
+  std::vector<std::string> meshes;
+  std::vector<std::string> parts;  // MESH=PARTS.txt
+  std::string views = "front";
+  std::string scale = "sheet";
+  int size = 384;
+};
+
+void AddFlags(CLI::App& app, Flags& flags, Args& args) {
+  app.add_option("MESH", flags.meshes, "meshes side by side, each MESH[:LABEL]");
+  app.add_option("--out", args.out, "the PNG to write")->required();
+  app.add_option("--parts", flags.parts,
+                 "MESH=PARTS.txt: colour that mesh by a per-vertex part file (repeatable)")
+      // One value per --parts: the meshes after it are positional, not more part files.
+      ->allow_extra_args(false);
+  app.add_option("--views", flags.views,
+                 "comma-separated views, one row each: front, side (from +X), three-quarter "
+                 "(3q), back, top")
+      ->capture_default_str();
+  app.add_option("--size", flags.size, "tile size in pixels, square")
+      ->capture_default_str()
+      ->check(CLI::Range(16, 4096));
+  app.add_option("--scale", flags.scale,
+                 "which tiles share one scale: sheet (all sizes comparable), row, tile")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"sheet", "row", "tile"}));
+  app.add_option_function<std::string>(
+      "--title",
+      [&args](const std::string& title) {
+        args.sheet.title = title;
+        args.title_given = true;
+      },
+      "line above the grid (default: the case id, or character and clip)");
+  app.add_option_function<std::string>(
+      "--character", [&args](const std::string& path) { args.character = path; },
+      "a character file: its clip as a strip");
+  app.add_option("--clip", args.clip, "the clip of --character");
+  app.add_option("--frames", args.frames, "frames of the clip")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 64));
+  app.add_option_function<std::string>(
+      "--manifest", [&args](const std::string& path) { args.manifest = path; },
+      "an evaluation manifest: one of its cases");
+  app.add_option("--case", args.case_id, "the case of --manifest");
+  app.add_option_function<std::string>(
+      "--prediction", [&args](const std::string& path) { args.prediction = path; },
+      "a predicted target for the case");
+  app.add_flag_callback(
+      "--no-parts", [&args] { args.use_parts = false; }, "do not colour by parts (manifest mode)");
 }
 
-// Usage errors are InvalidArgument; the caller prints them with a hint to --help.
-absl::StatusOr<Args> ParseArgs(int argc, char** argv, bool& help) {
-  Args args;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> absl::StatusOr<std::string> {
-      if (i + 1 >= argc) return absl::InvalidArgumentError(absl::StrCat(a, " needs a value"));
-      return std::string(argv[++i]);
-    };
-    if (a == "--help" || a == "-h") {
-      help = true;
-      return args;
-    } else if (a == "--out") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      args.out = v;
-    } else if (a == "--views") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      args.views.clear();
-      for (const std::string& name : std::vector<std::string>(absl::StrSplit(v, ','))) {
-        RIGLESS_ASSIGN_OR_RETURN(View view, render::ParseView(name));
-        args.views.push_back(view);
-      }
-    } else if (a == "--size") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      RIGLESS_ASSIGN_OR_RETURN(args.sheet.tile_width, ParseInt(a, v, 16, 4096));
-      args.sheet.tile_height = args.sheet.tile_width;
-    } else if (a == "--scale") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      if (v == "sheet") {
-        args.sheet.scale_mode = render::ScaleMode::kSheet;
-      } else if (v == "row") {
-        args.sheet.scale_mode = render::ScaleMode::kRow;
-      } else if (v == "tile") {
-        args.sheet.scale_mode = render::ScaleMode::kTile;
-      } else {
-        return absl::InvalidArgumentError(
-            absl::StrCat("--scale must be sheet, row or tile, got '", v, "'"));
-      }
-    } else if (a == "--title") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      args.sheet.title = v;
-      args.title_given = true;
-    } else if (a == "--parts") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      if (args.meshes.empty()) {
-        return absl::InvalidArgumentError("--parts must follow the mesh it colours");
-      }
-      args.meshes.back().parts = std::filesystem::path(v);
-    } else if (a == "--character") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      args.character = std::filesystem::path(v);
-    } else if (a == "--clip") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      args.clip = v;
-    } else if (a == "--frames") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      RIGLESS_ASSIGN_OR_RETURN(args.frames, ParseInt(a, v, 1, 64));
-    } else if (a == "--manifest") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      args.manifest = std::filesystem::path(v);
-    } else if (a == "--case") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      args.case_id = v;
-    } else if (a == "--prediction") {
-      RIGLESS_ASSIGN_OR_RETURN(std::string v, value());
-      args.prediction = std::filesystem::path(v);
-    } else if (a == "--no-parts") {
-      args.use_parts = false;
-    } else if (a.starts_with("-")) {
-      return absl::InvalidArgumentError(absl::StrCat("unknown option ", a));
-    } else {
-      args.meshes.push_back(ParseMeshArg(a));
-    }
+// What CLI11 cannot check: views, the part files' meshes, which flags go together.
+absl::Status Resolve(const Flags& flags, Args& args) {
+  args.views.clear();
+  for (const std::string& name : std::vector<std::string>(absl::StrSplit(flags.views, ','))) {
+    RIGLESS_ASSIGN_OR_RETURN(View view, render::ParseView(name));
+    args.views.push_back(view);
   }
-  if (args.out.empty()) return absl::InvalidArgumentError("--out FILE.png is required");
+  args.sheet.tile_width = args.sheet.tile_height = flags.size;
+  args.sheet.scale_mode = flags.scale == "row"    ? render::ScaleMode::kRow
+                          : flags.scale == "tile" ? render::ScaleMode::kTile
+                                                  : render::ScaleMode::kSheet;
+  for (const std::string& mesh : flags.meshes) args.meshes.push_back(ParseMeshArg(mesh));
+  for (const std::string& part : flags.parts) {
+    const size_t eq = part.rfind('=');
+    if (eq == std::string::npos) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--parts ", part, ": expected MESH=PARTS.txt"));
+    }
+    const std::filesystem::path mesh = part.substr(0, eq);
+    auto it = std::find_if(args.meshes.begin(), args.meshes.end(),
+                           [&mesh](const MeshArg& m) { return m.path == mesh; });
+    if (it == args.meshes.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--parts ", part, ": no mesh ", mesh.string(), " is given"));
+    }
+    it->parts = std::filesystem::path(part.substr(eq + 1));
+  }
   const int modes = !args.meshes.empty() + args.character.has_value() + args.manifest.has_value();
   if (modes != 1) {
     return absl::InvalidArgumentError(
@@ -187,7 +171,7 @@ absl::StatusOr<Args> ParseArgs(int argc, char** argv, bool& help) {
   if (args.manifest && args.case_id.empty()) {
     return absl::InvalidArgumentError("--manifest needs --case ID");
   }
-  return args;
+  return absl::OkStatus();
 }
 
 // Meshes and colours that the tiles point into: complete before the first tile is made.
@@ -327,22 +311,22 @@ absl::Status Run(Args& args) {
 }  // namespace rigless
 
 int main(int argc, char** argv) {
-  bool help = false;
-  absl::StatusOr<rigless::Args> args = rigless::ParseArgs(argc, argv, help);
-  if (help) {
-    std::fputs(rigless::kUsage, stdout);
-    return 0;
+  rigless::Args args;
+  rigless::Flags flags;
+  CLI::App app(rigless::kDescription, "rigless-render");
+  app.footer(rigless::kFooter);
+  rigless::AddFlags(app, flags, args);
+  if (std::optional<int> exit = rigless::cli::Parse(app, argc, argv)) return *exit;
+  if (const absl::Status resolved = rigless::Resolve(flags, args); !resolved.ok()) {
+    std::fprintf(stderr, "rigless-render: %s (see --help)\n",
+                 std::string(resolved.message()).c_str());
+    return rigless::cli::kExitUsage;
   }
-  if (!args.ok()) {
-    std::fprintf(stderr, "rigless-render: %s\n(run rigless-render --help for usage)\n",
-                 std::string(args.status().message()).c_str());
-    return 2;
-  }
-  const absl::Status status = rigless::Run(*args);
+  const absl::Status status = rigless::Run(args);
   if (!status.ok()) {
     std::fprintf(stderr, "rigless-render: %s\n", std::string(status.message()).c_str());
-    return 1;
+    return rigless::cli::kExitFailed;
   }
-  std::printf("wrote %s\n", args->out.string().c_str());
-  return 0;
+  std::printf("wrote %s\n", args.out.string().c_str());
+  return rigless::cli::kExitOk;
 }

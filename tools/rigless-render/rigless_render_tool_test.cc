@@ -93,15 +93,16 @@ TEST(RiglessRenderToolTest, MeshesWithPartsSideBySide) {
   const fs::path dev = *rigless::testing::SharedDir() / "eval/dev";
   const fs::path out = OutPath("rigless_render_meshes");
   const std::string knight = (dev / "meshes/kaykit__Knight.obj").string();
-  Result r = RunTool("--out " + out.string() + " --size 100 --views front,side,3q " + knight +
-                     ":knight --parts " + (dev / "parts/kaykit__Knight.txt").string() + " " +
-                     (dev / "meshes/kaykit__Mage.obj").string());
+  Result r =
+      RunTool("--out " + out.string() + " --size 100 --views front,side,3q " + knight +
+              ":knight --parts " + knight + "=" + (dev / "parts/kaykit__Knight.txt").string() +
+              " " + (dev / "meshes/kaykit__Mage.obj").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(PngSize(out), std::make_pair(2 * 100 + 3 * 4, 3 * 100 + 4 * 4));
   fs::remove(out);
 
   // A parts file of another character has the wrong number of lines.
-  Result wrong = RunTool("--out " + out.string() + " " + knight + " --parts " +
+  Result wrong = RunTool("--out " + out.string() + " " + knight + " --parts " + knight + "=" +
                          (dev / "parts/quaternius__Horse.txt").string());
   EXPECT_EQ(wrong.exit_code, 1);
   EXPECT_NE(wrong.output.find("parts for " + knight), std::string::npos) << wrong.output;

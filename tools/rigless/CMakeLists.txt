@@ -1,6 +1,11 @@
-# rigless: the command line (retarget, skinning, serve, health, info).
+# rigless: the command line (retarget, skinning, serve, health, info). What it shares with
+# the load benchmark (bench/load_bench.cc): reaching a server and loading a source motion.
+add_library(rigless_tool_common STATIC common.cc)
+target_link_libraries(rigless_tool_common PUBLIC rigless_client rigless_server rigless_io rigless_cli)
+rigless_target_warnings(rigless_tool_common)
+
 add_executable(rigless main.cc)
-target_link_libraries(rigless PRIVATE rigless_client rigless_server rigless_io rigless_render)
+target_link_libraries(rigless PRIVATE rigless_tool_common rigless_render)
 rigless_target_warnings(rigless)
 
 if(RIGLESS_BUILD_TESTS)

@@ -8,6 +8,9 @@
 //   rigless info FILE                     (meshes, materials, skeleton, clips of a file)
 //   rigless --version
 //
+// The command line is CLI11's (cli/cli.h: exit codes, --help, --version); each command's
+// flags fill a struct below, and the command runs on that struct.
+//
 // retarget and skinning talk to --server ADDR, or without it to an in-process server on
 // a loopback port with the shipped model, so the same code path is exercised either way.
 #include <unistd.h>
@@ -28,12 +31,10 @@
 #include <thread>
 #include <vector>
 
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "absl/strings/strip.h"
+#include "cli/cli.h"
 #include "client/client.h"
-#include "core/base/read_file.h"
 #include "core/base/status_macros.h"
 #include "core/base/version.h"
 #include "core/io/asset_info.h"
@@ -50,328 +51,13 @@
 #include "server/log.h"
 #include "server/run.h"
 #include "server/server.h"
+#include "tools/rigless/common.h"
 
-namespace rigless::cli {
+namespace rigless::tool {
 namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
-
-constexpr char kUsage[] =
-    "usage: rigless COMMAND [flags]\n"
-    "\n"
-    "commands:\n"
-    "  retarget   transfer the motion of an animated source onto a target character\n"
-    "  skinning   the predicted parts of a mesh, coloured (PNG picture or PLY)\n"
-    "  serve      run the server (flags: rigless serve --help)\n"
-    "  health     check a server's gRPC health; exit 0 iff SERVING\n"
-    "  info       what a file holds (meshes, materials, skeleton, clips): rigless info FILE;\n"
-    "             or a server's model and limits: rigless info --server ADDR\n"
-    "  load       a load generator: concurrent streams over many targets, frames/s and\n"
-    "             latency percentiles\n"
-    "\n"
-    "`rigless COMMAND --help` explains each; `rigless --version` prints the version.\n"
-    "\n"
-    "exit codes:\n"
-    "  0  success\n"
-    "  1  the work failed: a server error or an unreachable server, a file that cannot be\n"
-    "     written, a server that is not SERVING (health)\n"
-    "  2  usage or input error, before or without doing the work: an unknown command or\n"
-    "     flag, a bad value, an unknown output extension, a missing or unreadable input\n"
-    "     file, an input that is not valid (bad mesh, no clip of that name)\n";
-
-constexpr char kRetargetUsage[] =
-    "usage: rigless retarget --source FILE_OR_DIR [--clip NAME] --target FILE --out OUT\n"
-    "                        [--sheet PNG] [--fps F | --frames N] [--server ADDR] [options]\n"
-    "\n"
-    "  --source FILE     a skinned, animated character assimp reads (glTF/GLB, FBX, X, DAE, ...)\n"
-    "  --source F.bvh    or motion capture (BVH): a body of prisms along its bones drives\n"
-    "                    the target (shown in --sheet)\n"
-    "  --source DIR      or a folder of posed OBJ/PLY frames (sorted by name), all with the\n"
-    "                    vertex order of --source-rest (default: the first frame)\n"
-    "  --source-rest F   rest mesh of a frame folder\n"
-    "  --clip NAME       clip of an animated source (default: its first clip)\n"
-    "  --fps F           frames per second sampled from the clip or BVH (default 30)\n"
-    "  --frames N        or exactly N frames evenly over the clip or BVH\n"
-    "  --target FILE     the character to pose: a mesh (OBJ, PLY, OFF, STL) or any file\n"
-    "                    assimp reads\n"
-    "  --out FILE        .glb/.gltf (glTF), .fbx, .dae (COLLADA): the target file itself,\n"
-    "                    every mesh, material, texture and UV kept, with a skin of one\n"
-    "                    joint per part and one animation (its own skin and clips replaced)\n"
-    "  --out DIR/        or one OBJ per frame (frame_0000.obj, ...) in target vertex order\n"
-    "                    (a name without extension, or an existing folder)\n"
-    "  --output-mode M   skinned (default) or morph: a .glb with one morph target per frame\n"
-    "                    (the rest mesh only: no materials; about 24 bytes per vertex/frame)\n"
-    "  --influences N    joints per vertex in skinned output: 8 (default: JOINTS_0/1 and\n"
-    "                    WEIGHTS_0/1) or 4 (JOINTS_0/WEIGHTS_0 only; a little less exact)\n"
-    "  --sheet PNG       also a contact sheet: source frames above, results below\n"
-    "  --server ADDR     a rigless server (host:port); default: an in-process server with\n"
-    "                    --model (default: the shipped model, share/rigless/models/default\n"
-    "                    beside the installed binary, or models/default in the source tree)\n"
-    "  --analytic        the analytic baseline (no decoder)\n"
-    "  --refine N        edge-length refinement iterations on the target (0..50)\n"
-    "  --smoothing S     temporal smoothing of the part transforms, 0..0.95 (default 0)\n"
-    "  --token-file F    bearer token for the server; --tls-ca F / --tls-cert F --tls-key F\n"
-    "                    for TLS / mTLS (PEM files)\n";
-
-constexpr char kSkinningUsage[] =
-    "usage: rigless skinning MESH --out parts.png|parts.ply [--server ADDR] [--model W]\n"
-    "\n"
-    "Colours every vertex of MESH (OBJ, PLY, OFF, STL or any file assimp reads) by its most\n"
-    "weighted predicted part (same colour = same part across characters). .png: front and\n"
-    "side renders; .ply: the mesh with per-vertex colours for a DCC tool.\n";
-
-struct Args {
-  std::vector<std::string> positional;
-  std::map<std::string, std::string> values;
-  std::vector<std::string> switches;
-  bool Has(const std::string& name) const {
-    return values.count(name) > 0 ||
-           std::find(switches.begin(), switches.end(), name) != switches.end();
-  }
-  std::string Get(const std::string& name, const std::string& fallback = "") const {
-    auto it = values.find(name);
-    return it == values.end() ? fallback : it->second;
-  }
-};
-
-// Flags with values and boolean switches; anything else is an error naming it.
-absl::StatusOr<Args> ParseArgs(const std::vector<std::string>& argv,
-                               const std::vector<std::string>& with_value,
-                               const std::vector<std::string>& switches) {
-  Args args;
-  for (size_t i = 0; i < argv.size(); ++i) {
-    const std::string& a = argv[i];
-    if (a.rfind("--", 0) != 0) {
-      args.positional.push_back(a);
-      continue;
-    }
-    std::string name = a.substr(2), value;
-    bool inline_value = false;
-    if (size_t eq = name.find('='); eq != std::string::npos) {
-      value = name.substr(eq + 1);
-      name = name.substr(0, eq);
-      inline_value = true;
-    }
-    if (std::find(switches.begin(), switches.end(), name) != switches.end()) {
-      args.switches.push_back(name);
-      continue;
-    }
-    if (std::find(with_value.begin(), with_value.end(), name) == with_value.end()) {
-      return absl::InvalidArgumentError(absl::StrCat("unknown flag --", name));
-    }
-    if (!inline_value) {
-      if (i + 1 >= argv.size()) return absl::InvalidArgumentError("--" + name + " needs a value");
-      value = argv[++i];
-    }
-    args.values[name] = value;
-  }
-  return args;
-}
-
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
-bool IsPlainMesh(const fs::path& path) {
-  const std::string ext = Lower(path.extension().string());
-  return ext == ".obj" || ext == ".ply" || ext == ".off" || ext == ".stl";
-}
-
-absl::StatusOr<Mesh> LoadRest(const fs::path& path) {
-  if (IsPlainMesh(path)) return ReadMesh(path);
-  RIGLESS_ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
-  return std::move(character.rest);
-}
-
-// A file named on the command line: unreadable is a usage error (exit code 2).
-absl::StatusOr<std::string> ReadText(const std::string& path, const std::string& what) {
-  absl::StatusOr<std::string> bytes = ReadFileBytes(path, what);
-  if (!bytes.ok()) return absl::InvalidArgumentError(bytes.status().message());
-  return bytes;
-}
-
-// The shipped model: $RIGLESS_MODEL, else share/rigless beside the installed binary, else
-// the source tree the binary was built in, else models/default under the working folder.
-std::string DefaultModel() {
-  if (const char* env = std::getenv("RIGLESS_MODEL"); env != nullptr && *env != '\0') return env;
-  const fs::path relative = "models/default/model.safetensors";
-  std::error_code error;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", error);
-  if (!error) {
-    const fs::path bin = exe.parent_path();
-    for (const fs::path& candidate :
-         {bin / "../share/rigless" / relative, bin / "../../../.." / relative}) {
-      if (fs::is_regular_file(candidate, error)) return candidate.lexically_normal().string();
-    }
-  }
-  return relative.string();
-}
-
-// The server to talk to: --server, or an in-process one that lives as long as this.
-struct Connection {
-  std::unique_ptr<server::RiglessServer> local;
-  std::unique_ptr<Client> client;
-};
-
-absl::StatusOr<Connection> Connect(const Args& args) {
-  Connection c;
-  ClientOptions options;
-  if (args.Has("server")) {
-    options.address = args.Get("server");
-  } else {
-    server::ServerOptions local;
-    local.listen = "127.0.0.1:0";
-    local.metrics_listen = "";
-    local.model = args.Get("model", DefaultModel());
-    local.service.replica = "in-process";
-    server::SetLogLevel(server::LogLevel::kWarning);
-    absl::StatusOr<std::unique_ptr<server::RiglessServer>> started =
-        server::RiglessServer::Start(local);
-    if (!started.ok()) {
-      return absl::Status(started.status().code(),
-                          absl::StrCat("in-process server: ", started.status().message(),
-                                       " (give --model, or --server ADDR)"));
-    }
-    c.local = *std::move(started);
-    options.address = c.local->address();
-  }
-  if (args.Has("token-file")) {
-    RIGLESS_ASSIGN_OR_RETURN(std::string token, ReadText(args.Get("token-file"), "token file"));
-    options.auth_token = std::string(absl::StripAsciiWhitespace(token));
-  }
-  if (args.Has("tls-ca") || args.Has("tls-cert")) {
-    options.tls = true;
-    if (args.Has("tls-ca")) {
-      RIGLESS_ASSIGN_OR_RETURN(options.tls_root_ca, ReadText(args.Get("tls-ca"), "TLS CA"));
-    }
-    if (args.Has("tls-cert")) {
-      RIGLESS_ASSIGN_OR_RETURN(options.tls_client_cert,
-                               ReadText(args.Get("tls-cert"), "TLS certificate"));
-      RIGLESS_ASSIGN_OR_RETURN(options.tls_client_key, ReadText(args.Get("tls-key"), "TLS key"));
-    }
-  }
-  if (args.Has("window")) {
-    if (!absl::SimpleAtoi(args.Get("window"), &options.window) || options.window < 1 ||
-        options.window > 64) {
-      return absl::InvalidArgumentError("--window must be 1..64");
-    }
-  }
-  if (args.Has("attempts")) {
-    if (!absl::SimpleAtoi(args.Get("attempts"), &options.max_attempts) ||
-        options.max_attempts < 1 || options.max_attempts > 100) {
-      return absl::InvalidArgumentError("--attempts must be 1..100");
-    }
-  }
-  options.own_connection = args.Has("own-connection");
-  RIGLESS_ASSIGN_OR_RETURN(c.client, Client::Create(options));
-  return c;
-}
-
-// The source motion: rest mesh plus frames, from a character clip or a frame folder.
-struct SourceMotion {
-  Mesh rest;
-  std::vector<Vertices> frames;
-  std::string description;
-  double fps = 30;  // rate of `frames`
-};
-
-// How many frames to sample over `duration_s` seconds: --frames N, or --fps (default 30).
-absl::StatusOr<int> FrameCount(const Args& args, double duration_s, double* fps) {
-  int count = 0;
-  *fps = 30;
-  if (args.Has("fps") && (!absl::SimpleAtod(args.Get("fps"), fps) || !(*fps > 0) || *fps > 1000)) {
-    return absl::InvalidArgumentError("--fps must be in (0, 1000], got '" + args.Get("fps") + "'");
-  }
-  if (args.Has("frames")) {
-    if (!absl::SimpleAtoi(args.Get("frames"), &count) || count < 1 || count > 100000) {
-      return absl::InvalidArgumentError("--frames must be 1..100000, got '" + args.Get("frames") +
-                                        "'");
-    }
-    if (!args.Has("fps") && count > 1 && duration_s > 0) *fps = (count - 1) / duration_s;
-  } else {
-    count = std::max(1, static_cast<int>(duration_s * *fps) + 1);
-  }
-  return count;
-}
-
-// A BVH file as a source: the body of its skeleton (core/io/bvh_body.h) in its motion.
-absl::StatusOr<SourceMotion> LoadBvhSource(const Args& args, const fs::path& path) {
-  absl::StatusOr<BvhMotion> bvh = ReadBvh(path);
-  if (!bvh.ok()) return absl::InvalidArgumentError(bvh.status().message());
-  RIGLESS_ASSIGN_OR_RETURN(BvhBody body, BuildBvhBody(*bvh));
-  const double duration = (bvh->num_frames() - 1) * bvh->frame_time;
-  SourceMotion motion;
-  RIGLESS_ASSIGN_OR_RETURN(const int count, FrameCount(args, duration, &motion.fps));
-  for (int f = 0; f < count; ++f) {
-    const double t = count == 1 ? 0.0 : duration * f / (count - 1);
-    const int frame =
-        std::clamp(static_cast<int>(std::lround(t / bvh->frame_time)), 0, bvh->num_frames() - 1);
-    RIGLESS_ASSIGN_OR_RETURN(Vertices posed, PoseBvhBody(*bvh, body, frame));
-    motion.frames.push_back(std::move(posed));
-  }
-  motion.rest = std::move(body.rest);
-  motion.description = absl::StrCat(path.filename().string(), " (", bvh->joints.size(),
-                                    " joints, body of ", body.bones.size(), " bones)");
-  return motion;
-}
-
-absl::StatusOr<SourceMotion> LoadSource(const Args& args) {
-  const fs::path path = args.Get("source");
-  SourceMotion motion;
-  if (fs::is_directory(path)) {
-    std::vector<fs::path> files;
-    for (const auto& entry : fs::directory_iterator(path)) {
-      if (entry.is_regular_file() && IsPlainMesh(entry.path())) files.push_back(entry.path());
-    }
-    std::sort(files.begin(), files.end());
-    if (files.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat(path.string(), " holds no OBJ/PLY frames"));
-    }
-    if (args.Has("source-rest")) {
-      RIGLESS_ASSIGN_OR_RETURN(motion.rest, ReadMesh(args.Get("source-rest")));
-    } else {
-      RIGLESS_ASSIGN_OR_RETURN(motion.rest, ReadMesh(files.front()));
-    }
-    for (size_t i = 0; i < files.size(); ++i) {
-      RIGLESS_ASSIGN_OR_RETURN(Mesh frame, ReadMesh(files[i]));
-      if (frame.num_vertices() != motion.rest.num_vertices()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "source frame ", i, " (", files[i].filename().string(), ") has ", frame.num_vertices(),
-            " vertices; the source rest has ", motion.rest.num_vertices()));
-      }
-      motion.frames.push_back(std::move(frame.vertices));
-    }
-    motion.description = absl::StrCat(path.filename().string(), " (", files.size(), " frames)");
-    return motion;
-  }
-  if (Lower(path.extension().string()) == ".bvh") return LoadBvhSource(args, path);
-  RIGLESS_ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
-  if (character.clips.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(path.string(), " has no animation clips"));
-  }
-  int clip = 0;
-  if (args.Has("clip")) {
-    clip = FindClip(character, args.Get("clip"));
-    if (clip < 0) {
-      std::string names;
-      for (const auto& c : character.clips)
-        absl::StrAppend(&names, names.empty() ? "" : ", ", c.name);
-      return absl::NotFoundError(
-          absl::StrCat(path.string(), " has no clip '", args.Get("clip"), "'; its clips: ", names));
-    }
-  }
-  const AnimationClip& c = character.clips[clip];
-  RIGLESS_ASSIGN_OR_RETURN(const int count, FrameCount(args, c.duration_s, &motion.fps));
-  for (int f = 0; f < count; ++f) {
-    const double t = c.start_s + (count == 1 ? 0.0 : c.duration_s * f / (count - 1));
-    motion.frames.push_back(PoseAtTime(character, clip, t));
-  }
-  motion.rest = std::move(character.rest);
-  motion.description = absl::StrCat(path.filename().string(), " '", c.name, "'");
-  return motion;
-}
 
 // A progress bar on a terminal (redrawn at most every 100 ms); on a pipe or log file, a
 // line every 10 % so logs stay readable.
@@ -425,23 +111,25 @@ absl::Status WriteSheet(const std::string& path, const SourceMotion& source, con
   return render::WritePng(sheet, path);
 }
 
-absl::Status TransferOptionsFromArgs(const Args& args, v1::TransferOptions* options) {
-  options->set_analytic(args.Has("analytic"));
-  if (args.Has("refine")) {
-    int n = 0;
-    if (!absl::SimpleAtoi(args.Get("refine"), &n) || n < 0 || n > 50) {
-      return absl::InvalidArgumentError("--refine must be 0..50");
-    }
-    options->set_refine_iterations(static_cast<uint32_t>(n));
-  }
-  if (args.Has("smoothing")) {
-    float s = 0;
-    if (!absl::SimpleAtof(args.Get("smoothing"), &s) || s < 0 || s > 0.95f) {
-      return absl::InvalidArgumentError("--smoothing must be in [0, 0.95]");
-    }
-    options->set_temporal_smoothing(s);
-  }
-  return absl::OkStatus();
+struct RetargetFlags {
+  SourceFlags source;
+  std::string target;
+  std::string out;
+  std::string sheet;
+  std::string output_mode = "skinned";
+  int influences = 8;
+  bool analytic = false;
+  int refine = 0;
+  float smoothing = 0;
+  ConnectionFlags connection;
+};
+
+v1::TransferOptions TransferOptionsOf(const RetargetFlags& flags) {
+  v1::TransferOptions options;
+  options.set_analytic(flags.analytic);
+  options.set_refine_iterations(static_cast<uint32_t>(flags.refine));
+  options.set_temporal_smoothing(flags.smoothing);
+  return options;
 }
 
 // What --out asks for, decided before any work.
@@ -451,20 +139,12 @@ struct OutputPlan {
   int influences = 8;
 };
 
-absl::StatusOr<OutputPlan> PlanOutput(const Args& args) {
+// --output-mode and --influences are checked by CLI11 already.
+absl::StatusOr<OutputPlan> PlanOutput(const RetargetFlags& flags) {
   OutputPlan plan;
-  plan.path = args.Get("out");
-  const std::string mode = args.Get("output-mode", "skinned");
-  if (mode != "skinned" && mode != "morph") {
-    return absl::InvalidArgumentError("--output-mode must be skinned or morph, got '" + mode + "'");
-  }
-  if (args.Has("influences")) {
-    if (!absl::SimpleAtoi(args.Get("influences"), &plan.influences) ||
-        (plan.influences != 4 && plan.influences != 8)) {
-      return absl::InvalidArgumentError("--influences must be 4 or 8, got '" +
-                                        args.Get("influences") + "'");
-    }
-  }
+  plan.path = flags.out;
+  plan.influences = flags.influences;
+  const std::string& mode = flags.output_mode;
   const fs::path out(plan.path);
   const std::string ext = Lower(out.extension().string());
   std::error_code error;
@@ -537,9 +217,9 @@ std::vector<std::string> PartNames(Client& client) {
 // The skin of the target that reproduces `results`: the server's top-k weights (GetSkinning)
 // and, until part transforms travel on the wire, the transforms recovered from the vertex
 // stream (core/skinning/lbs_fit.h). Prints how closely 8 and 4 influences reproduce it.
-absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const TargetAsset& target,
-                          const MeshRef& target_ref, const std::vector<Vertices>& results,
-                          double fps, Client& client) {
+absl::Status WriteSkinned(const RetargetFlags& flags, const OutputPlan& plan,
+                          const TargetAsset& target, const MeshRef& target_ref,
+                          const std::vector<Vertices>& results, double fps, Client& client) {
   RIGLESS_ASSIGN_OR_RETURN(v1::GetSkinningResponse skinning, client.Skinning(target_ref));
   const int n = target.rest.num_vertices();
   const int top_k = static_cast<int>(skinning.top_k());
@@ -617,7 +297,7 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
         "): skinned output cannot carry it; use --output-mode morph or an OBJ folder"));
   }
   written.note =
-      absl::StrCat("rigless ", kVersion, ": motion of ", args.Get("source"),
+      absl::StrCat("rigless ", kVersion, ": motion of ", flags.source.source,
                    " retargeted; part transforms recovered from the vertex stream, ",
                    "max difference ", error[written.influences == 8 ? 0 : 1], " of the height");
   SkinnedWriteReport report;
@@ -636,49 +316,32 @@ absl::Status WriteSkinned(const Args& args, const OutputPlan& plan, const Target
   return absl::OkStatus();
 }
 
-absl::Status Retarget(const std::vector<std::string>& argv) {
-  RIGLESS_ASSIGN_OR_RETURN(
-      Args args, ParseArgs(argv,
-                           {"source", "source-rest", "clip", "fps", "frames", "target", "out",
-                            "sheet", "server", "model", "refine", "smoothing", "output-mode",
-                            "influences", "token-file", "tls-ca", "tls-cert", "tls-key"},
-                           {"analytic", "help"}));
-  if (args.Has("help")) {
-    std::cout << kRetargetUsage;
-    return absl::OkStatus();
-  }
-  for (const char* required : {"source", "target", "out"}) {
-    if (!args.Has(required)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("--", required, " is required\n\n", kRetargetUsage));
-    }
-  }
-  RIGLESS_ASSIGN_OR_RETURN(const OutputPlan plan, PlanOutput(args));
-  v1::TransferOptions options;
-  RIGLESS_RETURN_IF_ERROR(TransferOptionsFromArgs(args, &options));
-  RIGLESS_ASSIGN_OR_RETURN(SourceMotion source, LoadSource(args));
-  RIGLESS_ASSIGN_OR_RETURN(TargetAsset target_asset, LoadTarget(args.Get("target")));
+absl::Status Retarget(const RetargetFlags& flags) {
+  RIGLESS_ASSIGN_OR_RETURN(const OutputPlan plan, PlanOutput(flags));
+  const v1::TransferOptions options = TransferOptionsOf(flags);
+  RIGLESS_ASSIGN_OR_RETURN(SourceMotion source, LoadSource(flags.source));
+  RIGLESS_ASSIGN_OR_RETURN(TargetAsset target_asset, LoadTarget(flags.target));
   const Mesh& target = target_asset.rest;
   if (target_asset.character) {
     for (const std::string& dropped : target_asset.character->report.dropped_meshes) {
-      std::fprintf(stderr, "note: %s: not given to the network: %s%s\n", args.Get("target").c_str(),
+      std::fprintf(stderr, "note: %s: not given to the network: %s%s\n", flags.target.c_str(),
                    dropped.c_str(),
                    plan.kind == OutputPlan::Kind::kSkinned
                        ? "; in the output it follows the part of its bone"
                        : "; left out of this output (skinned output keeps it)");
     }
   }
-  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(args));
+  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(flags.connection));
 
   RIGLESS_ASSIGN_OR_RETURN(MeshRef source_ref,
-                           Client::PrepareMesh(source.rest, args.Get("source")));
-  RIGLESS_ASSIGN_OR_RETURN(MeshRef target_ref, Client::PrepareMesh(target, args.Get("target")));
+                           Client::EncodeMesh(source.rest, flags.source.source));
+  RIGLESS_ASSIGN_OR_RETURN(MeshRef target_ref, Client::EncodeMesh(target, flags.target));
   const Clock::time_point upload_start = Clock::now();
   RIGLESS_ASSIGN_OR_RETURN(
       int uploaded, connection.client->EnsureMeshes({&source_ref, &target_ref}, target_ref.id));
   std::fprintf(stderr,
                "%s: %d of 2 meshes uploaded (%zu + %zu Draco bytes) and prepared in %.2f s\n",
-               connection.local ? "in-process server" : args.Get("server").c_str(), uploaded,
+               connection.local ? "in-process server" : flags.connection.server.c_str(), uploaded,
                source_ref.draco.size(), target_ref.draco.size(),
                std::chrono::duration<double>(Clock::now() - upload_start).count());
 
@@ -713,7 +376,7 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
   std::printf(
       "retargeted %zu frames of %s onto %s in %.2f s (%.1f ms/frame, %.1f frames/s); wire: "
       "%.2f bytes/vertex/frame down, %.2f up%s\n",
-      results.size(), source.description.c_str(), fs::path(args.Get("target")).filename().c_str(),
+      results.size(), source.description.c_str(), fs::path(flags.target).filename().c_str(),
       seconds, 1e3 * seconds / results.size(), results.size() / seconds,
       stats.bytes_received / vertices,
       stats.bytes_sent / (static_cast<double>(results.size()) * source.rest.num_vertices()),
@@ -721,11 +384,11 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
 
   const std::string out = plan.path;
   if (plan.kind == OutputPlan::Kind::kSkinned) {
-    RIGLESS_RETURN_IF_ERROR(WriteSkinned(args, plan, target_asset, target_ref, results, source.fps,
+    RIGLESS_RETURN_IF_ERROR(WriteSkinned(flags, plan, target_asset, target_ref, results, source.fps,
                                          *connection.client));
   } else if (plan.kind == OutputPlan::Kind::kMorph) {
     AnimatedMeshOptions glb;
-    glb.name = fs::path(args.Get("target")).stem().string();
+    glb.name = fs::path(flags.target).stem().string();
     glb.frames_per_second = source.fps;
     RIGLESS_RETURN_IF_ERROR(WriteAnimatedGlb(out, target, results, glb));
     std::error_code size_error;
@@ -742,12 +405,11 @@ absl::Status Retarget(const std::vector<std::string>& argv) {
     }
     std::printf("wrote %zu OBJ frames to %s\n", results.size(), out.c_str());
   }
-  if (args.Has("sheet")) {
-    RIGLESS_RETURN_IF_ERROR(
-        WriteSheet(args.Get("sheet"), source, target, results,
-                   absl::StrCat(source.description, " -> ",
-                                fs::path(args.Get("target")).filename().string())));
-    std::printf("wrote %s\n", args.Get("sheet").c_str());
+  if (!flags.sheet.empty()) {
+    RIGLESS_RETURN_IF_ERROR(WriteSheet(
+        flags.sheet, source, target, results,
+        absl::StrCat(source.description, " -> ", fs::path(flags.target).filename().string())));
+    std::printf("wrote %s\n", flags.sheet.c_str());
   }
   return absl::OkStatus();
 }
@@ -771,26 +433,20 @@ absl::Status WriteColoredPly(const std::string& path, const Mesh& mesh,
   return out ? absl::OkStatus() : absl::InternalError("writing " + path + " failed");
 }
 
-absl::Status Skinning(const std::vector<std::string>& argv) {
-  RIGLESS_ASSIGN_OR_RETURN(
-      Args args,
-      ParseArgs(argv, {"out", "server", "model", "token-file", "tls-ca", "tls-cert", "tls-key"},
-                {"help"}));
-  if (args.Has("help")) {
-    std::cout << kSkinningUsage;
-    return absl::OkStatus();
-  }
-  if (args.positional.size() != 1 || !args.Has("out")) {
-    return absl::InvalidArgumentError(std::string("one MESH and --out are required\n\n") +
-                                      kSkinningUsage);
-  }
-  RIGLESS_ASSIGN_OR_RETURN(Mesh mesh, LoadRest(args.positional[0]));
-  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(args));
-  RIGLESS_ASSIGN_OR_RETURN(MeshRef ref, Client::PrepareMesh(mesh, args.positional[0]));
+struct SkinningFlags {
+  std::string mesh;
+  std::string out;
+  ConnectionFlags connection;
+};
+
+absl::Status Skinning(const SkinningFlags& flags) {
+  RIGLESS_ASSIGN_OR_RETURN(Mesh mesh, LoadRest(flags.mesh));
+  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(flags.connection));
+  RIGLESS_ASSIGN_OR_RETURN(MeshRef ref, Client::EncodeMesh(mesh, flags.mesh));
   RIGLESS_ASSIGN_OR_RETURN(v1::GetSkinningResponse skinning, connection.client->Skinning(ref));
   std::vector<int> parts(skinning.dominant_part().begin(), skinning.dominant_part().end());
   const std::vector<render::Rgb8> colors = render::PartColors(parts);
-  const std::string out = args.Get("out");
+  const std::string& out = flags.out;
   const std::string ext = Lower(fs::path(out).extension().string());
   if (ext == ".ply") {
     RIGLESS_RETURN_IF_ERROR(WriteColoredPly(out, mesh, colors));
@@ -801,7 +457,7 @@ absl::Status Skinning(const std::vector<std::string>& argv) {
          {&mesh, colors, render::View::kBack, "back", 0}}};
     render::ContactSheetOptions options;
     options.tile_width = options.tile_height = 384;
-    options.title = absl::StrCat(fs::path(args.positional[0]).filename().string(), ": ",
+    options.title = absl::StrCat(fs::path(flags.mesh).filename().string(), ": ",
                                  skinning.num_parts(), " predicted parts");
     RIGLESS_ASSIGN_OR_RETURN(render::Image image, render::RenderContactSheet(rows, options));
     RIGLESS_RETURN_IF_ERROR(render::WritePng(image, out));
@@ -809,7 +465,7 @@ absl::Status Skinning(const std::vector<std::string>& argv) {
     return absl::InvalidArgumentError("--out must end in .png or .ply, got '" + out + "'");
   }
   std::set<int> used(parts.begin(), parts.end());
-  std::printf("%s: %d vertices, %zu of %u parts used; wrote %s\n", args.positional[0].c_str(),
+  std::printf("%s: %d vertices, %zu of %u parts used; wrote %s\n", flags.mesh.c_str(),
               mesh.num_vertices(), used.size(), skinning.num_parts(), out.c_str());
   return absl::OkStatus();
 }
@@ -822,263 +478,152 @@ absl::Status InfoFile(const std::string& path) {
   return absl::OkStatus();
 }
 
-absl::Status Health(const std::vector<std::string>& argv, bool info) {
-  RIGLESS_ASSIGN_OR_RETURN(
-      Args args,
-      ParseArgs(argv, {"server", "token-file", "tls-ca", "tls-cert", "tls-key", "timeout"},
-                {"help"}));
-  if (info && !args.Has("help") && !args.Has("server") && args.positional.size() == 1) {
-    return InfoFile(args.positional[0]);
-  }
-  if (args.Has("help") || !args.Has("server")) {
-    std::cout << (info ? "usage: rigless info FILE          meshes, primitives, materials, "
-                         "skeleton, clips\n"
-                         "       rigless info --server ADDR  a server's model and limits\n"
-                       : "usage: rigless health --server ADDR [--timeout SECONDS]\n"
-                         "exit 0 iff the server's grpc.health.v1 status is SERVING\n");
-    return args.Has("help") ? absl::OkStatus()
-                            : absl::InvalidArgumentError(info ? "a FILE or --server is required"
-                                                              : "--server is required");
-  }
-  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(args));
-  if (info) {
-    RIGLESS_ASSIGN_OR_RETURN(v1::ModelInfo model, connection.client->ModelInfo());
-    std::printf("%s", model.DebugString().c_str());
-    return absl::OkStatus();
-  }
+struct HealthFlags {
+  ConnectionFlags connection;
   double timeout = 5;
-  if (args.Has("timeout") && (!absl::SimpleAtod(args.Get("timeout"), &timeout) || !(timeout > 0))) {
-    return absl::InvalidArgumentError("--timeout must be a positive number of seconds");
-  }
+};
+
+absl::Status Health(const HealthFlags& flags) {
+  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(flags.connection));
   RIGLESS_ASSIGN_OR_RETURN(
       std::string status,
-      connection.client->Health(std::chrono::milliseconds(int64_t(timeout * 1000))));
+      connection.client->Health(std::chrono::milliseconds(int64_t(flags.timeout * 1000))));
   std::printf("%s\n", status.c_str());
   if (status != "SERVING") return absl::UnavailableError("server is " + status);
   return absl::OkStatus();
 }
 
-constexpr char kLoadUsage[] =
-    "usage: rigless load --server ADDR [--streams C] [--rounds R] [--frames F] [--targets N]\n"
-    "                    [--window W] [--source FILE --clip NAME] [--target FILE] [--json OUT]\n"
-    "                    [--attempts A] [--token-file F] [--tls-ca F [--tls-cert F --tls-key F]]\n"
-    "\n"
-    "C concurrent workers (default 4), each with its own connection, run R streams one after\n"
-    "the other (default 2) of F frames (default 60) of the source clip onto one of N distinct\n"
-    "targets (default 8: the target mesh stretched by 1 % steps, so each has its own mesh id),\n"
-    "worker w's stream r on target (w + r·C) mod N. W frames in flight per stream (default 1:\n"
-    "latency is then one frame's round trip). Checks that every stream's frames arrive exactly\n"
-    "once and in order, and reports frames/s, per-frame latency percentiles, resumes and the\n"
-    "replicas that served. Exit 1 on any error or lost/duplicated frame. A attempts per call\n"
-    "or broken stream (default 6; backoff from 50 ms, doubling, at most 2 s between tries).\n"
-    "Defaults: source BCN_Epileptic.X 'Epileptisch', target Testwuson.X (assimp-testmodels).\n";
+struct InfoFlags {
+  std::string file;
+  ConnectionFlags connection;
+};
 
-double Percentile(std::vector<double> values, double q) {
-  if (values.empty()) return 0;
-  std::sort(values.begin(), values.end());
-  const double at = q * (values.size() - 1);
-  const size_t lo = static_cast<size_t>(at);
-  const size_t hi = std::min(lo + 1, values.size() - 1);
-  return values[lo] + (values[hi] - values[lo]) * (at - lo);
-}
-
-absl::Status LoadTest(const std::vector<std::string>& argv) {
-  RIGLESS_ASSIGN_OR_RETURN(
-      Args args,
-      ParseArgs(argv,
-                {"server", "streams", "rounds", "frames", "targets", "window", "source", "clip",
-                 "target", "json", "token-file", "tls-ca", "tls-cert", "tls-key", "attempts"},
-                {"help"}));
-  if (args.Has("help")) {
-    std::cout << kLoadUsage;
-    return absl::OkStatus();
-  }
-  if (!args.Has("server")) return absl::InvalidArgumentError("--server is required");
-  auto integer = [&](const std::string& name, int fallback, int lo, int hi) -> absl::StatusOr<int> {
-    if (!args.Has(name)) return fallback;
-    int v = 0;
-    if (!absl::SimpleAtoi(args.Get(name), &v) || v < lo || v > hi) {
-      return absl::InvalidArgumentError(absl::StrCat("--", name, " must be ", lo, "..", hi));
-    }
-    return v;
-  };
-  RIGLESS_ASSIGN_OR_RETURN(const int streams, integer("streams", 4, 1, 1024));
-  RIGLESS_ASSIGN_OR_RETURN(const int rounds, integer("rounds", 2, 1, 100000));
-  RIGLESS_ASSIGN_OR_RETURN(const int frames, integer("frames", 60, 1, 100000));
-  RIGLESS_ASSIGN_OR_RETURN(const int targets, integer("targets", 8, 1, 10000));
-  RIGLESS_ASSIGN_OR_RETURN(const int window, integer("window", 1, 1, 64));
-  Args connect_args = args;
-  connect_args.values["window"] = std::to_string(window);
-  connect_args.switches.push_back("own-connection");
-
-  Args source_args;
-  source_args.values["source"] = args.Get("source", "/usr/share/assimp/models/X/BCN_Epileptic.X");
-  source_args.values["clip"] = args.Get("clip", args.Has("source") ? "" : "Epileptisch");
-  if (source_args.values["clip"].empty()) source_args.values.erase("clip");
-  source_args.values["frames"] = std::to_string(frames);
-  RIGLESS_ASSIGN_OR_RETURN(SourceMotion source, LoadSource(source_args));
-  RIGLESS_ASSIGN_OR_RETURN(Mesh target_rest,
-                           LoadRest(args.Get("target", "/usr/share/assimp/models/X/Testwuson.X")));
-  RIGLESS_ASSIGN_OR_RETURN(MeshRef source_ref, Client::PrepareMesh(source.rest, "load source"));
-  std::vector<MeshRef> target_refs;
-  for (int t = 0; t < targets; ++t) {
-    Mesh stretched = target_rest;
-    stretched.vertices.col(1) *= 1.0f + 0.01f * t;
-    RIGLESS_ASSIGN_OR_RETURN(MeshRef ref,
-                             Client::PrepareMesh(stretched, absl::StrCat("load target ", t)));
-    target_refs.push_back(std::move(ref));
-  }
-
-  struct WorkerResult {
-    std::vector<double> latencies_ms;
-    uint64_t frames = 0, resumes = 0, reuploads = 0, out_of_order = 0, streams_done = 0;
-    std::map<std::string, uint64_t> streams_by_replica;
-    std::vector<std::string> errors;
-  };
-  std::vector<WorkerResult> results(streams);
-  const Clock::time_point start = Clock::now();
-  std::vector<std::thread> workers;
-  for (int w = 0; w < streams; ++w) {
-    workers.emplace_back([&, w] {
-      WorkerResult& r = results[w];
-      absl::StatusOr<Connection> connection = Connect(connect_args);
-      if (!connection.ok()) {
-        r.errors.push_back(std::string(connection.status().message()));
-        return;
-      }
-      for (int round = 0; round < rounds; ++round) {
-        // Concurrent workers on different targets at any moment (as many as there are).
-        const MeshRef& target = target_refs[(w + round * streams) % targets];
-        std::vector<Clock::time_point> sent(frames);
-        std::mutex sent_mutex;
-        uint64_t expected = 0;
-        StreamStats stats;
-        v1::TransferOptions options;
-        absl::Status status = connection->client->Stream(
-            source_ref, target,
-            {static_cast<uint64_t>(frames),
-             [&](uint64_t i) -> absl::StatusOr<Vertices> {
-               std::lock_guard<std::mutex> lock(sent_mutex);
-               sent[i] = Clock::now();
-               return source.frames[i];
-             }},
-            options,
-            [&](uint64_t i, Vertices) {
-              Clock::time_point at;
-              {
-                std::lock_guard<std::mutex> lock(sent_mutex);
-                at = sent[i];
-              }
-              r.latencies_ms.push_back(
-                  std::chrono::duration<double, std::milli>(Clock::now() - at).count());
-              if (i != expected) ++r.out_of_order;
-              expected = i + 1;
-              ++r.frames;
-              return absl::OkStatus();
-            },
-            &stats);
-        if (!status.ok()) {
-          r.errors.push_back(std::string(status.message()));
-          continue;
-        }
-        if (expected != static_cast<uint64_t>(frames)) ++r.out_of_order;
-        r.resumes += stats.resumes;
-        r.reuploads += stats.reuploads;
-        ++r.streams_done;
-        for (const std::string& replica : stats.replicas) ++r.streams_by_replica[replica];
-      }
-    });
-  }
-  for (std::thread& t : workers) t.join();
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-
-  WorkerResult total;
-  for (const WorkerResult& r : results) {
-    total.latencies_ms.insert(total.latencies_ms.end(), r.latencies_ms.begin(),
-                              r.latencies_ms.end());
-    total.frames += r.frames;
-    total.resumes += r.resumes;
-    total.reuploads += r.reuploads;
-    total.out_of_order += r.out_of_order;
-    total.streams_done += r.streams_done;
-    for (const auto& [replica, n] : r.streams_by_replica) total.streams_by_replica[replica] += n;
-    total.errors.insert(total.errors.end(), r.errors.begin(), r.errors.end());
-  }
-  const double p50 = Percentile(total.latencies_ms, 0.5), p90 = Percentile(total.latencies_ms, 0.9),
-               p99 = Percentile(total.latencies_ms, 0.99);
-  std::printf(
-      "load: %d streams x %d rounds x %d frames, %d targets: %llu frames in %.2f s = %.1f "
-      "frames/s; latency p50 %.1f ms, p90 %.1f ms, p99 %.1f ms; %llu resumes, %llu "
-      "re-uploads, %llu out-of-order/lost, %zu errors\n",
-      streams, rounds, frames, targets, static_cast<unsigned long long>(total.frames), seconds,
-      total.frames / seconds, p50, p90, p99, static_cast<unsigned long long>(total.resumes),
-      static_cast<unsigned long long>(total.reuploads),
-      static_cast<unsigned long long>(total.out_of_order), total.errors.size());
-  for (const auto& [replica, n] : total.streams_by_replica) {
-    std::printf("  replica %s: %llu stream calls\n", replica.c_str(),
-                static_cast<unsigned long long>(n));
-  }
-  for (const std::string& e : total.errors) std::printf("  error: %s\n", e.c_str());
-  if (args.Has("json")) {
-    std::ofstream out(args.Get("json"));
-    out << "{\"streams\":" << streams << ",\"rounds\":" << rounds
-        << ",\"frames_per_stream\":" << frames << ",\"targets\":" << targets
-        << ",\"frames\":" << total.frames << ",\"seconds\":" << seconds
-        << ",\"frames_per_second\":" << total.frames / seconds << ",\"latency_ms\":{\"p50\":" << p50
-        << ",\"p90\":" << p90 << ",\"p99\":" << p99 << "},\"resumes\":" << total.resumes
-        << ",\"reuploads\":" << total.reuploads << ",\"out_of_order\":" << total.out_of_order
-        << ",\"errors\":" << total.errors.size() << ",\"streams_by_replica\":{";
-    bool first = true;
-    for (const auto& [replica, n] : total.streams_by_replica) {
-      out << (first ? "" : ",") << "\"" << replica << "\":" << n;
-      first = false;
-    }
-    out << "}}\n";
-  }
-  if (!total.errors.empty() || total.out_of_order > 0) {
-    return absl::InternalError(absl::StrCat(total.errors.size(), " errors, ", total.out_of_order,
-                                            " streams with lost or out-of-order frames"));
-  }
+// rigless info FILE, or rigless info --server ADDR.
+absl::Status Info(const InfoFlags& flags) {
+  if (!flags.file.empty()) return InfoFile(flags.file);
+  RIGLESS_ASSIGN_OR_RETURN(Connection connection, Connect(flags.connection));
+  RIGLESS_ASSIGN_OR_RETURN(v1::ModelInfo model, connection.client->ModelInfo());
+  std::printf("%s", model.DebugString().c_str());
   return absl::OkStatus();
 }
 
-}  // namespace
-}  // namespace rigless::cli
+constexpr char kExitCodes[] =
+    "exit codes:\n"
+    "  0  success\n"
+    "  1  the work failed: a server error or an unreachable server, a file that cannot be\n"
+    "     written, a server that is not SERVING (health)\n"
+    "  2  usage or input error, before or without doing the work: an unknown command or\n"
+    "     flag, a bad value, an unknown output extension, a missing or unreadable input\n"
+    "     file, an input that is not valid (bad mesh, no clip of that name)";
 
-int main(int argc, char** argv) {
-  using namespace rigless::cli;
-  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
-    std::cout << kUsage;
-    return argc < 2 ? 2 : 0;
-  }
-  const std::string command = argv[1];
-  if (command == "--version" || command == "version") {
-    std::cout << "rigless " << rigless::kVersion << "\n";
-    return 0;
-  }
-  const std::vector<std::string> rest(argv + 2, argv + argc);
-  if (command == "serve") return rigless::server::RunServerProcess("rigless serve", rest);
+void AddRetarget(CLI::App& app, RetargetFlags* f) {
+  CLI::App* c = app.add_subcommand(
+      "retarget", "transfer the motion of an animated source onto a target character");
+  c->add_option("--source", f->source.source,
+                "a skinned, animated character assimp reads (glTF/GLB, FBX, X, DAE, ...); or "
+                "motion capture (.bvh: a body of prisms along its bones drives the target); or a "
+                "folder of posed OBJ/PLY frames (sorted by name) in the vertex order of "
+                "--source-rest")
+      ->required();
+  AddSourceFlags(*c, &f->source);
+  c->add_option("--target", f->target,
+                "the character to pose: a mesh (OBJ, PLY, OFF, STL) or any file assimp reads")
+      ->required();
+  c->add_option("--out", f->out,
+                ".glb/.gltf (glTF), .fbx, .dae (COLLADA): the target file itself, every mesh, "
+                "material, texture and UV kept, with a skin of one joint per part and one "
+                "animation; or DIR/: one OBJ per frame (frame_0000.obj, ...) in target vertex "
+                "order (a name without extension, or an existing folder)")
+      ->required();
+  c->add_option("--output-mode", f->output_mode,
+                "skinned, or morph: a .glb with one morph target per frame (the rest mesh only: "
+                "no materials; about 24 bytes per vertex and frame)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"skinned", "morph"}));
+  c->add_option("--influences", f->influences,
+                "joints per vertex in skinned output: 8 (JOINTS_0/1 and WEIGHTS_0/1) or 4 "
+                "(JOINTS_0/WEIGHTS_0 only; a little less exact)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({4, 8}));
+  c->add_option("--sheet", f->sheet,
+                "also a contact sheet (PNG): source frames above, results below");
+  c->add_flag("--analytic", f->analytic, "the analytic baseline (no decoder)");
+  c->add_option("--refine", f->refine, "edge-length refinement iterations on the target")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 50));
+  c->add_option("--smoothing", f->smoothing, "temporal smoothing of the part transforms")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0f, 0.95f));
+  AddConnectionFlags(*c, &f->connection, /*model=*/true);
+}
+
+void AddSkinning(CLI::App& app, SkinningFlags* f) {
+  CLI::App* c = app.add_subcommand(
+      "skinning",
+      "the predicted parts of a mesh, coloured: every vertex of MESH (OBJ, PLY, OFF, STL or any "
+      "file assimp reads) by its most weighted part (same colour = same part across "
+      "characters); .png: front, side and back renders; .ply: the mesh with per-vertex colours "
+      "for a DCC tool");
+  c->add_option("MESH", f->mesh, "the mesh")->required();
+  c->add_option("--out", f->out, "parts.png or parts.ply")->required();
+  AddConnectionFlags(*c, &f->connection, /*model=*/true);
+}
+
+void AddHealth(CLI::App& app, HealthFlags* f) {
+  CLI::App* c =
+      app.add_subcommand("health", "check a server's gRPC health; exit 0 iff it is SERVING");
+  AddConnectionFlags(*c, &f->connection, /*model=*/false);
+  c->get_option("--server")->required();
+  c->add_option("--timeout", f->timeout, "seconds to wait for the answer")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+}
+
+void AddInfo(CLI::App& app, InfoFlags* f) {
+  CLI::App* c = app.add_subcommand(
+      "info",
+      "what a file holds (meshes, primitives, materials, skeleton, clips): rigless info FILE; "
+      "or a server's model and limits: rigless info --server ADDR");
+  CLI::Option* file = c->add_option("FILE", f->file, "a mesh, character or BVH file");
+  AddConnectionFlags(*c, &f->connection, /*model=*/false);
+  file->excludes(c->get_option("--server"));
+  c->require_option(1, 0);
+}
+
+int Main(int argc, char** argv) {
+  CLI::App app("rigless: skeleton-free pose transfer (docs/service.md)", "rigless");
+  app.set_version_flag("--version", std::string("rigless ") + kVersion);
+  app.footer(kExitCodes);
+  app.require_subcommand(1);
+  RetargetFlags retarget;
+  SkinningFlags skinning;
+  HealthFlags health;
+  InfoFlags info;
+  server::ServerCommandLine serve;
+  AddRetarget(app, &retarget);
+  AddSkinning(app, &skinning);
+  CLI::App* serve_command = app.add_subcommand("serve", "run the server (as rigless-server)");
+  server::AddServerFlags(*serve_command, &serve);
+  AddHealth(app, &health);
+  AddInfo(app, &info);
+  if (std::optional<int> exit = cli::Parse(app, argc, argv)) return *exit;
+
+  const std::string command = app.get_subcommands().front()->get_name();
+  if (command == "serve") return server::RunServerProcess(serve);
   absl::Status status;
   if (command == "retarget") {
-    status = Retarget(rest);
+    status = Retarget(retarget);
   } else if (command == "skinning") {
-    status = Skinning(rest);
-  } else if (command == "load") {
-    status = LoadTest(rest);
-  } else if (command == "health" || command == "info") {
-    status = Health(rest, command == "info");
+    status = Skinning(skinning);
+  } else if (command == "health") {
+    status = Health(health);
   } else {
-    std::cerr << "rigless: unknown command '" << command << "'\n\n" << kUsage;
-    return 2;
+    status = Info(info);
   }
-  if (!status.ok()) {
-    std::cerr << "rigless " << command << ": " << status.message() << "\n";
-    // Exit codes (kUsage): 2 for usage and input errors, 1 for everything else.
-    const absl::StatusCode code = status.code();
-    return code == absl::StatusCode::kInvalidArgument || code == absl::StatusCode::kNotFound ||
-                   code == absl::StatusCode::kFailedPrecondition
-               ? 2
-               : 1;
-  }
-  return 0;
+  return cli::Finish("rigless " + command, status);
 }
+
+}  // namespace
+}  // namespace rigless::tool
+
+int main(int argc, char** argv) { return rigless::tool::Main(argc, argv); }

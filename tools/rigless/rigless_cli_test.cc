@@ -115,8 +115,9 @@ TEST(RiglessCliTest, UsageAndErrors) {
   ToolResult missing = Rigless("retarget --source a.glb");
   EXPECT_EQ(missing.exit_code, 2);
   EXPECT_NE(missing.output.find("--target is required"), std::string::npos) << missing.output;
-  ToolResult unknown = Rigless("retarget --colour red");
-  EXPECT_NE(unknown.output.find("unknown flag --colour"), std::string::npos) << unknown.output;
+  ToolResult unknown = Rigless("retarget --source a.glb --target b.obj --out c.glb --colour red");
+  EXPECT_EQ(unknown.exit_code, 2);
+  EXPECT_NE(unknown.output.find("--colour"), std::string::npos) << unknown.output;
   ToolResult serve_help = Rigless("serve --help");
   EXPECT_EQ(serve_help.exit_code, 0);
   EXPECT_NE(serve_help.output.find("RIGLESS_METRICS_LISTEN"), std::string::npos);

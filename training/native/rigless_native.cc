@@ -1,6 +1,6 @@
 // rigless_native: Python bindings of the C++ core for training (training/rigless_train).
 //
-// Training must see exactly the meshes serving sees (docs/ARCHITECTURE.md: preprocessing is
+// Training must see exactly the meshes serving sees (docs/architecture.md: preprocessing is
 // implemented once), so loading, posing, normalisation, normals, graph edges, features and
 // proxies are the core's functions, exposed here with numpy arrays; so is the articulation
 // model (part centres, LBS, the analytic part fits T^s of core/skinning) that serving uses,
@@ -549,9 +549,9 @@ void DefineModule(py::module_& m) {
                     const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
                     values.data(), values.shape(0), values.shape(1));
             return ToArray(Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>(
-                TransferToOriginal(p, v)));
+                ProxyToOriginal(p, v)));
           },
-          py::arg("values"), "N_original×C values from N_proxy×C (TransferToOriginal)")
+          py::arg("values"), "N_original×C values from N_proxy×C (ProxyToOriginal)")
       .def(py::pickle(&ProxyState, &ProxyFromState));
 
   m.def(

@@ -4,7 +4,7 @@ quaternions and linear blend skinning. Batched over meshes of different sizes.
 Transforms are encoded per part as 7 numbers [t(3), q(4)] with q = (w, x, y, z), a unit
 Hamilton quaternion with w >= 0 for the analytic fits. A part moves its rest vertices as
     v = R (v̄ - C) + C + t,
-C the part's soft centre in the rest pose (docs/MODEL.md).
+C the part's soft centre in the rest pose (docs/network.md).
 """
 
 from __future__ import annotations
@@ -195,7 +195,7 @@ def analytic_transforms(
     batch: Tensor,
     offsets: list[int],
 ) -> tuple[Tensor, Tensor]:
-    """T^s of docs/MODEL.md: per-part [t, q] (B×K×7) and rest soft centres C (B×K×3).
+    """T^s of docs/network.md: per-part [t, q] (B×K×7) and rest soft centres C (B×K×3).
 
     t = H-weighted centre of the posed vertices minus that of the rest vertices; q = Kabsch
     rotation over the vertices whose argmax part is k (see kabsch_rotations). No gradient."""

@@ -14,7 +14,7 @@ from typing import Any
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Architecture of the pose-transfer network (docs/MODEL.md, docs/weights-format.md)."""
+    """Architecture of the pose-transfer network (docs/network.md, docs/weights-format.md)."""
 
     # K: number of deformation parts (columns of the skinning matrix W).
     num_parts: int = 40

@@ -10,7 +10,7 @@ drawn with its configured probability (docs/training-data.md):
   mocap_pair    two humanoid characters posed by the same BVH frame (rigless_train.mocap: joint
                 roles, world-rotation deltas; off by default);
 and every target (and the unpaired character) may additionally get the part-scaling
-augmentation of docs/MODEL.md. The unpaired character is any character. Meshes are the proxies
+augmentation of docs/network.md. The unpaired character is any character. Meshes are the proxies
 (C++ BuildProxy at proxy_face_budget) normalised by their full rest mesh (C++); posed frames use
 their rest's normalisation and keep the anchor joint at rest (root motion removed).
 """

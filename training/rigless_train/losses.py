@@ -1,4 +1,4 @@
-"""The training losses of docs/MODEL.md §Losses and the per-iteration objective.
+"""The training losses of docs/network.md §Losses and the per-iteration objective.
 
 All vertex terms are in the normalised frame (height 1). "L1" is the mean absolute error over
 all coordinates of the batch (so larger meshes weigh more, as every vertex counts once).
@@ -19,7 +19,7 @@ from rigless_train.model import PoseTransferModel, RestEncoding
 
 @dataclass(frozen=True)
 class LossConfig:
-    """Loss weights (the authors' where MODEL.md gives them) and loss options."""
+    """Loss weights (the authors' where docs/network.md gives them) and loss options."""
 
     reconstruction: float = 1.0
     # Average the reconstruction L1 with one using ground-truth part translations.
@@ -37,7 +37,7 @@ class LossConfig:
     # Vertex pairs sampled per mesh for the skinning term.
     skinning_pairs: int = 1024
     edge: float = 100.0
-    # Our choice (MODEL.md gives no weight): Chamfer in squared normalised units.
+    # Our choice (docs/network.md gives no weight): Chamfer in squared normalised units.
     spread: float = 1.0
 
 

@@ -1,4 +1,4 @@
-"""The pose-transfer network of docs/MODEL.md (forward order: docs/weights-format.md).
+"""The pose-transfer network of docs/network.md (forward order: docs/weights-format.md).
 
 Module attribute names are chosen so that `state_dict()` keys equal the tensor names of
 tensor_names.py (BatchNorm's num_batches_tracked excepted); a test keeps them in sync.
@@ -256,7 +256,7 @@ class TransferResult:
 
 
 class PoseTransferModel(nn.Module):
-    """Skinning predictor + mesh encoder + decoder wired as in docs/MODEL.md."""
+    """Skinning predictor + mesh encoder + decoder wired as in docs/network.md."""
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()

@@ -37,7 +37,7 @@ PROPORTION_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "animal": {"legs": (0.6, 1.5), "neck": (0.6, 1.6), "head": (0.6, 2.0),
                "spine": (0.8, 1.3), "tail": (0.5, 1.5), "arms": (0.6, 1.5)},
 }  # fmt: skip
-# docs/MODEL.md part-scaling augmentation (head ×[0.5,3], arms ×[0.7,1], legs ×[0.5,1.5]).
+# docs/network.md part-scaling augmentation (head ×[0.5,3], arms ×[0.7,1], legs ×[0.5,1.5]).
 AUGMENT_RANGES: dict[str, tuple[float, float]] = {
     "head": (0.5, 3.0), "arms": (0.7, 1.0), "legs": (0.5, 1.5)}  # fmt: skip
 

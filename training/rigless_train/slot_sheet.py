@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
                "--size", str(args.size), "--title", f"slots (characters {r + 1}-"
                f"{min(r + args.per_row, len(tiles))} of {len(tiles)})"]
         for obj, label, parts in tiles[r: r + args.per_row]:
-            cmd += [f"{obj}:{label}", "--parts", str(parts)]
+            cmd += [f"{obj}:{label}", "--parts", f"{obj}={parts}"]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         rows.append(png)
     import matplotlib.image as mpimg

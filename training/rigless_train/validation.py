@@ -1,8 +1,8 @@
-"""Validation on an evaluation manifest (docs/EVALUATION.md) for train.py.
+"""Validation on an evaluation manifest (docs/evaluation.md) for train.py.
 
 Each case goes through what serving does: the C++ normalisation, proxy (at the model's
 proxy_face_budget) and graph; the network runs on the proxies; the target's weights are
-transferred back to its full mesh (C++ TransferToOriginal) and LBS with the predicted part
+transferred back to its full mesh (C++ ProxyToOriginal) and LBS with the predicted part
 transforms runs on the full target. MVE (mean vertex distance, % of target rest height) is
 reported per group and overall, beside the analytic baseline (T^s applied, no decoder).
 """
