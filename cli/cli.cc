@@ -8,9 +8,29 @@
 
 namespace rigless::cli {
 
+std::vector<std::string> ForParse(const std::vector<std::string>& args) {
+  std::vector<std::string> out;
+  out.reserve(args.size() + 1);
+  for (auto it = args.rbegin(); it != args.rend(); ++it) {
+    const std::string& a = *it;
+    if (a.size() > 3 && a.compare(0, 2, "--") == 0 && a.back() == '=' &&
+        a.find('=') == a.size() - 1) {
+      out.emplace_back();
+      out.push_back(a.substr(0, a.size() - 1));
+    } else {
+      out.push_back(a);
+    }
+  }
+  return out;
+}
+
 std::optional<int> Parse(CLI::App& app, int argc, const char* const* argv) {
   try {
-    app.parse(argc, argv);
+    // As CLI11's own argv parse: the program's name when the app has none.
+    if (argc > 0 && app.get_name().empty()) app.name(argv[0]);
+    std::vector<std::string> args =
+        ForParse(std::vector<std::string>(argv + std::min(argc, 1), argv + argc));
+    app.parse(args);
   } catch (const CLI::CallForHelp&) {
     std::fputs(app.help().c_str(), stdout);
     return kExitOk;

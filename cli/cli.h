@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 #include <string_view>
 
 #include "absl/status/status.h"
@@ -27,6 +28,11 @@ inline constexpr int kExitUsage = 2;
 // exit with: 0 after printing --help or --version, kExitUsage after printing CLI11's
 // message and a hint to --help on stderr.
 std::optional<int> Parse(CLI::App& app, int argc, const char* const* argv);
+
+// `args` (without the program name) in the order CLI11's vector parse reads them (reversed),
+// with `--name=` (an empty value) as `--name ""`: CLI11 would otherwise take the next argument
+// as the value (`--metrics-listen= --threads=2` would listen on "--threads=2").
+std::vector<std::string> ForParse(const std::vector<std::string>& args);
 
 // The exit code of a command's result, after printing "program: message" on stderr when it
 // failed: kExitUsage for InvalidArgument, NotFound and FailedPrecondition (input the user

@@ -70,6 +70,10 @@ std::vector<std::string> MissingIds(const grpc::Status& status) {
 
 }  // namespace
 
+std::optional<v1::ErrorDetail> ErrorDetailOf(const absl::Status& status) {
+  return wire::ErrorDetailOf(status);
+}
+
 struct Client::Impl {
   ClientOptions options;
   std::shared_ptr<grpc::Channel> channel;

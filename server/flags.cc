@@ -136,8 +136,7 @@ absl::StatusOr<ServerCommandLine> ParseServerFlags(const std::vector<std::string
   ServerCommandLine out;
   CLI::App app;
   AddServerFlags(app, &out);
-  // CLI11 parses a reversed vector (its own convention for vector input).
-  std::vector<std::string> reversed(args.rbegin(), args.rend());
+  std::vector<std::string> reversed = cli::ForParse(args);
   try {
     app.parse(reversed);
   } catch (const CLI::ParseError& e) {

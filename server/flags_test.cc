@@ -41,6 +41,11 @@ TEST(ServerFlagsTest, ErrorsNameTheFlag) {
   EXPECT_NE(env.status().message().find("--queue"), std::string::npos) << env.status();
 
   EXPECT_FALSE(ParseServerFlags({"--model"}).ok());  // missing value
+  // `--name=` is an empty value, not a request for the next argument.
+  absl::StatusOr<ServerCommandLine> empty = ParseServerFlags({"--metrics-listen=", "--threads=3"});
+  ASSERT_TRUE(empty.ok()) << empty.status();
+  EXPECT_EQ(empty->options.metrics_listen, "");
+  EXPECT_EQ(empty->options.threads, 3);
   EXPECT_FALSE(ParseServerFlags({"stray"}).ok());    // no positional arguments
 }
 

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "absl/strings/cord.h"
 #include "absl/strings/str_cat.h"
 #include "google/rpc/status.pb.h"
 
@@ -191,8 +192,20 @@ grpc::Status ToGrpcStatus(const absl::Status& status, v1::ErrorDetail detail) {
 }
 
 absl::Status FromGrpcStatus(const grpc::Status& status, absl::string_view what) {
-  return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
-                      absl::StrCat(what, ": ", status.error_message()));
+  absl::Status out(static_cast<absl::StatusCode>(status.error_code()),
+                   absl::StrCat(what, ": ", status.error_message()));
+  v1::ErrorDetail detail;
+  if (!out.ok() && ErrorDetailOf(status, &detail)) {
+    out.SetPayload(kErrorDetailTypeUrl, absl::Cord(detail.SerializeAsString()));
+  }
+  return out;
+}
+
+std::optional<v1::ErrorDetail> ErrorDetailOf(const absl::Status& status) {
+  const absl::optional<absl::Cord> payload = status.GetPayload(kErrorDetailTypeUrl);
+  v1::ErrorDetail detail;
+  if (!payload.has_value() || !detail.ParseFromString(std::string(*payload))) return std::nullopt;
+  return detail;
 }
 
 bool ErrorDetailOf(const grpc::Status& status, v1::ErrorDetail* detail) {

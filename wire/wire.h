@@ -5,6 +5,7 @@
 
 #include <grpcpp/support/status.h>
 
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -81,8 +82,11 @@ grpc::Status MakeError(grpc::StatusCode code, const std::string& message, v1::Er
 grpc::Status ToGrpcStatus(const absl::Status& status, v1::ErrorDetail detail);
 
 // Client side: a failed call as the library reports it: the same code, message
-// "<what>: <server message>".
+// "<what>: <server message>", and the server's ErrorDetail, when it sent one, as a payload
+// under kErrorDetailTypeUrl (read back by the absl::Status overload of ErrorDetailOf).
+inline constexpr char kErrorDetailTypeUrl[] = "type.googleapis.com/rigless.v1.ErrorDetail";
 absl::Status FromGrpcStatus(const grpc::Status& status, absl::string_view what);
+std::optional<v1::ErrorDetail> ErrorDetailOf(const absl::Status& status);
 // The rigless.v1.ErrorDetail a server error carries; false if the status has none (an error
 // of the transport or of a proxy).
 bool ErrorDetailOf(const grpc::Status& status, v1::ErrorDetail* detail);

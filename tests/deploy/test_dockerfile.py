@@ -211,6 +211,9 @@ def test_build_stage_copies_what_the_cmake_project_needs(build: Stage) -> None:
     needed.update(re.findall(r"add_subdirectory\(\s*([\w./-]+)", top))
     needed.update(Path(p).parts[0] for p in re.findall(r"include\(\s*(cmake/[\w./-]+)", top))
     needed.update(re.findall(r"EXISTS \$\{CMAKE_SOURCE_DIR\}/([\w/-]+)/CMakeLists.txt", top))
+    # python/ stays out of the image on purpose: the top-level CMakeLists.txt adds it only
+    # where its sources are (the build stage builds the server and the CLI).
+    needed.discard("python")
     for path in sorted(needed):
         covered = any(path == s or path.startswith(s + "/") for s in sources)
         assert covered, f"the build stage does not COPY {path} (copied: {sorted(sources)})"
