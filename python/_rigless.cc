@@ -22,7 +22,6 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -31,7 +30,6 @@
 #include <fstream>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <set>
 #include <sstream>
@@ -43,6 +41,8 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
 #include "client/client.h"
 #include "core/base/version.h"
 #include "core/codec/content_hash.h"
@@ -935,8 +935,8 @@ v1::TransferOptions OptionsOf(const PyClient& c, bool analytic, int refine_itera
 // Streams: rigless::Client::Stream on a thread of its own, frames handed over as they come.
 
 struct StreamJob;
-std::mutex g_jobs_mutex;
-std::vector<std::weak_ptr<StreamJob>> g_jobs;  // running jobs, for the exit handler
+absl::Mutex g_jobs_mutex;
+std::vector<std::weak_ptr<StreamJob>> g_jobs ABSL_GUARDED_BY(g_jobs_mutex);  // running jobs, for the exit handler
 
 struct StreamJob {
   std::shared_ptr<Client> client;
@@ -949,8 +949,9 @@ struct StreamJob {
   std::vector<Vertices> array;   // frames given as an array or a sequence
   PyObject* iterator = nullptr;  // or pulled from an iterator (the owner holds the reference)
 
-  std::mutex mutex;
-  std::condition_variable changed;
+  // Guards the fields below that the stream's thread and the caller share. No condition
+  // variable: absl::Mutex re-evaluates the conditions waited on (Await) at each unlock.
+  absl::Mutex mutex;
   std::map<uint64_t, Vertices> pulled;  // iterator frames not answered yet (a resume re-asks)
   uint64_t pulled_next = 0;
   std::deque<std::pair<uint64_t, Vertices>> ready;
@@ -964,7 +965,7 @@ struct StreamJob {
   // The writer thread of Client::Stream asks for frame i (in order; again after a resume).
   absl::StatusOr<Vertices> Frame(uint64_t i) {
     {
-      std::lock_guard<std::mutex> lock(mutex);
+      absl::MutexLock lock(&mutex);
       if (cancelled) return absl::CancelledError("cancelled by the caller");
       if (iterator == nullptr) return array[i];
       if (auto it = pulled.find(i); it != pulled.end()) return it->second;
@@ -974,7 +975,7 @@ struct StreamJob {
     while (true) {
       uint64_t index = 0;
       {
-        std::lock_guard<std::mutex> lock(mutex);
+        absl::MutexLock lock(&mutex);
         if (cancelled) return absl::CancelledError("cancelled by the caller");
         if (auto it = pulled.find(i); it != pulled.end()) return it->second;
         index = pulled_next;
@@ -984,7 +985,7 @@ struct StreamJob {
       PyObject* item = PyIter_Next(source_iterator);
       Py_DECREF(source_iterator);
       if (item == nullptr) {
-        std::lock_guard<std::mutex> lock(mutex);
+        absl::MutexLock lock(&mutex);
         if (PyErr_Occurred()) {
           PyObject *type = nullptr, *value = nullptr, *traceback = nullptr;
           PyErr_Fetch(&type, &value, &traceback);
@@ -1019,41 +1020,47 @@ struct StreamJob {
           RaiseInvalid(absl::StrCat("frame ", index, ": ", bad), {"frames", index, source->name});
         }
       } catch (py::error_already_set& e) {
-        std::lock_guard<std::mutex> lock(mutex);
+        absl::MutexLock lock(&mutex);
         if (!cancelled) {
           Py_XDECREF(python_error);
           python_error = e.value().inc_ref().ptr();
         }
         return absl::InvalidArgumentError(absl::StrCat("frame ", index, " was refused"));
       }
-      std::lock_guard<std::mutex> lock(mutex);
+      absl::MutexLock lock(&mutex);
       pulled.emplace(index, std::move(frame));
       ++pulled_next;
     }
   }
 
+  // The conditions waited on.
+  bool MayAnswer() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
+    return cancelled || ready.size() < capacity;
+  }
+  bool HasNews() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex) {
+    return !ready.empty() || finished || cancelled;
+  }
+
   // Client::Stream's callback: frame i answered.
   absl::Status Answered(uint64_t i, Vertices vertices) {
-    std::unique_lock<std::mutex> lock(mutex);
-    changed.wait(lock, [&] { return cancelled || ready.size() < capacity; });
+    absl::MutexLock lock(&mutex);
+    mutex.Await(absl::Condition(this, &StreamJob::MayAnswer));
     if (cancelled) return absl::CancelledError("cancelled by the caller");
     ready.emplace_back(i, std::move(vertices));
     pulled.erase(pulled.begin(), pulled.upper_bound(i));
-    changed.notify_all();
     return absl::OkStatus();
   }
 
   void Cancel() {
-    std::lock_guard<std::mutex> lock(mutex);
+    absl::MutexLock lock(&mutex);
     cancelled = true;
     ready.clear();
-    changed.notify_all();
   }
 
   // Waits (without the GIL) up to `timeout` for the thread to end.
   bool WaitFinished(std::chrono::milliseconds timeout) {
-    std::unique_lock<std::mutex> lock(mutex);
-    return changed.wait_for(lock, timeout, [&] { return finished; });
+    absl::MutexLock lock(&mutex);
+    return mutex.AwaitWithTimeout(absl::Condition(&finished), absl::FromChrono(timeout));
   }
 };
 
@@ -1127,14 +1134,13 @@ std::shared_ptr<StreamJob> StartJob(PyClient& c, const std::shared_ptr<PyMesh>& 
         *self->source, *self->target, {self->count, [self](uint64_t i) { return self->Frame(i); }},
         self->options, [self](uint64_t i, Vertices v) { return self->Answered(i, std::move(v)); },
         &stats);
-    std::lock_guard<std::mutex> lock(self->mutex);
+    absl::MutexLock lock(&self->mutex);
     self->finished = true;
     self->status = std::move(status);
     self->stats = std::move(stats);
-    self->changed.notify_all();
   });
   {
-    std::lock_guard<std::mutex> lock(g_jobs_mutex);
+    absl::MutexLock lock(&g_jobs_mutex);
     g_jobs.erase(std::remove_if(g_jobs.begin(), g_jobs.end(),
                                 [](const std::weak_ptr<StreamJob>& j) { return j.expired(); }),
                  g_jobs.end());
@@ -1150,7 +1156,7 @@ std::shared_ptr<StreamJob> StartJob(PyClient& c, const std::shared_ptr<PyMesh>& 
 void Shutdown(StreamJob& job) {
   job.Cancel();
   {
-    std::lock_guard<std::mutex> lock(job.mutex);
+    absl::MutexLock lock(&job.mutex);
     Py_XDECREF(job.python_error);
     job.python_error = nullptr;
   }
@@ -1195,7 +1201,7 @@ struct PyStream {
     absl::Status status;
     ErrorContext context;
     {
-      std::lock_guard<std::mutex> lock(job->mutex);
+      absl::MutexLock lock(&job->mutex);
       error = job->python_error;
       job->python_error = nullptr;
       status = job->status;
@@ -1222,15 +1228,13 @@ struct PyStream {
       bool finished = false, cancelled = false;
       {
         py::gil_scoped_release release;
-        std::unique_lock<std::mutex> lock(job->mutex);
-        job->changed.wait_for(lock, std::chrono::milliseconds(100), [&] {
-          return !job->ready.empty() || job->finished || job->cancelled;
-        });
+        absl::MutexLock lock(&job->mutex);
+        job->mutex.AwaitWithTimeout(absl::Condition(job.get(), &StreamJob::HasNews),
+                                    absl::Milliseconds(100));
         cancelled = job->cancelled;
         if (!cancelled && !job->ready.empty()) {
           item = std::move(job->ready.front());
           job->ready.pop_front();
-          job->changed.notify_all();
         }
         finished = job->finished;
       }
@@ -1242,7 +1246,7 @@ struct PyStream {
       if (finished) {
         bool ok = false;
         {
-          std::lock_guard<std::mutex> lock(job->mutex);
+          absl::MutexLock lock(&job->mutex);
           ok = job->status.ok();
         }
         if (ok) return std::nullopt;
@@ -1260,14 +1264,13 @@ struct PyStream {
     std::deque<std::pair<uint64_t, Vertices>> taken;
     bool failed = false, cancelled = false;
     {
-      std::lock_guard<std::mutex> lock(job->mutex);
+      absl::MutexLock lock(&job->mutex);
       cancelled = job->cancelled;
       const size_t n = std::min(job->ready.size(), max_frames.value_or(job->ready.size()));
       for (size_t k = 0; k < n; ++k) {
         taken.push_back(std::move(job->ready.front()));
         job->ready.pop_front();
       }
-      if (n > 0) job->changed.notify_all();
       failed = job->finished && !job->status.ok() && job->ready.empty();
     }
     if (cancelled) RaiseCancelled();
@@ -1707,27 +1710,27 @@ frame before the failure was taken.
       .def_property_readonly(
           "running",
           [](const PyStream& s) {
-            std::lock_guard<std::mutex> lock(s.job->mutex);
+            absl::MutexLock lock(&s.job->mutex);
             return !s.job->finished && !s.job->cancelled;
           },
           "True until the call has ended (or was cancelled).")
       .def_property_readonly(
           "done",
           [](const PyStream& s) {
-            std::lock_guard<std::mutex> lock(s.job->mutex);
+            absl::MutexLock lock(&s.job->mutex);
             return s.job->finished && s.job->status.ok() && s.job->ready.empty();
           },
           "The stream succeeded and every frame was taken (a failed one raises from poll() "
           "or iteration instead).")
       .def_property_readonly("cancelled",
                              [](const PyStream& s) {
-                               std::lock_guard<std::mutex> lock(s.job->mutex);
+                               absl::MutexLock lock(&s.job->mutex);
                                return s.job->cancelled;
                              })
       .def_property_readonly(
           "stats",
           [](const PyStream& s) {
-            std::lock_guard<std::mutex> lock(s.job->mutex);
+            absl::MutexLock lock(&s.job->mutex);
             return StatsDict(s.job->stats);
           },
           "frames, resumes, reuploads, bytes_sent, bytes_received, replicas (complete once "
@@ -1990,7 +1993,7 @@ and UV kept (docs/skinned-output.md). Returns what was written (a dict).
   py::module_::import("atexit").attr("register")(py::cpp_function([] {
     std::vector<std::shared_ptr<StreamJob>> running;
     {
-      std::lock_guard<std::mutex> lock(g_jobs_mutex);
+      absl::MutexLock lock(&g_jobs_mutex);
       for (const std::weak_ptr<StreamJob>& weak : g_jobs) {
         if (std::shared_ptr<StreamJob> job = weak.lock()) running.push_back(job);
       }
