@@ -57,7 +57,7 @@ def prepare_table(res) -> list[str]:
                  f"{stage('weights')} | {_la(r)} |")
     L.append("\nStages from PrepareMesh's own PrepareTimings (core/retarget/retargeter.h): proxy = "
              "BuildProxy; predictor = W on the proxy, its pooling and the part centres; rest encoding "
-             "= Z̄; weights to every vertex = TransferToOriginal and top-k; total CPU = the thread's CPU "
+             "= Z̄; weights to every vertex = ProxyToOriginal and top-k; total CPU = the thread's CPU "
              "time of the whole call (less sensitive to the load than the wall clock, which also "
              "counts the time other processes had the core). The total also has "
              "validation, the proxy's features and graph, the fitter and the refinement problem. "
@@ -178,7 +178,7 @@ def plots(res, images: Path) -> list[str]:
         ax2.set_ylabel("frames/s")
         ax.legend(loc="upper left", fontsize=8)
         ax2.legend(loc="lower right", fontsize=8)
-        ax.set_title("gRPC loopback (rigless load)")
+        ax.set_title("gRPC loopback (rigless_load)")
         fig.tight_layout()
         fig.savefig(images / "grpc.png", dpi=110)
         plt.close(fig)
@@ -204,7 +204,7 @@ def render(res, repo: Path) -> str:
     L.append(f"- Load average at start {m['loadavg']}, at end {m.get('loadavg_end')}")
     kern = sorted({r["kernels"] for r in res["rows"] if r.get("kind") == "frame" and "kernels" in r})
     L.append(f"- {m['compiler']}; {m['cmake']}; Eigen {m['eigen']}; Release (-O3, portable x86-64 baseline); "
-             f"the network's layers are dispatched at run time (`core/model/simd_kernels.h`), kernels used: "
+             f"the network's layers are dispatched at run time (`core/simd/simd_kernels.h`), kernels used: "
              f"{', '.join(kern) or '?'}")
     L.append(f"- {m['python']} (/usr/bin/python3), torch {m['torch']}, matplotlib {m['matplotlib']}")
     blas = next((r["blas"] for r in res["rows"] if r.get("kind") == "torch_frame"), None)
@@ -359,7 +359,7 @@ def render(res, repo: Path) -> str:
     if g:
         L.append("![grpc](bench/images/grpc.png)\n")
         L.append("One `rigless-server --threads 1` on 127.0.0.1 (started and stopped by bench/run), "
-                 "`rigless load` defaults (source BCN_Epileptic.X clip, 8 targets from Testwuson.X), "
+                 "`rigless_load` defaults (source BCN_Epileptic.X clip, 8 targets from Testwuson.X), "
                  "`--window 1`, 2 rounds per worker, after a warm-up that prepares every target.\n")
         L.append("| streams | frames | frames/s | p50 ms | p90 ms | p99 ms | errors | load |")
         L.append("|---:|---:|---:|---:|---:|---:|---:|---|")
@@ -462,7 +462,7 @@ def render(res, repo: Path) -> str:
                 sym = sym[:110] + "…"
             L.append(f"| {t['percent']:.1f} | `{sym}` |")
         L.append("\n`rigless_eigen_avx512::…gebp_kernel` is Eigen's AVX-512 micro-kernel in the run-time "
-                 "dispatched copy (`core/model/simd_kernels.h`): the GEMMs of the EdgeConv trunk and the "
+                 "dispatched copy (`core/simd/simd_kernels.h`): the GEMMs of the EdgeConv trunk and the "
                  "encoder MLPs. `EdgeConvForward` (gather + max over incoming edges) is next; prepare "
                  "(OpenMesh decimation, memcmp/malloc) shares the process. History: with the portable "
                  "SSE2 build the same profile was 64 % in the 4-wide `gebp_kernel<…, 8, 4>`; dispatching "

@@ -1,4 +1,4 @@
-# Third-party libraries of rigless_core, all from Debian 12 packages (scripts/install-deps).
+# Third-party libraries of the core/ targets, all from Debian 12 packages (scripts/install-deps).
 find_package(draco REQUIRED CONFIG)
 find_package(OpenMesh REQUIRED CONFIG)
 find_package(meshoptimizer REQUIRED CONFIG)
@@ -19,3 +19,7 @@ target_link_libraries(rigless_stb INTERFACE ${STB_LIBRARY})
 find_package(Protobuf REQUIRED)
 find_package(gRPC REQUIRED CONFIG)
 find_program(RIGLESS_GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+# The server's metrics: prometheus-cpp's registry (core) and pull exposer (prometheus-cpp-dev).
+find_package(prometheus-cpp CONFIG REQUIRED)
+# Every command line: CLI11 (libcli11-dev, header only).
+find_package(CLI11 CONFIG REQUIRED)

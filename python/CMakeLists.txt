@@ -17,14 +17,8 @@ set(package_dir ${CMAKE_CURRENT_BINARY_DIR}/rigless)
 pybind11_add_module(rigless_python MODULE _rigless.cc)
 set_target_properties(rigless_python PROPERTIES OUTPUT_NAME _rigless
   LIBRARY_OUTPUT_DIRECTORY ${package_dir})
-# Only the client library's public API and core's loaders: rigless_core today; the per-folder
-# targets of the build refactor once rigless_core is split.
-if(TARGET rigless_core)
-  set(rigless_python_core rigless_core)
-else()
-  set(rigless_python_core rigless_io rigless_skinning)
-endif()
-target_link_libraries(rigless_python PRIVATE rigless_client ${rigless_python_core})
+# Only the client library's public API and core's loaders (rigless_io, rigless_skinning).
+target_link_libraries(rigless_python PRIVATE rigless_client rigless_io rigless_skinning)
 rigless_target_warnings(rigless_python)
 
 # The pure-Python part, copied beside the module (configure_file re-runs when they change).

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "absl/strings/cord.h"
 #include "absl/strings/str_cat.h"
 #include "google/rpc/status.pb.h"
 
@@ -175,6 +176,36 @@ void FrameToProto(const EncodedFrame& frame, v1::EncodedPositions* out) {
   out->set_deflated(frame.deflated);
   out->set_vertex_count(static_cast<uint32_t>(frame.vertex_count));
   out->set_data(frame.bytes);
+}
+
+grpc::Status MakeError(grpc::StatusCode code, const std::string& message, v1::ErrorDetail detail) {
+  google::rpc::Status rich;
+  rich.set_code(static_cast<int>(code));
+  rich.set_message(message);
+  rich.add_details()->PackFrom(detail);
+  return grpc::Status(code, message, rich.SerializeAsString());
+}
+
+grpc::Status ToGrpcStatus(const absl::Status& status, v1::ErrorDetail detail) {
+  return MakeError(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()),
+                   std::move(detail));
+}
+
+absl::Status FromGrpcStatus(const grpc::Status& status, absl::string_view what) {
+  absl::Status out(static_cast<absl::StatusCode>(status.error_code()),
+                   absl::StrCat(what, ": ", status.error_message()));
+  v1::ErrorDetail detail;
+  if (!out.ok() && ErrorDetailOf(status, &detail)) {
+    out.SetPayload(kErrorDetailTypeUrl, absl::Cord(detail.SerializeAsString()));
+  }
+  return out;
+}
+
+std::optional<v1::ErrorDetail> ErrorDetailOf(const absl::Status& status) {
+  const absl::optional<absl::Cord> payload = status.GetPayload(kErrorDetailTypeUrl);
+  v1::ErrorDetail detail;
+  if (!payload.has_value() || !detail.ParseFromString(std::string(*payload))) return std::nullopt;
+  return detail;
 }
 
 bool ErrorDetailOf(const grpc::Status& status, v1::ErrorDetail* detail) {

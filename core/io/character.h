@@ -42,7 +42,7 @@
 
 #include "absl/status/statusor.h"
 #include "core/geometry/mesh.h"
-#include "core/io/validate.h"
+#include "core/geometry/validate.h"
 
 namespace rigless {
 

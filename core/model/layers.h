@@ -10,9 +10,9 @@
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
-#include "core/model/simd_kernels.h"
 #include "core/model/workspace.h"
 #include "core/preprocess/graph.h"
+#include "core/simd/simd_kernels.h"
 
 namespace rigless {
 
@@ -33,7 +33,7 @@ struct ChannelAffine {
 };
 
 // y = x Wᵀ + b (PyTorch nn.Linear), optionally followed by ReLU and a folded BN
-// (the MLP layer of docs/MODEL.md: Linear → ReLU → BN).
+// (the MLP layer of docs/network.md: Linear → ReLU → BN).
 class DenseLayer {
  public:
   // weight out×in, bias 1×out; `bn` absent for a plain Linear (no ReLU either).

@@ -1,4 +1,4 @@
-// The one entry point of pose transfer (docs/ARCHITECTURE.md):
+// The one entry point of pose transfer (docs/architecture.md):
 //
 //   PrepareMesh(mesh) -> PreparedMesh       once per rest mesh; immutable, cacheable
 //   Transfer(source, posed frame, target)   per frame
@@ -22,11 +22,11 @@
 
 #include "absl/status/statusor.h"
 #include "core/geometry/mesh.h"
-#include "core/geometry/proxy.h"
-#include "core/io/validate.h"
+#include "core/geometry/validate.h"
 #include "core/model/network.h"
 #include "core/model/transfer.h"
 #include "core/preprocess/normalize.h"
+#include "core/preprocess/proxy.h"
 #include "core/retarget/refine.h"
 #include "core/retarget/temporal_filter.h"
 #include "core/skinning/articulation.h"
@@ -35,7 +35,7 @@
 namespace rigless {
 
 struct RetargeterOptions {
-  // Limits every prepared mesh must satisfy (core/io/validate.h defaults).
+  // Limits every prepared mesh must satisfy (core/geometry/validate.h defaults).
   MeshLimits limits;
   // Proxy face budget; 0 (default) = the model's own budget (ModelConfig::
   // proxy_face_budget, the size it was trained on). Changing it changes results.
@@ -86,7 +86,7 @@ struct PrepareControl {
 };
 
 struct TransferOptions {
-  // false: the analytic baseline of docs/EVALUATION.md (T̂ = Tˢ, no decoder).
+  // false: the analytic baseline of docs/evaluation.md (T̂ = Tˢ, no decoder).
   bool use_decoder = true;
   // Inference-time refinement of the part transforms on the target's proxy
   // (core/retarget/refine.h) before the full-resolution LBS. Default

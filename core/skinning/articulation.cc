@@ -5,7 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
-#include "core/model/simd_kernels.h"
+#include "core/simd/simd_kernels.h"
 #include "core/skinning/rotation.h"
 
 namespace rigless {
@@ -100,7 +100,7 @@ absl::StatusOr<Vertices> LbsReference(const Vertices& rest, const DenseWeights& 
     return absl::InvalidArgumentError(absl::StrCat("skinning weights have ", weights.rows(),
                                                    " rows but the rest mesh has ", n, " vertices"));
   }
-  RETURN_IF_ERROR(CheckPartCounts(k, centres, transforms));
+  RIGLESS_RETURN_IF_ERROR(CheckPartCounts(k, centres, transforms));
   Vertices posed(n, 3);
   for (int i = 0; i < n; ++i) {
     double acc[3] = {0, 0, 0};
@@ -184,7 +184,7 @@ absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const Pa
                      " indices and ", sparse.weights.rows(), "x", sparse.weights.cols(),
                      " weights but the rest mesh has ", n, " vertices"));
   }
-  RETURN_IF_ERROR(CheckPartCounts(num_parts, centres, transforms));
+  RIGLESS_RETURN_IF_ERROR(CheckPartCounts(num_parts, centres, transforms));
   if (n > 0 && k == 0) return absl::InvalidArgumentError("sparse weights have no influences");
   if (n > 0 && (sparse.parts.minCoeff() < 0 || sparse.parts.maxCoeff() >= num_parts)) {
     return absl::InvalidArgumentError(
@@ -192,7 +192,7 @@ absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const Pa
   }
   // A_k as 4×4 column-major affines (last row zero): blending 16 floats uses whole SIMD
   // registers with no shuffles. The blend runs in the widest SIMD copy the CPU has
-  // (core/model/simd_kernels.h): 100k vertices × 8 influences were 1.4 ms in portable
+  // (core/simd/simd_kernels.h): 100k vertices × 8 influences were 1.4 ms in portable
   // SSE2 code, a seventh of a 5k-proxy frame.
   std::vector<Eigen::Matrix4f, Eigen::aligned_allocator<Eigen::Matrix4f>> affine(num_parts);
   for (int p = 0; p < num_parts; ++p) {
@@ -219,7 +219,7 @@ absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const Pa
 absl::StatusOr<Vertices> LbsTopK(const Vertices& rest, const SparseWeights& sparse,
                                  const PartCentres& centres, const PartTransforms& transforms) {
   Vertices posed;
-  RETURN_IF_ERROR(LbsTopK(rest, sparse, centres, transforms, &posed));
+  RIGLESS_RETURN_IF_ERROR(LbsTopK(rest, sparse, centres, transforms, &posed));
   return posed;
 }
 

@@ -1,4 +1,4 @@
-// The articulation model of docs/MODEL.md: K deformation parts, skinning
+// The articulation model of docs/network.md: K deformation parts, skinning
 // weights W (N×K), part centres C (K×3) and per-part transforms (R_k, t_k):
 //
 //   v_i = Σ_k W_ik ( R_k (v̄_i − C_k) + C_k + t_k )
@@ -18,19 +18,10 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "core/base/matrix.h"
 #include "core/geometry/mesh.h"
 
 namespace rigless {
-
-// N×K skinning weights, row i = vertex i (each row on the simplex when it comes
-// from the network's softmax). Row-major: the layout of the network output
-// and of a numpy (N, K) array.
-using DenseWeights = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-// K×3 part centres, row k = C_k.
-using PartCentres = Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>;
-// K×7 encoded part transforms, row k = [t_x, t_y, t_z, q_w, q_x, q_y, q_z]
-// (MODEL.md's [t(3), quaternion wxyz(4)], what the decoder predicts).
-using PartTransformVectors = Eigen::Matrix<float, Eigen::Dynamic, 7, Eigen::RowMajor>;
 
 // The weight added to every part's mass in part centres and part pooling. The
 // same ε as the network's H = W / (Σ W + ε) (ModelConfig::part_weight_eps, and
@@ -99,10 +90,9 @@ inline constexpr int kMaxInfluences = 8;
 // renormalised to sum to 1. Row-major N×k arrays; entry (i, j) is vertex i's
 // j-th influence, in decreasing weight order (ties: lower part index first).
 struct SparseWeights {
-  int num_parts = 0;                                                              // K
-  Eigen::Matrix<int32_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> parts;  // N×k, in [0, K)
-  Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>
-      weights;  // N×k, rows sum to 1
+  int num_parts = 0;    // K
+  RowMatrixXi parts;    // N×k, in [0, K)
+  RowMatrixXf weights;  // N×k, rows sum to 1
 
   int num_vertices() const { return static_cast<int>(parts.rows()); }
   int influences() const { return static_cast<int>(parts.cols()); }  // k

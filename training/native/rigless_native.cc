@@ -1,6 +1,6 @@
 // rigless_native: Python bindings of the C++ core for training (training/rigless_train).
 //
-// Training must see exactly the meshes serving sees (docs/ARCHITECTURE.md: preprocessing is
+// Training must see exactly the meshes serving sees (docs/architecture.md: preprocessing is
 // implemented once), so loading, posing, normalisation, normals, graph edges, features and
 // proxies are the core's functions, exposed here with numpy arrays; so is the articulation
 // model (part centres, LBS, the analytic part fits T^s of core/skinning) that serving uses,
@@ -33,7 +33,6 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
 #include "core/geometry/mesh.h"
-#include "core/geometry/proxy.h"
 #include "core/io/bvh.h"
 #include "core/io/character.h"
 #include "core/io/mesh_io.h"
@@ -41,6 +40,7 @@
 #include "core/preprocess/graph.h"
 #include "core/preprocess/normalize.h"
 #include "core/preprocess/normals.h"
+#include "core/preprocess/proxy.h"
 #include "core/skinning/articulation.h"
 #include "core/skinning/rigid_fit.h"
 
@@ -549,9 +549,9 @@ void DefineModule(py::module_& m) {
                     const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
                     values.data(), values.shape(0), values.shape(1));
             return ToArray(Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>(
-                TransferToOriginal(p, v)));
+                ProxyToOriginal(p, v)));
           },
-          py::arg("values"), "N_original×C values from N_proxy×C (TransferToOriginal)")
+          py::arg("values"), "N_original×C values from N_proxy×C (ProxyToOriginal)")
       .def(py::pickle(&ProxyState, &ProxyFromState));
 
   m.def(
@@ -570,7 +570,7 @@ void DefineModule(py::module_& m) {
       py::arg("vertices"), py::arg("faces"), py::arg("max_faces") = ProxyOptions{}.max_faces,
       py::arg("min_faces_per_component") = ProxyOptions{}.min_faces_per_component,
       py::arg("max_normal_deviation_degrees") = ProxyOptions{}.max_normal_deviation_degrees,
-      "Decimated proxy of a mesh (core/geometry/proxy.h BuildProxy) with its maps.");
+      "Decimated proxy of a mesh (core/preprocess/proxy.h BuildProxy) with its maps.");
 }
 
 }  // namespace
