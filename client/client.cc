@@ -292,7 +292,7 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Create(const ClientOptions& opti
 }
 
 absl::StatusOr<MeshRef> Client::EncodeMesh(const Mesh& rest, const std::string& name,
-                                            int draco_bits) {
+                                           int draco_bits) {
   MeshRef ref;
   ref.name = name;
   DracoOptions draco;

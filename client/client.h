@@ -126,7 +126,7 @@ class Client {
 
   // Encodes a rest mesh for upload (no RPC). Errors: those of EncodeDraco/DecodeDraco.
   static absl::StatusOr<MeshRef> EncodeMesh(const Mesh& rest, const std::string& name,
-                                             int draco_bits = 14);
+                                            int draco_bits = 14);
 
   // Uploads those of `meshes` the replica behind `affinity_id` lacks. Returns how many
   // were uploaded.

@@ -936,7 +936,8 @@ v1::TransferOptions OptionsOf(const PyClient& c, bool analytic, int refine_itera
 
 struct StreamJob;
 absl::Mutex g_jobs_mutex;
-std::vector<std::weak_ptr<StreamJob>> g_jobs ABSL_GUARDED_BY(g_jobs_mutex);  // running jobs, for the exit handler
+std::vector<std::weak_ptr<StreamJob>> g_jobs
+    ABSL_GUARDED_BY(g_jobs_mutex);  // running jobs, for the exit handler
 
 struct StreamJob {
   std::shared_ptr<Client> client;

@@ -46,7 +46,7 @@ TEST(ServerFlagsTest, ErrorsNameTheFlag) {
   ASSERT_TRUE(empty.ok()) << empty.status();
   EXPECT_EQ(empty->options.metrics_listen, "");
   EXPECT_EQ(empty->options.threads, 3);
-  EXPECT_FALSE(ParseServerFlags({"stray"}).ok());    // no positional arguments
+  EXPECT_FALSE(ParseServerFlags({"stray"}).ok());  // no positional arguments
 }
 
 TEST(ServerFlagsTest, TokenComesFromAFileAndIsTrimmed) {

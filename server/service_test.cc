@@ -63,7 +63,7 @@ float Height(const Mesh& m) { return m.vertices.col(1).maxCoeff() - m.vertices.c
 struct Fixture {
   MeshRef source = *Client::EncodeMesh(testing::StickFigure(2), "stick figure");
   MeshRef target = *Client::EncodeMesh(testing::Jittered(testing::StickFigure(2), 0.002f, 3),
-                                        "jittered stick figure");
+                                       "jittered stick figure");
 };
 
 // What core computes for the same (decoded) meshes, the reference of the service.
@@ -339,8 +339,7 @@ TEST_F(BadInputTest, MalformedDracoIsRejected) {
 }
 
 TEST_F(BadInputTest, OversizeMeshIsRejected) {
-  const MeshRef big =
-      *Client::EncodeMesh(testing::Icosphere(5, Eigen::Vector3f::Zero(), 1), "big");
+  const MeshRef big = *Client::EncodeMesh(testing::Icosphere(5, Eigen::Vector3f::Zero(), 1), "big");
   ASSERT_GT(big.mesh.num_vertices(), 5000);
   v1::UploadMeshResponse response;
   grpc::Status s = Upload(big.id, big.draco, &response);

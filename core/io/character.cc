@@ -345,9 +345,9 @@ absl::Status CheckGlbContainer(std::string_view bytes, const std::string& file) 
     }
     const uint64_t length = ReadU32(bytes, at);
     if (length > total - at - 8) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          file, ": binary glTF chunk ", chunk, " at byte ", at, " says ", length,
-          " bytes, past the end of the ", total, "-byte file"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": binary glTF chunk ", chunk, " at byte ", at, " says ", length,
+                       " bytes, past the end of the ", total, "-byte file"));
     }
     at += 8 + length;
   }
@@ -571,9 +571,10 @@ struct SceneReader {
       }
     }
     if (scene_vertices > options.limits.max_vertices) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          file, ": the scene's meshes have ", scene_vertices, " vertices (instances counted), above",
-          " the limit of ", options.limits.max_vertices, " (CharacterLoadOptions::limits)"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": the scene's meshes have ", scene_vertices,
+                       " vertices (instances counted), above", " the limit of ",
+                       options.limits.max_vertices, " (CharacterLoadOptions::limits)"));
     }
     if (scene_faces > options.limits.max_faces) {
       return absl::InvalidArgumentError(absl::StrCat(
@@ -581,15 +582,14 @@ struct SceneReader {
           " the limit of ", options.limits.max_faces, " (CharacterLoadOptions::limits)"));
     }
     if (num_joints > options.max_joints) {
-      return absl::InvalidArgumentError(absl::StrCat(file, ": the skeleton has ", num_joints,
-                                                     " joints, above the limit of ",
-                                                     options.max_joints,
-                                                     " (CharacterLoadOptions::max_joints)"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": the skeleton has ", num_joints, " joints, above the limit of ",
+                       options.max_joints, " (CharacterLoadOptions::max_joints)"));
     }
     if (scene_vertices * num_joints > options.max_weight_entries) {
       return absl::InvalidArgumentError(absl::StrCat(
-          file, ": ", scene_vertices, " vertices x ", num_joints, " joints = ",
-          scene_vertices * num_joints, " skinning weights, above the limit of ",
+          file, ": ", scene_vertices, " vertices x ", num_joints,
+          " joints = ", scene_vertices * num_joints, " skinning weights, above the limit of ",
           options.max_weight_entries, " (CharacterLoadOptions::max_weight_entries)"));
     }
     return absl::OkStatus();

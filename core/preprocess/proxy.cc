@@ -469,11 +469,9 @@ absl::StatusOr<Proxy> BuildProxy(const Mesh& mesh, const ProxyOptions& options) 
   }
   return proxy;
 }
-RowMatrixXf ProxyToOriginal(const Proxy& proxy,
-                               const Eigen::Ref<const RowMatrixXf>& proxy_values) {
+RowMatrixXf ProxyToOriginal(const Proxy& proxy, const Eigen::Ref<const RowMatrixXf>& proxy_values) {
   if (proxy_values.rows() != proxy.mesh.num_vertices()) {
-    std::fprintf(stderr,
-                 "ProxyToOriginal: proxy_values has %ld rows, the proxy has %d vertices\n",
+    std::fprintf(stderr, "ProxyToOriginal: proxy_values has %ld rows, the proxy has %d vertices\n",
                  static_cast<long>(proxy_values.rows()), proxy.mesh.num_vertices());
     std::abort();
   }
