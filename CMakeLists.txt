@@ -64,3 +64,6 @@ if(EXISTS ${CMAKE_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)
 endif()
 include(cmake/RiglessInstall.cmake)
+
+# ThreadSanitizer builds: absl::Mutex made visible to TSan in every executable.
+include(cmake/RiglessTsan.cmake)
