@@ -99,7 +99,11 @@ def test_skinned_result_is_an_armature_that_plays_the_cli_result(
     print(f"skin: {skin_bones_message(job)}")
     armature = bpy.data.objects[job.result.armature]
     bones = [bone.name for bone in armature.data.bones]
-    assert bones and all(name.startswith("part_") for name in bones)
+    # One bone per used part, named after the model's part slots (ModelConfig part_names;
+    # "part_<k>" for a model without them), a suffix added where the asset has the name.
+    slots = rigless.Client(server.address).model_info().part_names or []
+    prefixes = tuple(slots) or ("part_",)
+    assert bones and all(name.startswith(prefixes) for name in bones), (bones, slots)
     assert {g.name for g in target_obj.vertex_groups} == set(bones)
     assert target_obj.modifiers["rigless"].object == armature
     action = armature.animation_data.action
