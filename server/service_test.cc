@@ -881,12 +881,20 @@ class PoolGate {
         ++held_;
         changed_.notify_all();
         changed_.wait(lock, [this] { return released_; });
+        --held_;  // the destructor waits for this: the gate outlives every held worker
+        changed_.notify_all();
       }));
     }
     std::unique_lock<std::mutex> lock(mutex_);
     changed_.wait(lock, [&] { return held_ == pool.threads(); });
   }
-  ~PoolGate() { Release(); }
+  ~PoolGate() {
+    Release();
+    // A worker still inside its wait reads released_ after waking: destroying the gate
+    // before every worker has left was a stack-use-after-scope (ASan, CI).
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [this] { return held_ == 0; });
+  }
   void Release() {
     std::lock_guard<std::mutex> lock(mutex_);
     released_ = true;
