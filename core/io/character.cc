@@ -345,9 +345,9 @@ absl::Status CheckGlbContainer(std::string_view bytes, const std::string& file) 
     }
     const uint64_t length = ReadU32(bytes, at);
     if (length > total - at - 8) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          file, ": binary glTF chunk ", chunk, " at byte ", at, " says ", length,
-          " bytes, past the end of the ", total, "-byte file"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": binary glTF chunk ", chunk, " at byte ", at, " says ", length,
+                       " bytes, past the end of the ", total, "-byte file"));
     }
     at += 8 + length;
   }
@@ -572,15 +572,14 @@ absl::StatusOr<Character> CharacterFromScene(const aiScene* scene, const std::st
         " the limit of ", options.limits.max_faces, " (CharacterLoadOptions::limits)"));
   }
   if (num_joints > options.max_joints) {
-    return absl::InvalidArgumentError(absl::StrCat(file, ": the skeleton has ", num_joints,
-                                                   " joints, above the limit of ",
-                                                   options.max_joints,
-                                                   " (CharacterLoadOptions::max_joints)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": the skeleton has ", num_joints, " joints, above the limit of ",
+                     options.max_joints, " (CharacterLoadOptions::max_joints)"));
   }
   if (scene_vertices * num_joints > options.max_weight_entries) {
     return absl::InvalidArgumentError(absl::StrCat(
-        file, ": ", scene_vertices, " vertices x ", num_joints, " joints = ",
-        scene_vertices * num_joints, " skinning weights, above the limit of ",
+        file, ": ", scene_vertices, " vertices x ", num_joints,
+        " joints = ", scene_vertices * num_joints, " skinning weights, above the limit of ",
         options.max_weight_entries, " (CharacterLoadOptions::max_weight_entries)"));
   }
 

@@ -292,8 +292,7 @@ TEST(LoadCharacterTest, GlbChunksPastTheFileAreRefusedBeforeAssimpReadsThem) {
             absl::StatusCode::kInvalidArgument);
   // A header longer than the file.
   std::string truncated = glb.substr(0, 40);
-  EXPECT_NE(LoadCharacterFromMemory(truncated, "glb", "cut").status().message().find(
-                "header says"),
+  EXPECT_NE(LoadCharacterFromMemory(truncated, "glb", "cut").status().message().find("header says"),
             std::string::npos);
 }
 

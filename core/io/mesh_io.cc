@@ -145,8 +145,9 @@ std::string ObjProblem(const std::filesystem::path& path) {
                               " coordinates; a vertex needs x, y and z");
         }
         if (!absl::SimpleAtod(word, &value) || !std::isfinite(value)) {
-          return absl::StrCat("line ", number, ": vertex ", vertices, " coordinate ", std::string(1, "xyz"[axis]),
-                              " is '", word.substr(0, 40), "', not a finite number");
+          return absl::StrCat("line ", number, ": vertex ", vertices, " coordinate ",
+                              std::string(1, "xyz"[axis]), " is '", word.substr(0, 40),
+                              "', not a finite number");
         }
       }
       continue;

@@ -87,7 +87,7 @@ TEST(TemporalFilterClipTest, SmoothingLowersJitterAtASmallAccuracyCost) {
       "x%.2f, error x%.2f\n",
       frames, off.jitter, off.error, fixed.jitter / off.jitter, fixed.error / off.error,
       adaptive.jitter / off.jitter, adaptive.error / off.error);
-  EXPECT_LT(fixed.jitter, 0.5 * off.jitter);  // a fixed weight smooths ...
+  EXPECT_LT(fixed.jitter, 0.5 * off.jitter);     // a fixed weight smooths ...
   EXPECT_LT(adaptive.jitter, 0.6 * off.jitter);  // ... and so does the adaptive filter,
   EXPECT_LT(adaptive.error, off.error);          // without losing accuracy (no lag)
 }
