@@ -48,7 +48,6 @@ if(RIGLESS_BUILD_PYTHON)
   if(EXISTS ${CMAKE_SOURCE_DIR}/training/native/CMakeLists.txt)
     add_subdirectory(training/native)
   endif()
-  # The Dockerfile's build stage copies only what the server and CLI need (no python/).
   if(EXISTS ${CMAKE_SOURCE_DIR}/python/CMakeLists.txt)
     add_subdirectory(python)
   endif()

@@ -34,6 +34,7 @@ COPY tests tests
 COPY bench bench
 COPY fuzz fuzz
 COPY training/native training/native
+COPY python python
 # named by cmake/RiglessInstall.cmake's install rule
 COPY models/default/model.safetensors models/default/model.safetensors
 RUN cmake --preset release \
