@@ -42,6 +42,7 @@ from ._rigless import (
     write_animated_glb,
     write_skinned,
 )
+from . import errors
 from .errors import (
     AuthenticationError,
     CancelledError,
@@ -80,16 +81,6 @@ __all__ = [
     "fit_skin",
     "write_skinned",
     "write_animated_glb",
-    # errors
-    "Error",
-    "InvalidArgumentError",
-    "NotFoundError",
-    "FileNotFoundError",
-    "UnavailableError",
-    "DeadlineExceededError",
-    "ResourceExhaustedError",
-    "AuthenticationError",
-    "CancelledError",
-    "FailedPreconditionError",
-    "InternalError",
+    # errors (rigless.errors lists them)
+    *errors.__all__,
 ]

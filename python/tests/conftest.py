@@ -20,23 +20,12 @@ from typing import Iterator
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
-CI = os.environ.get("CI") == "true"
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "testing"))
+from pytest_support import REPO, build_dir, missing  # noqa: E402
+
 TINY_MODEL = REPO / "models" / "tiny" / "model.safetensors"
 # The server's limits in these tests (GetModelInfo reports them; one test hits the first).
 MAX_FRAMES_PER_STREAM = 300
-
-
-def missing(message: str) -> None:
-    """Skips the calling test (fails it under CI=true, where everything must be present)."""
-    if CI:
-        pytest.fail(f"{message} under CI")
-    pytest.skip(message)
-
-
-def build_dir() -> Path:
-    path = Path(os.environ.get("RIGLESS_BUILD_DIR", "build/release"))
-    return path if path.is_absolute() else REPO / path
 
 
 def import_rigless() -> ModuleType:

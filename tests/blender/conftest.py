@@ -24,23 +24,13 @@ import bpy
 import numpy as np
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
-CI = os.environ.get("CI") == "true"
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "testing"))
+from pytest_support import REPO, build_dir, missing  # noqa: E402
+
 SOURCE_FILE = "zeroad-units/biped_clip_library.glb"
 SOURCE_CLIP = "walk_relax_m"
 TARGET_FILE = "kaykit-adventurers/Knight.glb"
 FRAMES = 6  # scene frames 1..6
-
-
-def missing(message: str) -> None:
-    if CI:
-        pytest.fail(f"{message} under CI")
-    pytest.skip(message)
-
-
-def build_dir() -> Path:
-    path = Path(os.environ.get("RIGLESS_BUILD_DIR", "build/release"))
-    return path if path.is_absolute() else REPO / path
 
 
 @pytest.fixture(scope="session")

@@ -56,18 +56,29 @@ def test_the_addon_installs_from_its_zip_and_registers_its_panel(addon: ModuleTy
     print(f"rigless {rigless.__version__} from {Path(rigless.__file__).parent}; add-on from {Path(addon.__file__).parent}")
 
 
-def test_shape_key_source_onto_a_character_matches_the_cli(
-    addon: ModuleType, server: object, scene_pair: tuple, cli: Path, shared: Path, tmp_path: Path
-) -> None:
-    source_obj, target_obj, _, target = scene_pair
+def retarget_beside_the_cli(
+    addon: ModuleType, server: object, scene_pair: tuple, cli: Path, shared: Path, tmp_path: Path,
+    output: str,
+) -> list:
+    """Retargets the pair's files with the CLI, then the pair's Blender objects with the add-on's
+    operator (`output`: its output setting); returns the CLI's frames to compare with."""
+    source_obj, target_obj, _, _ = scene_pair
     expected = cli_frames(
         cli, server, ["--source", shared / SOURCE_FILE, "--clip", SOURCE_CLIP, "--frames", FRAMES],
         shared / TARGET_FILE, tmp_path / "cli",
     )
-    configure(addon, source_obj.name, target_obj.name, server.address, output="SHAPE_KEYS")
+    configure(addon, source_obj.name, target_obj.name, server.address, output=output)
     start = time.monotonic()
     assert bpy.ops.rigless.retarget() == {"FINISHED"}, bpy.context.scene.rigless.status
-    print(f"shape keys: {FRAMES} frames in {time.monotonic() - start:.2f} s")
+    print(f"{output}: {FRAMES} frames in {time.monotonic() - start:.2f} s")
+    return expected
+
+
+def test_shape_key_source_onto_a_character_matches_the_cli(
+    addon: ModuleType, server: object, scene_pair: tuple, cli: Path, shared: Path, tmp_path: Path
+) -> None:
+    _, target_obj, _, target = scene_pair
+    expected = retarget_beside_the_cli(addon, server, scene_pair, cli, shared, tmp_path, "SHAPE_KEYS")
     height = target.height
     worst = 0.0
     for f in range(FRAMES):
@@ -86,14 +97,7 @@ def test_skinned_result_is_an_armature_that_plays_the_cli_result(
     tmp_path: Path
 ) -> None:
     source_obj, target_obj, _, target = scene_pair
-    expected = cli_frames(
-        cli, server, ["--source", shared / SOURCE_FILE, "--clip", SOURCE_CLIP, "--frames", FRAMES],
-        shared / TARGET_FILE, tmp_path / "cli",
-    )
-    configure(addon, source_obj.name, target_obj.name, server.address, output="AUTO")
-    start = time.monotonic()
-    assert bpy.ops.rigless.retarget() == {"FINISHED"}, bpy.context.scene.rigless.status
-    print(f"skinned: {FRAMES} frames in {time.monotonic() - start:.2f} s")
+    expected = retarget_beside_the_cli(addon, server, scene_pair, cli, shared, tmp_path, "AUTO")
     job = addon.last_job
     assert job.result.output == "SKINNED" and job.result.skin_error < 1e-3
     print(f"skin: {skin_bones_message(job)}")

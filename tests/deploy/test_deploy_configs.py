@@ -35,6 +35,7 @@ import shutil
 import signal
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any, Iterator
@@ -42,7 +43,9 @@ from typing import Any, Iterator
 import pytest
 import yaml
 
-REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "testing"))
+from pytest_support import REPO, build_dir, missing  # noqa: E402
+
 DEPLOY = REPO / "deploy"
 K8S = DEPLOY / "k8s"
 HAPROXY_CFG = DEPLOY / "haproxy" / "haproxy.cfg"
@@ -50,23 +53,10 @@ PROMETHEUS = DEPLOY / "prometheus"
 DASHBOARD = DEPLOY / "grafana" / "rigless-dashboard.json"
 ADAPTER = K8S / "prometheus-adapter" / "rigless-adapter-config.yaml"
 OVERLAYS = {"dev": "rigless-dev", "prod": "rigless"}
-CI = os.environ.get("CI") == "true"
 GRPC_PORT, METRICS_PORT = 50051, 9090
 SERVER_UID = 10001  # the Dockerfile's USER
 # Prometheus' own series, not exported by the server: allowed in expressions.
 PROMETHEUS_SYNTHETIC = {"up"}
-
-
-def missing(message: str) -> None:
-    """Skips the calling test; under CI=true fails it (CI installs these tools)."""
-    if CI:
-        pytest.fail(f"{message} (CI=true: scripts/install-deps installs it)")
-    pytest.skip(message)
-
-
-def build_dir() -> Path:
-    path = Path(os.environ.get("RIGLESS_BUILD_DIR", "build/release"))
-    return path if path.is_absolute() else REPO / path
 
 
 # ---------------------------------------------------------------------------------------

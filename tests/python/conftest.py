@@ -25,8 +25,9 @@ from typing import Any, Iterator
 import grpc
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
-CI = os.environ.get("CI") == "true"
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "testing"))
+from pytest_support import REPO, build_dir, missing  # noqa: E402
+
 PROTOS = ("rigless/v1/rigless.proto", "google/rpc/status.proto")
 MODEL = REPO / "models" / "tiny" / "model.safetensors"
 GRACE_SECONDS = 5  # --grace: a drain with nothing in flight takes milliseconds
@@ -43,19 +44,6 @@ SERVER_LIMITS = {
     "max-streams": 4,
 }
 REPLICA = "pytest-replica"
-
-
-def missing(message: str) -> None:
-    """Skips the calling test (fails it under CI=true, where everything must be present)."""
-    if CI:
-        pytest.fail(f"{message} under CI")
-    pytest.skip(message)
-
-
-def build_dir() -> Path:
-    """$RIGLESS_BUILD_DIR (relative paths are taken from the repository root) or build/release."""
-    path = Path(os.environ.get("RIGLESS_BUILD_DIR", "build/release"))
-    return path if path.is_absolute() else REPO / path
 
 
 # ---------------------------------------------------------------------------------------
