@@ -1,4 +1,4 @@
-// Single-thread per-frame benchmark of Retargeter::Transfer, stage by stage, plus
+// Single-thread per-frame benchmark of Retargeter::RetargetFrame, stage by stage, plus
 // prepare time, wire coding and an sgemm reference. Prints one JSON object per line.
 //
 //   rigless_frame_bench --weights W [--source-faces 1500,5000] [--target-vertices 10000,100000]
@@ -259,9 +259,9 @@ std::vector<rigless::Vertices> FrameRows(const Flags& flags, const char* kernels
   std::vector<rigless::Vertices> outputs;
   for (int f = 0; f <= frames; ++f) {
     const rigless::Vertices posed = source.frame(f);
-    rigless::TransferTimings tt;
+    rigless::FrameTimings tt;
     auto t0 = Clock::now();
-    auto out = retargeter.Transfer(src, posed, target, {}, &tt);
+    auto out = retargeter.RetargetFrame(src, posed, target, {}, &tt);
     const double wall = Since(t0);
     if (!out.ok()) Die(out.status());
     if (keep) outputs.push_back(*std::move(out));
@@ -394,7 +394,8 @@ void DracoRows(const rigless::Mesh& source_mesh, const rigless::Mesh& m) {
 int main(int argc, char** argv) {
   Flags flags;
   CLI::App app(
-      "Single-thread per-frame benchmark of Retargeter::Transfer, stage by stage, plus prepare "
+      "Single-thread per-frame benchmark of Retargeter::RetargetFrame, stage by stage, plus "
+      "prepare "
       "time, wire coding and an sgemm reference; one JSON object per line.",
       "rigless_frame_bench");
   app.add_option("--weights", flags.weights, "the model (safetensors)")->required();

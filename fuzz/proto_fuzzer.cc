@@ -78,7 +78,7 @@ const rigless::Vertices& StandInTarget() {
   return *target;
 }
 
-// ToTransferOptions's checks, then the filter a stream builds from them.
+// ToFrameOptions's checks, then the filter a stream builds from them.
 bool TransferOptionsOk(const v1::TransferOptions& options) {
   if (options.refine_iterations() > kMaxRefineIterations) return false;
   if (!(options.temporal_smoothing() >= 0 && options.temporal_smoothing() <= 0.95f)) return false;

@@ -40,6 +40,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
@@ -221,16 +222,6 @@ std::string NonFinite(const float* data, py::ssize_t vertices) {
     }
   }
   return "";
-}
-
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
-bool IsPlainMesh(const fs::path& path) {
-  const std::string ext = Lower(path.extension().string());
-  return ext == ".obj" || ext == ".ply" || ext == ".off" || ext == ".stl";
 }
 
 double Height(const Vertices& v) {
@@ -541,7 +532,7 @@ std::shared_ptr<PyMotion> MotionFromFolder(const fs::path& path,
                                            const std::optional<fs::path>& rest_path) {
   std::vector<fs::path> files;
   for (const auto& entry : fs::directory_iterator(path)) {
-    if (entry.is_regular_file() && IsPlainMesh(entry.path())) files.push_back(entry.path());
+    if (entry.is_regular_file() && IsMeshFile(entry.path())) files.push_back(entry.path());
   }
   std::sort(files.begin(), files.end());
   if (files.empty()) {
@@ -582,7 +573,7 @@ std::shared_ptr<PyMesh> LoadMeshFile(const fs::path& path, int draco_bits) {
   absl::StatusOr<Mesh> mesh;
   {
     py::gil_scoped_release release;
-    if (IsPlainMesh(path)) {
+    if (IsMeshFile(path)) {
       mesh = ReadMesh(path);
     } else {
       absl::StatusOr<Character> c = LoadCharacter(path);
@@ -748,7 +739,7 @@ std::shared_ptr<PyPartSkin> FitSkin(const py::handle& target, const PySkinning& 
 
 py::dict WriteSkinned(const py::handle& target, const PyPartSkin& skin, const fs::path& output) {
   SkinTarget t = TargetOf(target);
-  const std::string ext = Lower(output.extension().string());
+  const std::string ext = absl::AsciiStrToLower(output.extension().string());
   if (!IsSkinnedOutputExtension(ext)) {
     RaiseInvalid(absl::StrCat(output.string(), ": unknown extension '", ext, "'; write ",
                               kSkinnedOutputExtensions),
@@ -1907,7 +1898,7 @@ out unless drop_held_props=False.
          const std::optional<fs::path>& rest) {
         std::error_code error;
         if (fs::is_directory(path, error)) return MotionFromFolder(path, rest);
-        if (Lower(path.extension().string()) == ".bvh") {
+        if (absl::AsciiStrToLower(path.extension().string()) == ".bvh") {
           return MotionFromBvh(path, frames, fps, times);
         }
         return MotionFromCharacter(LoadCharacterFile(path, true, {}), clip, frames, fps, times);

@@ -9,64 +9,26 @@
 #include <thread>
 #include <vector>
 
+#include "tests/testing/preparation_gate.h"
+
 namespace rigless::server {
 namespace {
 
 using std::chrono::milliseconds;
 
-// A builder held at a gate: a test decides when a preparation may finish, and sees whether
-// its control asked it to stop.
-class GatedBuilder {
+// A builder whose preparations wait at a gate (tests/testing/preparation_gate.h) until the
+// test opens it, or until their control asks them to stop.
+class GatedBuilder : public testing::PreparationGate {
  public:
   MeshCache::Builder Make() {
     return [this](const std::string& id, const std::string&, const PrepareControl& control)
                -> absl::StatusOr<std::shared_ptr<const PreparedMesh>> {
-      {
-        std::unique_lock<std::mutex> lock(mutex_);
-        ++started_;
-        changed_.notify_all();
-      }
-      for (;;) {
-        if (absl::Status s = control.Check(); !s.ok()) {
-          std::lock_guard<std::mutex> lock(mutex_);
-          stopped_.push_back(s);
-          changed_.notify_all();
-          return s;
-        }
-        std::unique_lock<std::mutex> lock(mutex_);
-        if (open_) break;
-        changed_.wait_for(lock, milliseconds(5));
-      }
+      if (absl::Status held = Hold(id, control); !held.ok()) return held;
       auto mesh = std::make_shared<PreparedMesh>();
       mesh->name = id;
       return mesh;
     };
   }
-  void Open() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    open_ = true;
-    changed_.notify_all();
-  }
-  void WaitStarted(int n) {
-    std::unique_lock<std::mutex> lock(mutex_);
-    changed_.wait(lock, [&] { return started_ >= n; });
-  }
-  std::vector<absl::Status> WaitStopped(size_t n) {
-    std::unique_lock<std::mutex> lock(mutex_);
-    changed_.wait(lock, [&] { return stopped_.size() >= n; });
-    return stopped_;
-  }
-  int started() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return started_;
-  }
-
- private:
-  std::mutex mutex_;
-  std::condition_variable changed_;
-  bool open_ = false;
-  int started_ = 0;
-  std::vector<absl::Status> stopped_;
 };
 
 // What a caller got.

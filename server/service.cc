@@ -225,8 +225,8 @@ grpc::Status CheckPair(const std::string& source_id, const std::string& target_i
   return CheckMeshId(target_id, "target_mesh_id");
 }
 
-grpc::Status ToTransferOptions(const v1::TransferOptions& in, int max_refine_iterations,
-                               TransferOptions* out) {
+grpc::Status ToFrameOptions(const v1::TransferOptions& in, int max_refine_iterations,
+                            FrameOptions* out) {
   if (in.refine_iterations() > static_cast<uint32_t>(max_refine_iterations)) {
     return InvalidRequest(absl::StrCat("options.refine_iterations is ", in.refine_iterations(),
                                        "; at most ", max_refine_iterations),
@@ -246,7 +246,7 @@ grpc::Status ToTransferOptions(const v1::TransferOptions& in, int max_refine_ite
 // frames; a pose far outside it is sent raw, never clamped.
 QuantizationBox TargetBox(const PreparedMesh& target) { return BoxAround(target.mesh.vertices); }
 
-void CopyTimings(const TransferTimings& t, double queue, double decode, double encode,
+void CopyTimings(const FrameTimings& t, double queue, double decode, double encode,
                  v1::StageTimings* out) {
   out->set_queue(queue);
   out->set_decode(decode);
@@ -260,7 +260,7 @@ void CopyTimings(const TransferTimings& t, double queue, double decode, double e
 // One frame through decode → Retargeter::Transfer → encode. `index` names the frame in
 // errors (and in the detail, so a client can resume).
 grpc::Status RunFrame(RetargetService& service, const PreparedMesh& source,
-                      const PreparedMesh& target, const TransferOptions& options,
+                      const PreparedMesh& target, const FrameOptions& options,
                       const v1::EncodedPositions& positions, uint64_t index, FrameDecoder& decoder,
                       FrameEncoder& encoder, double queue_seconds, v1::EncodedPositions* out,
                       v1::StageTimings* timings) {
@@ -285,9 +285,9 @@ grpc::Status RunFrame(RetargetService& service, const PreparedMesh& source,
     return frame_error(absl::StrCat("frame ", index, ": ", posed.status().message()));
   const double decode_seconds = Since(start);
 
-  TransferTimings t;
+  FrameTimings t;
   absl::StatusOr<Vertices> result =
-      service.retargeter().Transfer(source, *posed, target, options, &t);
+      service.retargeter().RetargetFrame(source, *posed, target, options, &t);
   if (!result.ok()) {
     return frame_error(absl::StrCat("frame ", index, ": ", result.status().message()));
   }
@@ -367,7 +367,7 @@ grpc::Status MakeTargetEncoder(const PreparedMesh& target, const v1::TransferOpt
 // a stream the temporal filter. `stream` also allows delta coding of the results and names
 // the fields "header.…" in errors.
 struct TransferSetup {
-  TransferOptions options;
+  FrameOptions options;
   std::optional<FrameDecoder> decoder;
   std::optional<FrameEncoder> encoder;
   std::optional<PartTransformFilter> filter;  // options.filter points here
@@ -380,7 +380,7 @@ grpc::Status SetUpTransfer(const RetargetService& service, const PreparedMesh& t
                            bool stream, TransferSetup* out, v1::QuantizationBox* target_box,
                            v1::FrameCoding* target_coding) {
   if (grpc::Status s =
-          ToTransferOptions(options, service.options().max_refine_iterations, &out->options);
+          ToFrameOptions(options, service.options().max_refine_iterations, &out->options);
       !s.ok()) {
     return s;
   }
@@ -802,9 +802,9 @@ class StreamReactor final
   // worker and the StreamStarted answer.
   void Begin(const v1::StreamHeader& header) {
     header_ = header;
-    TransferOptions checked;
+    FrameOptions checked;
     if (grpc::Status s =
-            ToTransferOptions(header.options(), service_.options().max_refine_iterations, &checked);
+            ToFrameOptions(header.options(), service_.options().max_refine_iterations, &checked);
         !s.ok()) {
       return Done(s);
     }
@@ -990,9 +990,9 @@ grpc::ServerUnaryReactor* RetargetService::Transfer(grpc::CallbackServerContext*
       return InvalidRequest("Transfer takes raw or quantised key frames, not deltas",
                             "source_positions.encoding");
     }
-    TransferOptions options;
+    FrameOptions options;
     if (grpc::Status s =
-            ToTransferOptions(request->options(), options_.max_refine_iterations, &options);
+            ToFrameOptions(request->options(), options_.max_refine_iterations, &options);
         !s.ok()) {
       return s;
     }

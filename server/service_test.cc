@@ -15,6 +15,7 @@
 #include <fstream>
 #include <limits>
 #include <mutex>
+#include <numeric>
 #include <sstream>
 #include <thread>
 #include <vector>
@@ -26,6 +27,7 @@
 #include "core/skinning/rotation.h"
 #include "rigless/v1/rigless.grpc.pb.h"
 #include "server/server.h"
+#include "tests/testing/preparation_gate.h"
 #include "tests/testing/shared_assets.h"
 #include "tests/testing/test_meshes.h"
 #include "wire/wire.h"
@@ -71,7 +73,7 @@ Vertices Reference(const RiglessServer& server, const MeshRef& source, const Ver
                    const MeshRef& target) {
   auto src = *server.service().retargeter().PrepareMesh(source.mesh, "s");
   auto tgt = *server.service().retargeter().PrepareMesh(target.mesh, "t");
-  return *server.service().retargeter().Transfer(*src, posed, *tgt);
+  return *server.service().retargeter().RetargetFrame(*src, posed, *tgt);
 }
 
 // GET `path` from the metrics port; the whole answer, status line included.
@@ -119,6 +121,13 @@ TEST(ServiceTest, TransferMatchesCoreWithinTheWireQuantisation) {
       << "the target did not move";
 }
 
+// 0, 1, ..., n - 1: the frame indices a stream of n frames delivers, in order.
+std::vector<uint64_t> FrameIndices(int n) {
+  std::vector<uint64_t> indices(n);
+  std::iota(indices.begin(), indices.end(), uint64_t{0});
+  return indices;
+}
+
 TEST(ServiceTest, StreamDeliversEveryFrameInOrderAndHitsTheCache) {
   auto server = StartServer();
   ASSERT_NE(server, nullptr);
@@ -142,8 +151,7 @@ TEST(ServiceTest, StreamDeliversEveryFrameInOrderAndHitsTheCache) {
       },
       &stats);
   ASSERT_TRUE(status.ok()) << status;
-  ASSERT_EQ(seen.size(), static_cast<size_t>(frames));
-  for (int i = 0; i < frames; ++i) EXPECT_EQ(seen[i], static_cast<uint64_t>(i));
+  EXPECT_EQ(seen, FrameIndices(frames));  // every frame, once, in order
   EXPECT_EQ(stats.resumes, 0u);
   EXPECT_EQ(stats.replicas, std::vector<std::string>{"test-replica"});
   const Vertices expected =
@@ -914,57 +922,14 @@ class PoolGate {
   bool released_ = false;
 };
 
-// A prepare_hook that holds every preparation until Release, unless its control stops it
-// first (the call's client gone, the deadline); it records how each one ended.
-class PrepareGate {
- public:
-  // `only`: hold only the preparation of this mesh id (empty: every one).
-  explicit PrepareGate(std::string only = {}) : only_(std::move(only)) {}
-
-  std::function<absl::Status(const std::string&, const PrepareControl&)> Hook() {
-    return [this](const std::string& id, const PrepareControl& control) -> absl::Status {
-      if (!only_.empty() && id != only_) return absl::OkStatus();
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        ++started_;
-        changed_.notify_all();
-      }
-      for (;;) {
-        if (absl::Status s = control.Check(); !s.ok()) {
-          std::lock_guard<std::mutex> lock(mutex_);
-          stopped_.push_back(s);
-          changed_.notify_all();
-          return s;
-        }
-        std::unique_lock<std::mutex> lock(mutex_);
-        if (released_) return absl::OkStatus();
-        changed_.wait_for(lock, std::chrono::milliseconds(5));
-      }
-    };
-  }
-  void Release() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    released_ = true;
-    changed_.notify_all();
-  }
-  void WaitStarted(int n) {
-    std::unique_lock<std::mutex> lock(mutex_);
-    changed_.wait(lock, [&] { return started_ >= n; });
-  }
-  absl::Status WaitStopped() {
-    std::unique_lock<std::mutex> lock(mutex_);
-    changed_.wait(lock, [&] { return !stopped_.empty(); });
-    return stopped_.front();
-  }
-
- private:
-  const std::string only_;
-  std::mutex mutex_;
-  std::condition_variable changed_;
-  int started_ = 0;
-  bool released_ = false;
-  std::vector<absl::Status> stopped_;
-};
+// A prepare_hook whose preparations wait at `gate` until the test opens it, unless their
+// control stops them first (the call's client gone, the deadline).
+std::function<absl::Status(const std::string&, const PrepareControl&)> HoldAt(
+    testing::PreparationGate& gate) {
+  return [&gate](const std::string& id, const PrepareControl& control) {
+    return gate.Hold(id, control);
+  };
+}
 
 grpc::Status RawUpload(v1::Retarget::Stub& stub, const MeshRef& mesh,
                        std::chrono::milliseconds deadline = std::chrono::seconds(60)) {
@@ -1029,11 +994,11 @@ TEST(ServicePrepareTest, FullPrepareQueueAnswersResourceExhaustedWithARetryHint)
   const MeshRef first = *Client::EncodeMesh(testing::StickFigure(3), "first");
   const MeshRef second =
       *Client::EncodeMesh(testing::Jittered(testing::StickFigure(3), 0.01f, 5), "second");
-  PrepareGate held(first.id);
+  testing::PreparationGate held(first.id);
   ServerOptions options = TestOptions();
   options.prepare.threads = 1;
   options.prepare.queue_capacity = 0;
-  options.prepare_hook = held.Hook();
+  options.prepare_hook = HoldAt(held);
   auto server = StartServer(options);
   ASSERT_NE(server, nullptr);
   auto client = Connect(*server);
@@ -1055,7 +1020,7 @@ TEST(ServicePrepareTest, FullPrepareQueueAnswersResourceExhaustedWithARetryHint)
   EXPECT_TRUE(client->Transfer(f.source, f.source.mesh.vertices, f.target).ok());
   std::thread release([&] {
     std::this_thread::sleep_for(std::chrono::milliseconds(300));
-    held.Release();
+    held.Open();
   });
   // The client library honours the hint and retries until the queue has room.
   EXPECT_TRUE(client->EnsureMeshes({&second}, second.id).ok());
@@ -1070,16 +1035,16 @@ TEST(ServicePrepareTest, FullPrepareQueueAnswersResourceExhaustedWithARetryHint)
 // An upload whose client gives up while its mesh is being prepared: the preparation stops
 // (it is not finished for nobody) and is counted as cancelled; nothing is cached.
 TEST(ServicePrepareTest, PreparationStopsWhenItsCallerHasGone) {
-  PrepareGate gate;
+  testing::PreparationGate gate;
   ServerOptions options = TestOptions();
-  options.prepare_hook = gate.Hook();
+  options.prepare_hook = HoldAt(gate);
   auto server = StartServer(options);
   ASSERT_NE(server, nullptr);
   auto stub = RawStub(*server);
   Fixture f;
   grpc::Status s = RawUpload(*stub, f.source, std::chrono::milliseconds(300));
   EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
-  const absl::Status stopped = gate.WaitStopped();
+  const absl::Status stopped = gate.WaitStopped(1).front();
   EXPECT_TRUE(absl::IsCancelled(stopped)) << stopped;
   std::string metrics;
   for (int i = 0; i < 200; ++i) {
@@ -1095,10 +1060,10 @@ TEST(ServicePrepareTest, PreparationStopsWhenItsCallerHasGone) {
 // --prepare-timeout: a preparation that does not finish in time ends with DEADLINE_EXCEEDED
 // (LIMIT_EXCEEDED naming the limit), and the replica keeps serving.
 TEST(ServicePrepareTest, PreparationPastItsDeadlineIsRefused) {
-  PrepareGate gate;  // never released: only the deadline ends the preparation
+  testing::PreparationGate gate;  // never released: only the deadline ends the preparation
   ServerOptions options = TestOptions();
   options.prepare.timeout = std::chrono::milliseconds(300);
-  options.prepare_hook = gate.Hook();
+  options.prepare_hook = HoldAt(gate);
   auto server = StartServer(options);
   ASSERT_NE(server, nullptr);
   auto stub = RawStub(*server);
@@ -1116,9 +1081,9 @@ TEST(ServicePrepareTest, PreparationPastItsDeadlineIsRefused) {
 // Concurrent uploads of one mesh, and a stream needing that mesh rebuilt, share one
 // preparation.
 TEST(ServicePrepareTest, ConcurrentUploadsOfOneMeshPrepareItOnce) {
-  PrepareGate gate;
+  testing::PreparationGate gate;
   ServerOptions options = TestOptions();
-  options.prepare_hook = gate.Hook();
+  options.prepare_hook = HoldAt(gate);
   auto server = StartServer(options);
   ASSERT_NE(server, nullptr);
   Fixture f;
@@ -1132,7 +1097,7 @@ TEST(ServicePrepareTest, ConcurrentUploadsOfOneMeshPrepareItOnce) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   ASSERT_EQ(server->service().calls_in_flight(), 3);
-  gate.Release();
+  gate.Open();
   for (std::thread& t : uploads) t.join();
   for (const grpc::Status& r : results) EXPECT_TRUE(r.ok()) << r.error_message();
   EXPECT_EQ(server->cache().stats().builds, 1u);
@@ -1174,8 +1139,7 @@ TEST(ServiceResumeTest, ReplicaLostMidStreamLosesAndDuplicatesNoFrame) {
       },
       &stats);
   ASSERT_TRUE(status.ok()) << status;
-  ASSERT_EQ(seen.size(), static_cast<size_t>(frames));
-  for (int i = 0; i < frames; ++i) EXPECT_EQ(seen[i], static_cast<uint64_t>(i));
+  EXPECT_EQ(seen, FrameIndices(frames));  // every frame, once, in order
   EXPECT_GE(stats.resumes, 1u);
   EXPECT_EQ(stats.reuploads, 2u);  // the fresh replica had neither mesh
   ASSERT_NE(second, nullptr);

@@ -14,7 +14,7 @@ namespace {
 
 class ModelPredictor : public Predictor {
  public:
-  ModelPredictor(PreparedMeshCache cache, std::string weights, TransferOptions options,
+  ModelPredictor(PreparedMeshCache cache, std::string weights, FrameOptions options,
                  std::optional<PartTransformFilter> filter, float smoothing)
       : cache_(std::move(cache)),
         weights_(std::move(weights)),
@@ -40,12 +40,12 @@ class ModelPredictor : public Predictor {
     RIGLESS_ASSIGN_OR_RETURN(
         std::shared_ptr<const PreparedMesh> target,
         cache_.Get(request.eval_case.target_rest, request.target_rest, "target rest"));
-    TransferOptions options = options_;
+    FrameOptions options = options_;
     options.filter = filter_ ? &*filter_ : nullptr;
     Prediction prediction;
     RIGLESS_ASSIGN_OR_RETURN(
         prediction.target_posed,
-        cache_.retargeter().Transfer(*source, request.source_posed, *target, options));
+        cache_.retargeter().RetargetFrame(*source, request.source_posed, *target, options));
     prediction.source_rest_parts = source->PartIds();
     prediction.target_rest_parts = target->PartIds();
     return prediction;
@@ -54,7 +54,7 @@ class ModelPredictor : public Predictor {
  private:
   PreparedMeshCache cache_;
   std::string weights_;
-  TransferOptions options_;
+  FrameOptions options_;
   std::optional<PartTransformFilter> filter_;
   float smoothing_;
 };
@@ -92,7 +92,7 @@ absl::StatusOr<std::unique_ptr<Predictor>> MakeModelPredictor(
         filter, PartTransformFilter::Create({.smoothing = options.temporal_smoothing,
                                              .speed_scale = options.temporal_speed_scale}));
   }
-  TransferOptions transfer;
+  FrameOptions transfer;
   transfer.use_decoder = options.use_decoder;
   transfer.refine.iterations = options.refine_iterations;
   RIGLESS_ASSIGN_OR_RETURN(PreparedMeshCache cache, PreparedMeshCache::Load(weights));

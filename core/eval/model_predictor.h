@@ -45,11 +45,11 @@ struct ModelPredictorOptions {
   // false: the analytic baseline (T̂ = Tˢ, no decoder). Default true: the model.
   bool use_decoder = true;
   // > 0 refines the part transforms on the target proxy before LBS
-  // (TransferOptions::refine, core/retarget/refine.h, its other options at their
+  // (FrameOptions::refine, core/retarget/refine.h, its other options at their
   // defaults); the name then reads "model+refineN:WEIGHTS". Default 0: off.
   int refine_iterations = 0;
   // TemporalFilterOptions::smoothing of a per-stream PartTransformFilter on the
-  // final part transforms (TransferOptions::filter), restarted by BeginStream; the
+  // final part transforms (FrameOptions::filter), restarted by BeginStream; the
   // name then reads "model+filterS:WEIGHTS". Default 0: off.
   float temporal_smoothing = 0;
   float temporal_speed_scale = TemporalFilterOptions{}.speed_scale;  // its speed_scale

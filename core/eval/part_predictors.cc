@@ -10,8 +10,8 @@
 #include "absl/strings/str_cat.h"
 #include "core/base/status_macros.h"
 #include "core/eval/model_predictor.h"
-#include "core/eval/part_transfer.h"
 #include "core/eval/parts_library.h"
+#include "core/eval/rigid_part_motion.h"
 #include "core/io/mesh_io.h"
 #include "core/retarget/temporal_filter.h"
 
@@ -30,11 +30,11 @@ using PartsFunction =
 // Per-part rigid transfer with parts from `parts_of`, computed once per rest mesh file.
 // With `self_fit` the target is moved by its own ground-truth motion (read from
 // EvalCase::target_posed) instead of the source's.
-class PartTransferPredictor final : public Predictor {
+class RigidPartMotionPredictor final : public Predictor {
  public:
-  PartTransferPredictor(std::string name, PartsFunction parts_of, bool self_fit,
-                        PartTransferOptions transfer_options,
-                        std::optional<PartTransformFilter> filter)
+  RigidPartMotionPredictor(std::string name, PartsFunction parts_of, bool self_fit,
+                           RigidPartMotionOptions transfer_options,
+                           std::optional<PartTransformFilter> filter)
       : name_(std::move(name)),
         parts_of_(std::move(parts_of)),
         self_fit_(self_fit),
@@ -54,7 +54,7 @@ class PartTransferPredictor final : public Predictor {
                              PartsOf(c, Role::kTarget, c.target_rest, request.target_rest));
     prediction.target_rest_parts = *target_parts;
     if (self_fit_) {
-      RIGLESS_ASSIGN_OR_RETURN(const PartTransfer* transfer,
+      RIGLESS_ASSIGN_OR_RETURN(const RigidPartMotion* transfer,
                                TransferFor(c.target_rest, request.target_rest, target_parts,
                                            c.target_rest, request.target_rest, target_parts));
       // The bound reads the answer on purpose: its own posed target is the "source".
@@ -65,7 +65,7 @@ class PartTransferPredictor final : public Predictor {
     RIGLESS_ASSIGN_OR_RETURN(const Parts source_parts,
                              PartsOf(c, Role::kSource, c.source_rest, request.source_rest));
     prediction.source_rest_parts = *source_parts;
-    RIGLESS_ASSIGN_OR_RETURN(const PartTransfer* transfer,
+    RIGLESS_ASSIGN_OR_RETURN(const RigidPartMotion* transfer,
                              TransferFor(c.source_rest, request.source_rest, source_parts,
                                          c.target_rest, request.target_rest, target_parts));
     RIGLESS_ASSIGN_OR_RETURN(prediction.target_posed, Pose(*transfer, request.source_posed));
@@ -88,17 +88,17 @@ class PartTransferPredictor final : public Predictor {
   }
 
   // Frames of a clip, and consecutive cases of one pair, reuse the last transfer.
-  absl::StatusOr<const PartTransfer*> TransferFor(const std::filesystem::path& source_path,
-                                                  const Mesh& source_rest,
-                                                  const Parts& source_parts,
-                                                  const std::filesystem::path& target_path,
-                                                  const Mesh& target_rest,
-                                                  const Parts& target_parts) {
+  absl::StatusOr<const RigidPartMotion*> TransferFor(const std::filesystem::path& source_path,
+                                                     const Mesh& source_rest,
+                                                     const Parts& source_parts,
+                                                     const std::filesystem::path& target_path,
+                                                     const Mesh& target_rest,
+                                                     const Parts& target_parts) {
     if (!transfer_ || transfer_source_ != source_path || transfer_target_ != target_path) {
       transfer_.reset();
-      RIGLESS_ASSIGN_OR_RETURN(PartTransfer transfer,
-                               PartTransfer::Create(source_rest, *source_parts, target_rest,
-                                                    *target_parts, transfer_options_));
+      RIGLESS_ASSIGN_OR_RETURN(RigidPartMotion transfer,
+                               RigidPartMotion::Create(source_rest, *source_parts, target_rest,
+                                                       *target_parts, transfer_options_));
       transfer_.emplace(std::move(transfer));
       transfer_source_ = source_path;
       transfer_target_ = target_path;
@@ -106,7 +106,7 @@ class PartTransferPredictor final : public Predictor {
     return &*transfer_;
   }
 
-  absl::StatusOr<Vertices> Pose(const PartTransfer& transfer, const Vertices& source_posed) {
+  absl::StatusOr<Vertices> Pose(const RigidPartMotion& transfer, const Vertices& source_posed) {
     RIGLESS_ASSIGN_OR_RETURN(PartTransforms motion, transfer.FitSource(source_posed));
     if (filter_) {
       RIGLESS_ASSIGN_OR_RETURN(motion, filter_->Apply(motion));
@@ -117,10 +117,10 @@ class PartTransferPredictor final : public Predictor {
   std::string name_;
   PartsFunction parts_of_;
   bool self_fit_;
-  PartTransferOptions transfer_options_;
+  RigidPartMotionOptions transfer_options_;
   std::optional<PartTransformFilter> filter_;
   std::map<std::filesystem::path, Parts> parts_;
-  std::optional<PartTransfer> transfer_;
+  std::optional<RigidPartMotion> transfer_;
   std::filesystem::path transfer_source_, transfer_target_;
 };
 
@@ -147,9 +147,9 @@ absl::StatusOr<std::unique_ptr<Predictor>> Make(const char* base,
         filter, PartTransformFilter::Create({.smoothing = options.temporal_smoothing,
                                              .speed_scale = options.temporal_speed_scale}));
   }
-  return std::unique_ptr<Predictor>(std::make_unique<PartTransferPredictor>(
+  return std::unique_ptr<Predictor>(std::make_unique<RigidPartMotionPredictor>(
       Name(base, options, argument), std::move(parts_of), self_fit,
-      PartTransferOptions{.smooth_steps = options.smooth_steps}, std::move(filter)));
+      RigidPartMotionOptions{.smooth_steps = options.smooth_steps}, std::move(filter)));
 }
 
 }  // namespace

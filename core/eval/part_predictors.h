@@ -1,5 +1,5 @@
 // The part-transfer baselines of docs/evaluation.md: per-part rigid transfer
-// (core/eval/part_transfer.h) with parts from the ground truth (oracle), from
+// (core/eval/rigid_part_motion.h) with parts from the ground truth (oracle), from
 // nearest-vertex voting over a library of labelled characters (nn-parts), or from the
 // model with the target's own ground-truth motion (self-fit). The oracle and self-fit are
 // bounds, not methods: they read what a method may not (the *_parts files, target_posed).

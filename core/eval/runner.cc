@@ -12,8 +12,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/base/status_macros.h"
-#include "core/eval/part_transfer.h"
 #include "core/eval/report_json.h"
+#include "core/eval/rigid_part_motion.h"
 #include "core/io/mesh_io.h"
 
 namespace rigless {

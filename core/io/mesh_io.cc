@@ -520,6 +520,8 @@ class MeshExporter final : public omio::BaseExporter {
 
 }  // namespace
 
+bool IsMeshFile(const std::filesystem::path& path) { return SupportedExtension(path).has_value(); }
+
 absl::StatusOr<Mesh> ReadMesh(const std::filesystem::path& path) {
   const std::optional<std::string> ext = SupportedExtension(path);
   if (!ext) return UnknownExtension(path);

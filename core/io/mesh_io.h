@@ -53,6 +53,9 @@ namespace rigless {
 //                     vertices or no faces.
 absl::StatusOr<Mesh> ReadMesh(const std::filesystem::path& path);
 
+// True if `path` has one of the extensions above (any case): ReadMesh and WriteMesh take it.
+bool IsMeshFile(const std::filesystem::path& path);
+
 // Writes `mesh` to `path` (overwriting it), format by extension as above.
 //
 // Every vertex is written in order (including unreferenced ones) and every face

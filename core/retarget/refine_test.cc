@@ -260,11 +260,11 @@ TEST(RefineTest, TransferWithRefinementDoesNotStretchTheTarget) {
     if (frame(i, 1) > 0.9f) frame.row(i) = (r * frame.row(i).transpose()).transpose();
   }
 
-  TransferOptions plain;
-  TransferOptions refined = plain;
+  FrameOptions plain;
+  FrameOptions refined = plain;
   refined.refine.iterations = 4;
-  auto unrefined_out = (*retargeter)->Transfer(**source, frame, **target, plain);
-  auto refined_out = (*retargeter)->Transfer(**source, frame, **target, refined);
+  auto unrefined_out = (*retargeter)->RetargetFrame(**source, frame, **target, plain);
+  auto refined_out = (*retargeter)->RetargetFrame(**source, frame, **target, refined);
   ASSERT_TRUE(unrefined_out.ok()) << unrefined_out.status();
   ASSERT_TRUE(refined_out.ok()) << refined_out.status();
   const double before = EdgeTermOf(target_mesh, *unrefined_out);
@@ -273,7 +273,7 @@ TEST(RefineTest, TransferWithRefinementDoesNotStretchTheTarget) {
   EXPECT_GT((*refined_out - *unrefined_out).cwiseAbs().maxCoeff(), 0.0f);
 
   refined.refine.iterations = 0;
-  auto off = (*retargeter)->Transfer(**source, frame, **target, refined);
+  auto off = (*retargeter)->RetargetFrame(**source, frame, **target, refined);
   ASSERT_TRUE(off.ok());
   EXPECT_EQ((*off - *unrefined_out).cwiseAbs().maxCoeff(), 0.0f);
 }

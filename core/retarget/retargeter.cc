@@ -180,18 +180,18 @@ absl::StatusOr<std::shared_ptr<const PreparedMesh>> Retargeter::PrepareMesh(
   return std::shared_ptr<const PreparedMesh>(std::move(prepared));
 }
 
-absl::StatusOr<Vertices> Retargeter::Transfer(const PreparedMesh& source,
-                                              const Vertices& source_posed,
-                                              const PreparedMesh& target,
-                                              const TransferOptions& options,
-                                              TransferTimings* timings) const {
+absl::StatusOr<Vertices> Retargeter::RetargetFrame(const PreparedMesh& source,
+                                                   const Vertices& source_posed,
+                                                   const PreparedMesh& target,
+                                                   const FrameOptions& options,
+                                                   FrameTimings* timings) const {
   if (source_posed.rows() != source.mesh.num_vertices()) {
     return absl::InvalidArgumentError(
         absl::StrCat("posed frame of ", source.name, " has ", source_posed.rows(),
                      " vertices, its rest mesh has ", source.mesh.num_vertices()));
   }
-  TransferTimings local_timings;
-  TransferTimings& t = timings != nullptr ? *timings : local_timings;
+  FrameTimings local_timings;
+  FrameTimings& t = timings != nullptr ? *timings : local_timings;
 
   Clock::time_point start = Clock::now();
   const std::vector<int32_t>& gather = source.proxy.source_vertex;

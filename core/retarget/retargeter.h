@@ -1,13 +1,13 @@
 // The one entry point of pose transfer (docs/architecture.md):
 //
 //   PrepareMesh(mesh) -> PreparedMesh       once per rest mesh; immutable, cacheable
-//   Transfer(source, posed frame, target)   per frame
+//   RetargetFrame(source, posed frame, target)   per frame
 //
 // PrepareMesh validates the mesh, normalises it (bbox centre, Y height), builds
 // the network's proxy when the mesh exceeds the model's face budget, predicts
 // skinning weights W on the proxy, transfers them to every original vertex (loose
 // pieces take their body surface's weights: attached_pieces.h; top-k for LBS), and
-// encodes the rest mesh (part codes Z̄). Transfer runs only what
+// encodes the rest mesh (part codes Z̄). RetargetFrame runs only what
 // depends on the frame: the posed source proxy is gathered from the full frame,
 // its part codes Zˢ and analytic part transforms Tˢ are computed, the decoder
 // predicts the target's part transforms T̂, and LBS poses the full-resolution
@@ -85,7 +85,9 @@ struct PrepareControl {
   absl::Status Check() const { return check ? check() : absl::OkStatus(); }
 };
 
-struct TransferOptions {
+// The options of one RetargetFrame call (one frame; the service builds them from a request's
+// v1::TransferOptions).
+struct FrameOptions {
   // false: the analytic baseline of docs/evaluation.md (T̂ = Tˢ, no decoder).
   bool use_decoder = true;
   // Inference-time refinement of the part transforms on the target's proxy
@@ -93,17 +95,17 @@ struct TransferOptions {
   // iterations 0: off. Applies to the analytic transforms too.
   RefineOptions refine = {};
   // Per-stream temporal smoothing of the final part transforms (after refinement),
-  // owned by the caller and updated by every Transfer that gets it. Default null: off.
+  // owned by the caller and updated by every RetargetFrame that gets it. Default null: off.
   PartTransformFilter* filter = nullptr;
 };
 
-// Wall-clock seconds of the stages of one Transfer (for metrics and benchmarks).
-struct TransferTimings {
+// Wall-clock seconds of the stages of one RetargetFrame (for metrics and benchmarks).
+struct FrameTimings {
   double features = 0;  // gather + normalise the posed proxy, its normals
   double encoder = 0;   // Zˢ
   double kabsch = 0;    // Tˢ
   double decoder = 0;   // T̂
-  double refine = 0;    // TransferOptions::refine (0 when off)
+  double refine = 0;    // FrameOptions::refine (0 when off)
   double lbs = 0;       // full-resolution target
 };
 
@@ -140,9 +142,10 @@ class Retargeter {
   // vertex count or a coordinate that is not finite or beyond
   // RetargeterOptions::limits.max_abs_coordinate (names the vertex; ValidateFrame).
   // Thread-safe.
-  absl::StatusOr<Vertices> Transfer(const PreparedMesh& source, const Vertices& source_posed,
-                                    const PreparedMesh& target, const TransferOptions& options = {},
-                                    TransferTimings* timings = nullptr) const;
+  absl::StatusOr<Vertices> RetargetFrame(const PreparedMesh& source, const Vertices& source_posed,
+                                         const PreparedMesh& target,
+                                         const FrameOptions& options = {},
+                                         FrameTimings* timings = nullptr) const;
 
   const PoseTransferNetwork& network() const { return *network_; }
   int proxy_max_faces() const { return proxy_max_faces_; }

@@ -65,7 +65,7 @@ TEST(RetargeterTest, RestFrameGivesTheTargetRestUnderTheAnalyticBaseline) {
   auto t = retargeter->PrepareMesh(target, "target");
   ASSERT_TRUE(s.ok() && t.ok());
   absl::StatusOr<Vertices> out =
-      retargeter->Transfer(**s, source.vertices, **t, {.use_decoder = false});
+      retargeter->RetargetFrame(**s, source.vertices, **t, {.use_decoder = false});
   ASSERT_TRUE(out.ok()) << out.status();
   EXPECT_LT((*out - target.vertices).cwiseAbs().maxCoeff(), 1e-4f * Height(target));
 }
@@ -79,9 +79,9 @@ TEST(RetargeterTest, OutputKeepsTheTargetOrderAndUnitsThroughAProxy) {
   auto t = retargeter->PrepareMesh(target, "target");
   ASSERT_TRUE(s.ok() && t.ok());
   ASSERT_FALSE((*t)->proxy.identity);
-  TransferTimings timings;
+  FrameTimings timings;
   absl::StatusOr<Vertices> out =
-      retargeter->Transfer(**s, testing::BendUpperHalf(source, 0.6f), **t, {}, &timings);
+      retargeter->RetargetFrame(**s, testing::BendUpperHalf(source, 0.6f), **t, {}, &timings);
   ASSERT_TRUE(out.ok()) << out.status();
   ASSERT_EQ(out->rows(), target.num_vertices());
   EXPECT_TRUE(out->allFinite());
@@ -103,7 +103,7 @@ TEST(RetargeterTest, AgreesWithTheReferenceTransferWhenNoProxyIsNeeded) {
   ASSERT_TRUE(s.ok() && t.ok());
   ASSERT_TRUE((*s)->proxy.identity && (*t)->proxy.identity);
   const Vertices posed = testing::BendUpperHalf(source, 0.8f);
-  absl::StatusOr<Vertices> fast = retargeter->Transfer(**s, posed, **t);
+  absl::StatusOr<Vertices> fast = retargeter->RetargetFrame(**s, posed, **t);
   ASSERT_TRUE(fast.ok()) << fast.status();
 
   const Normalization ns = (*s)->normalization, nt = (*t)->normalization;
@@ -142,8 +142,8 @@ TEST(RetargeterTest, DecoderChangesTheAnalyticResult) {
   auto s = retargeter->PrepareMesh(mesh, "source");
   ASSERT_TRUE(s.ok());
   const Vertices posed = testing::BendUpperHalf(mesh, 0.7f);
-  auto with = retargeter->Transfer(**s, posed, **s, {.use_decoder = true});
-  auto without = retargeter->Transfer(**s, posed, **s, {.use_decoder = false});
+  auto with = retargeter->RetargetFrame(**s, posed, **s, {.use_decoder = true});
+  auto without = retargeter->RetargetFrame(**s, posed, **s, {.use_decoder = false});
   ASSERT_TRUE(with.ok() && without.ok());
   EXPECT_GT((*with - *without).cwiseAbs().maxCoeff(), 1e-6f);
 }
@@ -154,14 +154,14 @@ TEST(RetargeterTest, RejectsBadFramesAndMeshesWithNamedErrors) {
   auto s = retargeter->PrepareMesh(mesh, "walk source");
   ASSERT_TRUE(s.ok());
   Vertices short_frame = mesh.vertices.topRows(mesh.num_vertices() - 1);
-  absl::Status st = retargeter->Transfer(**s, short_frame, **s).status();
+  absl::Status st = retargeter->RetargetFrame(**s, short_frame, **s).status();
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(st.message().find("walk source"), std::string_view::npos) << st;
   EXPECT_NE(st.message().find(std::to_string(mesh.num_vertices() - 1)), std::string_view::npos);
 
   Vertices nan_frame = mesh.vertices;
   nan_frame(17, 1) = std::nanf("");
-  st = retargeter->Transfer(**s, nan_frame, **s).status();
+  st = retargeter->RetargetFrame(**s, nan_frame, **s).status();
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(st.message().find("vertex 17"), std::string_view::npos) << st;
 
@@ -169,7 +169,7 @@ TEST(RetargeterTest, RejectsBadFramesAndMeshesWithNamedErrors) {
   // a 1e31 coordinate used to come back as a target vertex at 5e30.
   Vertices far_frame = mesh.vertices;
   far_frame(5, 0) = 1e31f;
-  st = retargeter->Transfer(**s, far_frame, **s).status();
+  st = retargeter->RetargetFrame(**s, far_frame, **s).status();
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(st.message().find("walk source: vertex 5 has x coordinate 1e+31"),
             std::string_view::npos)

@@ -61,11 +61,11 @@ TEST(TemporalFilterClipTest, SmoothingLowersJitterAtASmallAccuracyCost) {
   auto run = [&](float smoothing, float speed_scale) {
     auto filter =
         *PartTransformFilter::Create({.smoothing = smoothing, .speed_scale = speed_scale});
-    TransferOptions options;
+    FrameOptions options;
     options.filter = &filter;
     std::vector<Vertices> out;
     for (const Vertices& posed : noisy)
-      out.push_back(*retargeter->Transfer(*prepared, posed, *prepared, options));
+      out.push_back(*retargeter->RetargetFrame(*prepared, posed, *prepared, options));
     SequenceQuality r;
     const double n = static_cast<double>(out[0].rows());
     for (int f = 0; f < frames; ++f) r.error += (out[f] - truth[f]).rowwise().norm().sum() / n;

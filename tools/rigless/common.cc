@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdlib>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "core/base/read_file.h"
@@ -61,18 +62,8 @@ absl::StatusOr<SourceMotion> LoadBvhSource(const SourceFlags& flags, const fs::p
 
 }  // namespace
 
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
-bool IsPlainMesh(const fs::path& path) {
-  const std::string ext = Lower(path.extension().string());
-  return ext == ".obj" || ext == ".ply" || ext == ".off" || ext == ".stl";
-}
-
 absl::StatusOr<Mesh> LoadRest(const fs::path& path) {
-  if (IsPlainMesh(path)) return ReadMesh(path);
+  if (IsMeshFile(path)) return ReadMesh(path);
   RIGLESS_ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
   return std::move(character.rest);
 }
@@ -98,7 +89,7 @@ absl::StatusOr<SourceMotion> LoadSource(const SourceFlags& flags) {
   if (fs::is_directory(path)) {
     std::vector<fs::path> files;
     for (const auto& entry : fs::directory_iterator(path)) {
-      if (entry.is_regular_file() && IsPlainMesh(entry.path())) files.push_back(entry.path());
+      if (entry.is_regular_file() && IsMeshFile(entry.path())) files.push_back(entry.path());
     }
     std::sort(files.begin(), files.end());
     if (files.empty()) {
@@ -121,7 +112,7 @@ absl::StatusOr<SourceMotion> LoadSource(const SourceFlags& flags) {
     motion.description = absl::StrCat(path.filename().string(), " (", files.size(), " frames)");
     return motion;
   }
-  if (Lower(path.extension().string()) == ".bvh") return LoadBvhSource(flags, path);
+  if (absl::AsciiStrToLower(path.extension().string()) == ".bvh") return LoadBvhSource(flags, path);
   RIGLESS_ASSIGN_OR_RETURN(Character character, LoadCharacter(path));
   if (character.clips.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(path.string(), " has no animation clips"));

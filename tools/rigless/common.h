@@ -16,9 +16,6 @@
 
 namespace rigless::tool {
 
-std::string Lower(std::string s);
-// OBJ, PLY, OFF or STL: read with core/io/mesh_io.h, not as a character.
-bool IsPlainMesh(const std::filesystem::path& path);
 // The rest mesh of a plain mesh or of a character file.
 absl::StatusOr<Mesh> LoadRest(const std::filesystem::path& path);
 

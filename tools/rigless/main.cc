@@ -31,6 +31,7 @@
 #include <thread>
 #include <vector>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "cli/cli.h"
@@ -146,7 +147,7 @@ absl::StatusOr<OutputPlan> PlanOutput(const RetargetFlags& flags) {
   plan.influences = flags.influences;
   const std::string& mode = flags.output_mode;
   const fs::path out(plan.path);
-  const std::string ext = Lower(out.extension().string());
+  const std::string ext = absl::AsciiStrToLower(out.extension().string());
   std::error_code error;
   if (ext.empty() || fs::is_directory(out, error) || plan.path.back() == '/') {
     plan.kind = OutputPlan::Kind::kObjFolder;
@@ -187,7 +188,7 @@ struct TargetAsset {
 absl::StatusOr<TargetAsset> LoadTarget(const fs::path& path) {
   TargetAsset target;
   target.path = path;
-  if (IsPlainMesh(path)) {
+  if (IsMeshFile(path)) {
     RIGLESS_ASSIGN_OR_RETURN(target.rest, ReadMesh(path));
     target.sources = SourcesForPlainMesh(target.rest, path.stem().string());
     return target;
@@ -447,7 +448,7 @@ absl::Status Skinning(const SkinningFlags& flags) {
   std::vector<int> parts(skinning.dominant_part().begin(), skinning.dominant_part().end());
   const std::vector<render::Rgb8> colors = render::PartColors(parts);
   const std::string& out = flags.out;
-  const std::string ext = Lower(fs::path(out).extension().string());
+  const std::string ext = absl::AsciiStrToLower(fs::path(out).extension().string());
   if (ext == ".ply") {
     RIGLESS_RETURN_IF_ERROR(WriteColoredPly(out, mesh, colors));
   } else if (ext == ".png") {

@@ -1,5 +1,6 @@
-// Per-part rigid transfer with hard parts: the transfer shared by the oracle, nn-parts
-// and self-fit baselines (docs/evaluation.md, "Part-transfer baselines").
+// Per-part rigid motion with hard parts: how the oracle, nn-parts and self-fit baselines
+// move a target, one rigid map per part fitted on the source (docs/evaluation.md,
+// "Part-transfer baselines").
 //
 // Given per-vertex part ids on a source and a target rest mesh, every part k of the
 // source gets the rigid fit of its vertices, rest → posed (Kabsch, det R = +1:
@@ -16,7 +17,7 @@
 // meshes, nearest by the distance between the target's part centroids in the normalised
 // target (ties: lower id); it is still applied about the part's own centroid c_k.
 //
-// With TransferOptions::smooth_steps = S > 0 the target's one-hot parts are diffused S
+// With RigidPartMotionOptions::smooth_steps = S > 0 the target's one-hot parts are diffused S
 // times over its mesh edges (DiffuseWeights) and every vertex blends the part maps by the
 // diffused weights (LBS, articulation.h), separating tearing at part borders from
 // placement.
@@ -49,7 +50,7 @@ absl::StatusOr<DenseWeights> DiffuseWeights(const Faces& faces, DenseWeights wei
 // The number of distinct ids in `parts` (parts used by a character).
 int CountPartsUsed(absl::Span<const int32_t> parts);
 
-struct PartTransferOptions {
+struct RigidPartMotionOptions {
   // Diffusion rounds of the target's one-hot parts before the blend; 0 (default): every
   // vertex moves with its own part only.
   int smooth_steps = 0;
@@ -58,18 +59,18 @@ struct PartTransferOptions {
 // Everything of one (source rest, target rest, parts) triple that does not depend on a
 // frame: built once per case or clip, then any number of frames. Immutable after Create;
 // FitSource and PoseTarget may run from many threads at once.
-class PartTransfer {
+class RigidPartMotion {
  public:
   // `source_parts` (N_s) and `target_parts` (N_t) are per-vertex part ids ≥ 0, in the rest
   // meshes' vertex order. Errors: InvalidArgument if a parts vector's length differs
   // from its mesh, an id is negative, a rest mesh fails ComputeNormalization (no
   // vertices, non-finite, zero height), no part is non-empty in both meshes (nothing to
   // transfer), or smooth_steps < 0.
-  static absl::StatusOr<PartTransfer> Create(const Mesh& source_rest,
-                                             absl::Span<const int32_t> source_parts,
-                                             const Mesh& target_rest,
-                                             absl::Span<const int32_t> target_parts,
-                                             const PartTransferOptions& options = {});
+  static absl::StatusOr<RigidPartMotion> Create(const Mesh& source_rest,
+                                                absl::Span<const int32_t> source_parts,
+                                                const Mesh& target_rest,
+                                                absl::Span<const int32_t> target_parts,
+                                                const RigidPartMotionOptions& options = {});
 
   // The motion of every source part in a posed frame (N_s×3, the source's units and
   // vertex order), in the source's height-normalised frame: num_parts() transforms about
@@ -82,8 +83,8 @@ class PartTransfer {
   // target's units and vertex order. Errors: InvalidArgument if the part count differs.
   absl::StatusOr<Vertices> PoseTarget(const PartTransforms& source_motion) const;
 
-  // FitSource then PoseTarget.
-  absl::StatusOr<Vertices> Transfer(const Vertices& source_posed) const;
+  // FitSource then PoseTarget: the target in the source's pose.
+  absl::StatusOr<Vertices> Apply(const Vertices& source_posed) const;
 
   // K = 1 + the largest id of either mesh.
   int num_parts() const { return static_cast<int>(follows_.size()); }
@@ -93,7 +94,7 @@ class PartTransfer {
   const std::vector<int32_t>& follows() const { return follows_; }
 
  private:
-  PartTransfer() = default;
+  RigidPartMotion() = default;
 
   Normalization target_normalization_;
   Normalization source_normalization_;

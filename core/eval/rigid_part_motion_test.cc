@@ -1,4 +1,4 @@
-#include "core/eval/part_transfer.h"
+#include "core/eval/rigid_part_motion.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -72,7 +72,7 @@ TEST(DiffuseWeightsTest, OneStepAveragesTheOneRingAndKeepsRowsOnTheSimplex) {
   EXPECT_FALSE(DiffuseWeights(faces, w, -1).ok());
 }
 
-TEST(PartTransferTest, ScaledTargetFollowsEachPartWithDisplacementScaledByHeight) {
+TEST(RigidPartMotionTest, ScaledTargetFollowsEachPartWithDisplacementScaledByHeight) {
   const Mesh source = TwoBoxes();
   Vertices posed = source.vertices;
   MoveRigidly(posed, 0, 8, RotationY(0.3f), {0.5f, 0.5f, 0.5f}, {0.1f, 0, 0});
@@ -81,34 +81,34 @@ TEST(PartTransferTest, ScaledTargetFollowsEachPartWithDisplacementScaledByHeight
   Mesh target = source;
   const Eigen::RowVector3f offset(5, -1, 2);
   target.vertices = (2.0f * source.vertices).rowwise() + offset;
-  auto transfer = PartTransfer::Create(source, TwoBoxParts(), target, TwoBoxParts());
+  auto transfer = RigidPartMotion::Create(source, TwoBoxParts(), target, TwoBoxParts());
   ASSERT_TRUE(transfer.ok()) << transfer.status();
   EXPECT_THAT(transfer->follows(), ElementsAre(0, 1));
-  auto out = transfer->Transfer(posed);
+  auto out = transfer->Apply(posed);
   ASSERT_TRUE(out.ok()) << out.status();
   const Vertices expected = (2.0f * posed).rowwise() + offset;
   EXPECT_LT((*out - expected).cwiseAbs().maxCoeff(), 1e-5f);
 }
 
-TEST(PartTransferTest, MirroredMotionStillFitsAProperRotation) {
+TEST(RigidPartMotionTest, MirroredMotionStillFitsAProperRotation) {
   const Mesh source = TwoBoxes();
   Vertices mirrored = source.vertices;
   mirrored.col(0) *= -1.0f;  // a reflection: no rotation reaches it
-  auto transfer = PartTransfer::Create(source, TwoBoxParts(), source, TwoBoxParts());
+  auto transfer = RigidPartMotion::Create(source, TwoBoxParts(), source, TwoBoxParts());
   ASSERT_TRUE(transfer.ok()) << transfer.status();
   auto motion = transfer->FitSource(mirrored);
   ASSERT_TRUE(motion.ok()) << motion.status();
   for (const Eigen::Matrix3f& r : motion->rotations) EXPECT_NEAR(r.determinant(), 1.0f, 1e-5f);
 }
 
-TEST(PartTransferTest, TargetPartTheSourceLacksTakesTheNearestPartsTransformAboutItsOwnCentre) {
+TEST(RigidPartMotionTest, TargetPartTheSourceLacksTakesTheNearestPartsTransformAboutItsOwnCentre) {
   // Source: two boxes (parts 0, 1). Target: three boxes, the third (part 2, at y 2..3) is
   // nearest to part 1 (y 1..2).
   const Mesh source = TwoBoxes();
   const Mesh target = testing::Concat({TwoBoxes(), testing::Box({0, 2, 0}, {1, 3, 1})});
   std::vector<int32_t> target_parts = TwoBoxParts();
   target_parts.resize(24, 2);
-  auto transfer = PartTransfer::Create(source, TwoBoxParts(), target, target_parts);
+  auto transfer = RigidPartMotion::Create(source, TwoBoxParts(), target, target_parts);
   ASSERT_TRUE(transfer.ok()) << transfer.status();
   EXPECT_THAT(transfer->follows(), ElementsAre(0, 1, 1));
 
@@ -117,7 +117,7 @@ TEST(PartTransferTest, TargetPartTheSourceLacksTakesTheNearestPartsTransformAbou
   Vertices posed = source.vertices;
   const Eigen::Matrix3f r = RotationY(0.5f);
   MoveRigidly(posed, 8, 16, r, {0.5f, 1.5f, 0.5f}, Eigen::Vector3f::Zero());
-  auto out = transfer->Transfer(posed);
+  auto out = transfer->Apply(posed);
   ASSERT_TRUE(out.ok()) << out.status();
   Vertices expected = target.vertices;
   MoveRigidly(expected, 8, 16, r, {0.5f, 1.5f, 0.5f}, Eigen::Vector3f::Zero());
@@ -125,44 +125,44 @@ TEST(PartTransferTest, TargetPartTheSourceLacksTakesTheNearestPartsTransformAbou
   EXPECT_LT((*out - expected).cwiseAbs().maxCoeff(), 1e-5f);
 }
 
-TEST(PartTransferTest, SmoothingKeepsACommonRigidMotionAndBlendsAtPartBorders) {
+TEST(RigidPartMotionTest, SmoothingKeepsACommonRigidMotionAndBlendsAtPartBorders) {
   const Mesh source = testing::StickFigure(1);
   std::vector<int32_t> parts(source.num_vertices());
   for (int i = 0; i < source.num_vertices(); ++i) parts[i] = source.vertices(i, 1) > 0.9f ? 1 : 0;
   // One rigid motion for the whole figure: blending equal maps changes nothing.
   Vertices posed = source.vertices;
   MoveRigidly(posed, 0, source.num_vertices(), RotationY(0.4f), {0, 0.9f, 0}, {0.1f, 0, 0});
-  auto smooth = PartTransfer::Create(source, parts, source, parts, {.smooth_steps = 10});
+  auto smooth = RigidPartMotion::Create(source, parts, source, parts, {.smooth_steps = 10});
   ASSERT_TRUE(smooth.ok()) << smooth.status();
-  auto out = smooth->Transfer(posed);
+  auto out = smooth->Apply(posed);
   ASSERT_TRUE(out.ok()) << out.status();
   EXPECT_LT((*out - posed).cwiseAbs().maxCoeff(), 1e-4f);
 
   // Different motions per part: the bend differs from hard parts only where weights mix.
   const Vertices bent = testing::BendUpperHalf(source, 0.8f);
-  auto hard = PartTransfer::Create(source, parts, source, parts);
+  auto hard = RigidPartMotion::Create(source, parts, source, parts);
   ASSERT_TRUE(hard.ok()) << hard.status();
-  auto hard_out = hard->Transfer(bent);
-  auto smooth_out = smooth->Transfer(bent);
+  auto hard_out = hard->Apply(bent);
+  auto smooth_out = smooth->Apply(bent);
   ASSERT_TRUE(hard_out.ok() && smooth_out.ok());
   EXPECT_GT((*hard_out - *smooth_out).cwiseAbs().maxCoeff(), 1e-3f);
 }
 
-TEST(PartTransferTest, BadInputsAreNamed) {
+TEST(RigidPartMotionTest, BadInputsAreNamed) {
   const Mesh source = TwoBoxes();
-  EXPECT_THAT(PartTransfer::Create(source, std::vector<int32_t>(3, 0), source, TwoBoxParts())
+  EXPECT_THAT(RigidPartMotion::Create(source, std::vector<int32_t>(3, 0), source, TwoBoxParts())
                   .status()
                   .message(),
               HasSubstr("source parts have 3 ids, the source rest mesh has 16 vertices"));
   std::vector<int32_t> other(16, 5);
-  EXPECT_THAT(PartTransfer::Create(source, TwoBoxParts(), source, other).status().message(),
+  EXPECT_THAT(RigidPartMotion::Create(source, TwoBoxParts(), source, other).status().message(),
               HasSubstr("no part in common"));
   EXPECT_FALSE(
-      PartTransfer::Create(source, TwoBoxParts(), source, TwoBoxParts(), {.smooth_steps = -1})
+      RigidPartMotion::Create(source, TwoBoxParts(), source, TwoBoxParts(), {.smooth_steps = -1})
           .ok());
-  auto transfer = PartTransfer::Create(source, TwoBoxParts(), source, TwoBoxParts());
+  auto transfer = RigidPartMotion::Create(source, TwoBoxParts(), source, TwoBoxParts());
   ASSERT_TRUE(transfer.ok());
-  EXPECT_FALSE(transfer->Transfer(source.vertices.topRows(3)).ok());
+  EXPECT_FALSE(transfer->Apply(source.vertices.topRows(3)).ok());
   EXPECT_FALSE(transfer->PoseTarget(PartTransforms::Identity(5)).ok());
   EXPECT_EQ(CountPartsUsed(std::vector<int32_t>{3, 3, 0, 7}), 3);
 }

@@ -1,4 +1,4 @@
-#include "core/eval/part_transfer.h"
+#include "core/eval/rigid_part_motion.h"
 
 #include <limits>
 #include <set>
@@ -80,18 +80,18 @@ int CountPartsUsed(absl::Span<const int32_t> parts) {
   return static_cast<int>(std::set<int32_t>(parts.begin(), parts.end()).size());
 }
 
-absl::StatusOr<PartTransfer> PartTransfer::Create(const Mesh& source_rest,
-                                                  absl::Span<const int32_t> source_parts,
-                                                  const Mesh& target_rest,
-                                                  absl::Span<const int32_t> target_parts,
-                                                  const PartTransferOptions& options) {
+absl::StatusOr<RigidPartMotion> RigidPartMotion::Create(const Mesh& source_rest,
+                                                        absl::Span<const int32_t> source_parts,
+                                                        const Mesh& target_rest,
+                                                        absl::Span<const int32_t> target_parts,
+                                                        const RigidPartMotionOptions& options) {
   if (options.smooth_steps < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("PartTransferOptions.smooth_steps must be >= 0, got ", options.smooth_steps));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "RigidPartMotionOptions.smooth_steps must be >= 0, got ", options.smooth_steps));
   }
   RIGLESS_RETURN_IF_ERROR(CheckParts(source_parts, source_rest, "source"));
   RIGLESS_RETURN_IF_ERROR(CheckParts(target_parts, target_rest, "target"));
-  PartTransfer t;
+  RigidPartMotion t;
   RIGLESS_ASSIGN_OR_RETURN(t.source_normalization_, ComputeNormalization(source_rest.vertices));
   RIGLESS_ASSIGN_OR_RETURN(t.target_normalization_, ComputeNormalization(target_rest.vertices));
   const int k = 1 + std::max(MaxId(source_parts), MaxId(target_parts));
@@ -139,11 +139,11 @@ absl::StatusOr<PartTransfer> PartTransfer::Create(const Mesh& source_rest,
   return t;
 }
 
-absl::StatusOr<PartTransforms> PartTransfer::FitSource(const Vertices& source_posed) const {
+absl::StatusOr<PartTransforms> RigidPartMotion::FitSource(const Vertices& source_posed) const {
   return fitter_->Fit(Normalize(source_posed, source_normalization_));
 }
 
-absl::StatusOr<Vertices> PartTransfer::PoseTarget(const PartTransforms& source_motion) const {
+absl::StatusOr<Vertices> RigidPartMotion::PoseTarget(const PartTransforms& source_motion) const {
   if (source_motion.num_parts() != num_parts()) {
     return absl::InvalidArgumentError(absl::StrCat("part motions have ", source_motion.num_parts(),
                                                    " parts, the transfer has ", num_parts()));
@@ -159,7 +159,7 @@ absl::StatusOr<Vertices> PartTransfer::PoseTarget(const PartTransforms& source_m
   return Denormalize(posed, target_normalization_);
 }
 
-absl::StatusOr<Vertices> PartTransfer::Transfer(const Vertices& source_posed) const {
+absl::StatusOr<Vertices> RigidPartMotion::Apply(const Vertices& source_posed) const {
   RIGLESS_ASSIGN_OR_RETURN(const PartTransforms motion, FitSource(source_posed));
   return PoseTarget(motion);
 }
