@@ -21,7 +21,7 @@ from typing import Iterator
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "testing"))
-from pytest_support import REPO, build_dir, missing  # noqa: E402
+from pytest_support import REPO, build_dir, drains, missing  # noqa: E402
 
 TINY_MODEL = REPO / "models" / "tiny" / "model.safetensors"
 # The server's limits in these tests (GetModelInfo reports them; one test hits the first).
@@ -74,11 +74,8 @@ def server(rigless: ModuleType, cli: Path) -> Iterator[object]:
         threads=2,
         flags={"max-frames-per-stream": MAX_FRAMES_PER_STREAM, "replica": "pytest"},
     )
-    try:
+    with drains(process, "rigless serve"):
         yield process
-    finally:
-        code = process.stop()
-    assert code == 0, f"rigless serve exited with {code}:\n{process.log_text()}"
 
 
 @pytest.fixture(scope="session")

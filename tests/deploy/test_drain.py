@@ -24,6 +24,8 @@ from typing import Iterator
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "testing"))
+from pytest_support import missing  # noqa: E402
 import cluster as cl  # noqa: E402
 
 CI = os.environ.get("CI") == "true"
@@ -34,10 +36,7 @@ TEST_TIMEOUT_SECONDS = 150
 def prerequisites() -> Iterator[None]:
     problems = cl.missing_prerequisites(need_prometheus=False)
     if problems:
-        message = "drain tests need: " + "; ".join(problems)
-        if CI:
-            pytest.fail(f"{message} (under CI=true everything must be present)")
-        pytest.skip(message)
+        missing("drain tests need: " + "; ".join(problems))
     cl.interrupt_on_sigterm()
     with cl.alarm_after(TEST_TIMEOUT_SECONDS):
         yield

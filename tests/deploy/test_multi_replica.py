@@ -26,6 +26,8 @@ from typing import Iterator
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "testing"))
+from pytest_support import missing  # noqa: E402
 import cluster as cl  # noqa: E402  (tests/deploy/cluster.py, shared with bench/load/run.py)
 
 CI = os.environ.get("CI") == "true"
@@ -37,10 +39,7 @@ LOAD_TIMEOUT_SECONDS = 60  # one `rigless_load` run
 def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[cl.Cluster]:
     problems = cl.missing_prerequisites()
     if problems:
-        message = "multi-replica tests need: " + "; ".join(problems)
-        if CI:
-            pytest.fail(f"{message} (under CI=true everything must be present)")
-        pytest.skip(message)
+        missing("multi-replica tests need: " + "; ".join(problems))
     cl.interrupt_on_sigterm()
     folder = tmp_path_factory.mktemp("cluster")
     c = cl.Cluster(folder, replicas=3, prometheus=True, threads=1)

@@ -30,6 +30,7 @@ CI = os.environ.get("CI") == "true"
 
 sys.path.insert(0, str(TESTS / "deploy"))
 sys.path.insert(0, str(TESTS / "python"))
+sys.path.insert(0, str(TESTS / "testing"))  # pytest_support
 import cluster as cl  # noqa: E402  (tests/deploy/cluster.py)
 
 

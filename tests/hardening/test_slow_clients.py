@@ -27,6 +27,7 @@ import pytest
 import cluster as cl
 import test_wire_protocol as wp
 from hardening import wire_conftest
+from pytest_support import drains  # tests/testing, put on sys.path by hardening.py
 
 FIRST, IDLE, UPLOAD = 1.0, 1.5, 4.0
 FLAGS = {
@@ -44,11 +45,8 @@ SLACK = 2.5  # seconds past a deadline a cut-off may take (tick, scheduling on a
 @pytest.fixture(scope="module")
 def server(server_binary: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     process = wire_conftest.start_server(server_binary, tmp_path_factory.mktemp("slow"), FLAGS)
-    try:
+    with drains(process):
         yield process
-    finally:
-        code = process.stop()
-    assert code == 0, f"rigless-server exited with {code} after SIGTERM:\n{process.log_text()}"
 
 
 @pytest.fixture(scope="module")

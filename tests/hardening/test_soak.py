@@ -35,6 +35,7 @@ import pytest
 import cluster as cl
 import test_wire_protocol as wp
 from hardening import vm_rss_bytes, wire_conftest
+from pytest_support import drains  # tests/testing, put on sys.path by hardening.py
 
 SOAK_SECONDS = float(os.environ.get("RIGLESS_SOAK_SECONDS", "150"))
 PREPARED_MIB, UPLOAD_MIB = 8, 2
@@ -53,11 +54,8 @@ def server(server_binary: Path, tmp_path: Path) -> Iterator[Any]:
         "threads": 2,
         "replica": "soak",
     })
-    try:
+    with drains(process):
         yield process
-    finally:
-        code = process.stop()
-    assert code == 0, f"rigless-server exited with {code} after SIGTERM:\n{process.log_text()[-4000:]}"
 
 
 def metrics(server: Any) -> dict:

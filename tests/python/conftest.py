@@ -26,7 +26,7 @@ import grpc
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "testing"))
-from pytest_support import REPO, build_dir, missing  # noqa: E402
+from pytest_support import REPO, build_dir, drains, missing  # noqa: E402
 
 PROTOS = ("rigless/v1/rigless.proto", "google/rpc/status.proto")
 MODEL = REPO / "models" / "tiny" / "model.safetensors"
@@ -237,11 +237,8 @@ def server(
     process = start_server(
         server_binary, tmp_path_factory.mktemp("server"), {**SERVER_LIMITS, "replica": REPLICA}
     )
-    try:
+    with drains(process):
         yield process
-    finally:
-        code = process.stop()
-    assert code == 0, f"rigless-server exited with {code} after SIGTERM:\n{process.log_text()}"
 
 
 @pytest.fixture()
