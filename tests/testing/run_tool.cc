@@ -28,4 +28,18 @@ ToolResult RunTool(const std::string& binary, const std::string& args) {
   return r;
 }
 
+::testing::AssertionResult ExitedWith(const ToolResult& result, int exit_code,
+                                      std::string_view says) {
+  if (result.exit_code != exit_code) {
+    return ::testing::AssertionFailure()
+           << "exit code " << result.exit_code << ", expected " << exit_code << "; output:\n"
+           << result.output;
+  }
+  if (result.output.find(says) == std::string::npos) {
+    return ::testing::AssertionFailure() << "the output does not say '" << says << "':\n"
+                                         << result.output;
+  }
+  return ::testing::AssertionSuccess();
+}
+
 }  // namespace rigless::testing

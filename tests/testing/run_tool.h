@@ -1,7 +1,10 @@
 // Running a command-line tool of the project as a user would, for tool tests.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <string>
+#include <string_view>
 
 namespace rigless::testing {
 
@@ -12,5 +15,10 @@ struct ToolResult {
 
 // Runs `binary args` through the shell and captures its output.
 ToolResult RunTool(const std::string& binary, const std::string& args);
+
+// Success if the tool exited with `exit_code` and its output contains `says` (anything when
+// empty); the failure message has the whole output. EXPECT_TRUE(ExitedWith(r, 2, "--out")).
+::testing::AssertionResult ExitedWith(const ToolResult& result, int exit_code,
+                                      std::string_view says = {});
 
 }  // namespace rigless::testing

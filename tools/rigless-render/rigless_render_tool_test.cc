@@ -18,6 +18,7 @@ namespace {
 namespace fs = std::filesystem;
 
 using Result = rigless::testing::ToolResult;
+using rigless::testing::ExitedWith;
 
 Result RunTool(const std::string& args) {
   return rigless::testing::RunTool(RIGLESS_RENDER_BIN, args);
@@ -28,21 +29,15 @@ fs::path OutPath(const std::string& name) {
 }
 
 TEST(RiglessRenderToolTest, HelpAndUsageErrors) {
-  Result help = RunTool("--help");
-  EXPECT_EQ(help.exit_code, 0);
-  EXPECT_NE(help.output.find("--manifest"), std::string::npos);
+  EXPECT_TRUE(ExitedWith(RunTool("--help"), 0, "--manifest"));
 
-  Result no_out = RunTool("a.obj");
-  EXPECT_EQ(no_out.exit_code, 2);
-  EXPECT_NE(no_out.output.find("--out"), std::string::npos) << no_out.output;
+  EXPECT_TRUE(ExitedWith(RunTool("a.obj"), 2, "--out"));
 
-  Result bad_view = RunTool("--out x.png --views front,left a.obj");
-  EXPECT_EQ(bad_view.exit_code, 2);
-  EXPECT_NE(bad_view.output.find("unknown view 'left'"), std::string::npos) << bad_view.output;
+  EXPECT_TRUE(
+      ExitedWith(RunTool("--out x.png --views front,left a.obj"), 2, "unknown view 'left'"));
 
-  Result missing = RunTool("--out " + OutPath("missing").string() + " /nonexistent/a.obj");
-  EXPECT_EQ(missing.exit_code, 1);
-  EXPECT_NE(missing.output.find("/nonexistent/a.obj"), std::string::npos) << missing.output;
+  EXPECT_TRUE(ExitedWith(RunTool("--out " + OutPath("missing").string() + " /nonexistent/a.obj"), 1,
+                         "/nonexistent/a.obj"));
 }
 
 TEST(RiglessRenderToolTest, RendersAnEvaluationCase) {
@@ -75,10 +70,9 @@ TEST(RiglessRenderToolTest, RendersAnEvaluationCase) {
   stbi_image_free(pixels);
   fs::remove(out);
 
-  Result unknown = RunTool("--out " + out.string() + " --manifest " + manifest.string() +
-                           " --case no/such/case");
-  EXPECT_EQ(unknown.exit_code, 1);
-  EXPECT_NE(unknown.output.find("no case 'no/such/case'"), std::string::npos) << unknown.output;
+  EXPECT_TRUE(ExitedWith(RunTool("--out " + out.string() + " --manifest " + manifest.string() +
+                                 " --case no/such/case"),
+                         1, "no case 'no/such/case'"));
 }
 
 // Width and height of a PNG, or (0, 0) when it cannot be read.

@@ -22,6 +22,7 @@
 namespace {
 
 namespace fs = std::filesystem;
+using rigless::testing::ExitedWith;
 using rigless::testing::RunTool;
 using rigless::testing::ToolResult;
 
@@ -109,18 +110,11 @@ ToolResult Rigless(const std::string& args) { return RunTool(RIGLESS_CLI_BIN, ar
 
 TEST(RiglessCliTest, UsageAndErrors) {
   EXPECT_EQ(Rigless("").exit_code, 2);
-  ToolResult help = Rigless("retarget --help");
-  EXPECT_EQ(help.exit_code, 0);
-  EXPECT_NE(help.output.find("--target"), std::string::npos);
-  ToolResult missing = Rigless("retarget --source a.glb");
-  EXPECT_EQ(missing.exit_code, 2);
-  EXPECT_NE(missing.output.find("--target is required"), std::string::npos) << missing.output;
-  ToolResult unknown = Rigless("retarget --source a.glb --target b.obj --out c.glb --colour red");
-  EXPECT_EQ(unknown.exit_code, 2);
-  EXPECT_NE(unknown.output.find("--colour"), std::string::npos) << unknown.output;
-  ToolResult serve_help = Rigless("serve --help");
-  EXPECT_EQ(serve_help.exit_code, 0);
-  EXPECT_NE(serve_help.output.find("RIGLESS_METRICS_LISTEN"), std::string::npos);
+  EXPECT_TRUE(ExitedWith(Rigless("retarget --help"), 0, "--target"));
+  EXPECT_TRUE(ExitedWith(Rigless("retarget --source a.glb"), 2, "--target is required"));
+  EXPECT_TRUE(ExitedWith(Rigless("retarget --source a.glb --target b.obj --out c.glb --colour red"),
+                         2, "--colour"));
+  EXPECT_TRUE(ExitedWith(Rigless("serve --help"), 0, "RIGLESS_METRICS_LISTEN"));
 }
 
 TEST(RiglessCliTest, CorruptModelExitsNonZeroWithAClearError) {
@@ -137,9 +131,7 @@ TEST(RiglessCliTest, CorruptModelExitsNonZeroWithAClearError) {
 TEST(RiglessCliTest, SeparateProcessServerRetargetsAndDrains) {
   ServerProcess server({"--model", TinyModel().string(), "--threads", "2"});
   ASSERT_GT(server.port(), 0) << server.Log();
-  ToolResult health = Rigless("health --server " + server.address());
-  EXPECT_EQ(health.exit_code, 0) << health.output;
-  EXPECT_NE(health.output.find("SERVING"), std::string::npos);
+  EXPECT_TRUE(ExitedWith(Rigless("health --server " + server.address()), 0, "SERVING"));
 
   const fs::path dir = TempDir("rigless_cli_frames");
   // A two-frame OBJ sequence as the source motion (the sequence input of `retarget`).
@@ -221,10 +213,8 @@ TEST(RiglessCliTest, UnknownOutputExtensionFailsBeforeWork) {
   EXPECT_EQ(usdz.exit_code, 2);
   EXPECT_NE(usdz.output.find("unknown extension '.usdz'"), std::string::npos) << usdz.output;
   EXPECT_EQ(usdz.output.find("missing.glb"), std::string::npos) << "checked before reading";
-  ToolResult morph_fbx = Rigless("retarget" + args + " --out result.fbx --output-mode morph");
-  EXPECT_EQ(morph_fbx.exit_code, 2);
-  EXPECT_NE(morph_fbx.output.find("morph-target output is written as .glb only"), std::string::npos)
-      << morph_fbx.output;
+  EXPECT_TRUE(ExitedWith(Rigless("retarget" + args + " --out result.fbx --output-mode morph"), 2,
+                         "morph-target output is written as .glb only"));
   EXPECT_EQ(Rigless("retarget" + args + " --out r.glb --influences 3").exit_code, 2);
   ToolResult version = Rigless("--version");
   EXPECT_EQ(version.exit_code, 0);
