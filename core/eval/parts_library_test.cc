@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/io/mesh_io.h"
+#include "tests/testing/shared_assets.h"
 #include "tests/testing/test_meshes.h"
 
 namespace rigless {
@@ -101,10 +102,7 @@ TEST(NearestPartsLabelerTest, FindsIdenticalMeshes) {
 class PartsLibraryFileTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::path(::testing::TempDir()) /
-           ::testing::UnitTest::GetInstance()->current_test_info()->name();
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+    dir_ = testing::FreshTestDir();
     for (const char* name : {"A", "B", "C"}) {
       ASSERT_TRUE(WriteMesh(dir_ / (std::string(name) + ".obj"), Column(1)).ok());
       std::ofstream(dir_ / (std::string(name) + ".txt")) << "0\n0\n0\n0\n1\n1\n1\n1\n";

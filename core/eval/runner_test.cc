@@ -42,9 +42,7 @@ constexpr float kShift = 0.5f;
 class SyntheticSet : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::path(::testing::TempDir()) /
-           ::testing::UnitTest::GetInstance()->current_test_info()->name();
-    fs::remove_all(dir_);
+    dir_ = testing::FreshTestDir();
     fs::create_directories(dir_ / "m");
     ASSERT_TRUE(WriteMesh(dir_ / "m/A.obj", Rectangle(1, 2)).ok());
     ASSERT_TRUE(WriteMesh(dir_ / "m/B.obj", Rectangle(1, 4)).ok());

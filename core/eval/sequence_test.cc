@@ -72,9 +72,7 @@ class ClipSet : public ::testing::Test {
   static float TargetX(int t) { return 0.2f * t * t; }
 
   void SetUp() override {
-    dir_ = fs::path(::testing::TempDir()) /
-           ::testing::UnitTest::GetInstance()->current_test_info()->name();
-    fs::remove_all(dir_);
+    dir_ = testing::FreshTestDir();
     fs::create_directories(dir_ / "f/a");
     fs::create_directories(dir_ / "f/b");
     const Mesh a = testing::Box({0, 0, 0}, {1, 1, 1});

@@ -39,4 +39,12 @@ bool RunningUnderCi() {
 
 std::filesystem::path RepoDir() { return std::filesystem::path(RIGLESS_REPO_DIR); }
 
+std::filesystem::path FreshTestDir() {
+  const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) /
+                                    ::testing::UnitTest::GetInstance()->current_test_info()->name();
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
 }  // namespace rigless::testing

@@ -23,6 +23,8 @@ std::string SharedDirCandidates();
 bool RunningUnderCi();
 // Root of the source checkout (for committed test data such as models/).
 std::filesystem::path RepoDir();
+// An empty folder for the running test: TempDir()/<test name>, emptied if it exists.
+std::filesystem::path FreshTestDir();
 
 }  // namespace rigless::testing
 
