@@ -185,6 +185,18 @@ absl::StatusOr<Vertices> Retargeter::RetargetFrame(const PreparedMesh& source,
                                                    const PreparedMesh& target,
                                                    const FrameOptions& options,
                                                    FrameTimings* timings) const {
+  FrameTimings local_timings;
+  FrameTimings& t = timings != nullptr ? *timings : local_timings;
+  RIGLESS_ASSIGN_OR_RETURN(PartTransforms transforms,
+                           PartMotion(source, source_posed, target, options, &t));
+  return PoseTarget(target, transforms, &t);
+}
+
+absl::StatusOr<PartTransforms> Retargeter::PartMotion(const PreparedMesh& source,
+                                                      const Vertices& source_posed,
+                                                      const PreparedMesh& target,
+                                                      const FrameOptions& options,
+                                                      FrameTimings* timings) const {
   if (source_posed.rows() != source.mesh.num_vertices()) {
     return absl::InvalidArgumentError(
         absl::StrCat("posed frame of ", source.name, " has ", source_posed.rows(),
@@ -244,8 +256,15 @@ absl::StatusOr<Vertices> Retargeter::RetargetFrame(const PreparedMesh& source,
   if (options.filter != nullptr) {
     RIGLESS_ASSIGN_OR_RETURN(transforms, options.filter->Apply(transforms));
   }
+  return transforms;
+}
 
-  start = Clock::now();
+absl::StatusOr<Vertices> Retargeter::PoseTarget(const PreparedMesh& target,
+                                                const PartTransforms& transforms,
+                                                FrameTimings* timings) {
+  FrameTimings local_timings;
+  FrameTimings& t = timings != nullptr ? *timings : local_timings;
+  const Clock::time_point start = Clock::now();
   // Back to asset units inside the blend (one pass over the target, no second array).
   const Eigen::Affine3f to_asset_units = Eigen::Translation3f(target.normalization.centre) *
                                          Eigen::Scaling(target.normalization.scale);

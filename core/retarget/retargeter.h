@@ -147,6 +147,22 @@ class Retargeter {
                                          const FrameOptions& options = {},
                                          FrameTimings* timings = nullptr) const;
 
+  // RetargetFrame in two halves, for callers that send the part motion instead of the
+  // vertices (the transforms stream): PartMotion gives the target's K final part transforms
+  // (decoder, absent parts, refinement and the filter applied), in the target's normalised
+  // frame about its part centres; PoseTarget applies any such transforms to the target
+  // (top-k LBS, back to asset units). PoseTarget(target, *PartMotion(...)) is exactly
+  // RetargetFrame(...). Errors as RetargetFrame; PoseTarget: InvalidArgument for a
+  // transform count other than the target's K.
+  absl::StatusOr<PartTransforms> PartMotion(const PreparedMesh& source,
+                                            const Vertices& source_posed,
+                                            const PreparedMesh& target,
+                                            const FrameOptions& options = {},
+                                            FrameTimings* timings = nullptr) const;
+  static absl::StatusOr<Vertices> PoseTarget(const PreparedMesh& target,
+                                             const PartTransforms& transforms,
+                                             FrameTimings* timings = nullptr);
+
   const PoseTransferNetwork& network() const { return *network_; }
   int proxy_max_faces() const { return proxy_max_faces_; }
 

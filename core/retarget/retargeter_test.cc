@@ -94,6 +94,32 @@ TEST(RetargeterTest, OutputKeepsTheTargetOrderAndUnitsThroughAProxy) {
   EXPECT_GT(timings.lbs, 0.0);
 }
 
+// The two halves a transforms stream uses give RetargetFrame's result to the bit: the part
+// motion the server would send, applied where the client has the target.
+TEST(RetargeterTest, PoseTargetOfPartMotionIsRetargetFrame) {
+  auto retargeter = MakeRetargeter();
+  const Mesh source = testing::StickFigure(1);
+  const Mesh target = testing::StickFigure(2);
+  auto s = retargeter->PrepareMesh(source, "source");
+  auto t = retargeter->PrepareMesh(target, "target");
+  ASSERT_TRUE(s.ok() && t.ok());
+  const Vertices posed = testing::BendUpperHalf(source, 0.6f);
+  for (const bool use_decoder : {true, false}) {
+    const FrameOptions options{.use_decoder = use_decoder};
+    absl::StatusOr<Vertices> whole = retargeter->RetargetFrame(**s, posed, **t, options);
+    absl::StatusOr<PartTransforms> motion = retargeter->PartMotion(**s, posed, **t, options);
+    ASSERT_TRUE(whole.ok() && motion.ok()) << whole.status() << motion.status();
+    EXPECT_EQ(motion->num_parts(), (*t)->centres.rows());
+    absl::StatusOr<Vertices> halves = Retargeter::PoseTarget(**t, *motion);
+    ASSERT_TRUE(halves.ok()) << halves.status();
+    EXPECT_EQ(*halves, *whole) << "decoder " << use_decoder;
+  }
+  // The wrong number of transforms for this target is refused, not read past.
+  absl::StatusOr<Vertices> wrong = Retargeter::PoseTarget(
+      **t, PartTransforms::Identity(static_cast<int>((*t)->centres.rows()) + 1));
+  EXPECT_EQ(wrong.status().code(), absl::StatusCode::kInvalidArgument) << wrong.status();
+}
+
 TEST(RetargeterTest, AgreesWithTheReferenceTransferWhenNoProxyIsNeeded) {
   auto retargeter = MakeRetargeter();
   const Mesh source = testing::StickFigure(1);
