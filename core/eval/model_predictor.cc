@@ -92,12 +92,13 @@ absl::StatusOr<std::unique_ptr<Predictor>> MakeModelPredictor(
         filter, PartTransformFilter::Create({.smoothing = options.temporal_smoothing,
                                              .speed_scale = options.temporal_speed_scale}));
   }
-  FrameOptions transfer;
-  transfer.use_decoder = options.use_decoder;
-  transfer.refine.iterations = options.refine_iterations;
+  FrameOptions frame_options;
+  frame_options.use_decoder = options.use_decoder;
+  frame_options.refine.iterations = options.refine_iterations;
   RIGLESS_ASSIGN_OR_RETURN(PreparedMeshCache cache, PreparedMeshCache::Load(weights));
-  return std::unique_ptr<Predictor>(std::make_unique<ModelPredictor>(
-      std::move(cache), weights.string(), transfer, std::move(filter), options.temporal_smoothing));
+  return std::unique_ptr<Predictor>(
+      std::make_unique<ModelPredictor>(std::move(cache), weights.string(), frame_options,
+                                       std::move(filter), options.temporal_smoothing));
 }
 
 }  // namespace rigless
