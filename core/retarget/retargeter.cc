@@ -185,11 +185,10 @@ absl::StatusOr<Vertices> Retargeter::RetargetFrame(const PreparedMesh& source,
                                                    const PreparedMesh& target,
                                                    const FrameOptions& options,
                                                    FrameTimings* timings) const {
-  FrameTimings local_timings;
-  FrameTimings& t = timings != nullptr ? *timings : local_timings;
+  // Both halves take a null `timings`.
   RIGLESS_ASSIGN_OR_RETURN(PartTransforms transforms,
-                           PartMotion(source, source_posed, target, options, &t));
-  return PoseTarget(target, transforms, &t);
+                           PartMotion(source, source_posed, target, options, timings));
+  return PoseTarget(target, transforms, timings);
 }
 
 absl::StatusOr<PartTransforms> Retargeter::PartMotion(const PreparedMesh& source,
