@@ -361,6 +361,56 @@ absl::StatusOr<Vertices> Client::Transfer(const MeshRef& source, const Vertices&
   return decoder.Decode(result);
 }
 
+namespace {
+
+// What a started stream's results need, from its StreamStarted: the decoder of vertex frames,
+// or for a transforms stream the target's skin, read from the skin_chunk responses that
+// follow (with `response` as the buffer). False: the call broke while the skin came (its
+// status says why; a retry may mend it). Errors: an answer this client cannot use.
+absl::StatusOr<bool> StartedStream(
+    const v1::StreamStarted& started, const v1::TransferOptions& options, const MeshRef& target,
+    grpc::ClientReaderWriter<v1::StreamTransferRequest, v1::StreamTransferResponse>& call,
+    v1::StreamTransferResponse* response, std::optional<FrameDecoder>* decoder,
+    std::optional<wire::TargetSkin>* skin, StreamStats* stats) {
+  if (options.output() != v1::FRAME_OUTPUT_PART_TRANSFORMS) {
+    RIGLESS_ASSIGN_OR_RETURN(QuantizationBox box,
+                             wire::BoxFromProto(started.target_box(), "started.target_box"));
+    RIGLESS_ASSIGN_OR_RETURN(
+        FrameCodecOptions coding,
+        wire::CodingFromProto(started.target_coding(), "started.target_coding"));
+    RIGLESS_ASSIGN_OR_RETURN(FrameDecoder d, FrameDecoder::Create(box, coding));
+    decoder->emplace(std::move(d));
+    return true;
+  }
+  const uint64_t size = started.skin_bytes();
+  if (size == 0 || !started.has_transform_coding()) {
+    return absl::InternalError(
+        "the server started a part-transforms stream without a skin or a transform coding");
+  }
+  std::string bytes;
+  while (bytes.size() < size) {
+    if (!call.Read(response)) return false;
+    if (!response->has_skin_chunk()) {
+      return absl::InternalError(absl::StrCat("the server sent another message after ",
+                                              bytes.size(), " of ", size,
+                                              " bytes of the target's skin"));
+    }
+    bytes += response->skin_chunk();
+  }
+  v1::PartSkin proto;
+  if (bytes.size() != size || !proto.ParseFromString(bytes)) {
+    return absl::InternalError(absl::StrCat("the target's skin (", bytes.size(), " of ", size,
+                                            " bytes) does not parse as a PartSkin"));
+  }
+  RIGLESS_ASSIGN_OR_RETURN(wire::TargetSkin s,
+                           wire::SkinFromProto(proto, target.mesh.num_vertices()));
+  skin->emplace(std::move(s));
+  stats->skin_bytes += size;
+  return true;
+}
+
+}  // namespace
+
 // One StreamTransfer call from frame *next on: delivers frames to on_frame, advancing *next
 // past each, and sets *call_status to how the call ended. Returns an error only for what a
 // retry cannot mend: the callback's or the frame source's error, or an answer this client
@@ -388,21 +438,24 @@ absl::Status Client::Impl::StreamCall(const MeshRef& source, const MeshRef& targ
   header->set_frame_count(frames.count - *next);
   call->Write(header_message);
 
+  // How result frames become vertices: decoded positions, or (a transforms stream) part
+  // transforms posed here with the target's skin. Set once the stream has started.
   v1::StreamTransferResponse response;
   std::optional<FrameDecoder> decoder;
+  std::optional<wire::TargetSkin> skin;
+  v1::PartTransformCoding transform_coding;
+  bool started = false;
   if (call->Read(&response) && response.has_started()) {
     st.replicas.push_back(response.started().replica());
-    absl::StatusOr<QuantizationBox> box =
-        wire::BoxFromProto(response.started().target_box(), "started.target_box");
-    absl::StatusOr<FrameCodecOptions> coding =
-        wire::CodingFromProto(response.started().target_coding(), "started.target_coding");
-    if (!box.ok() || !coding.ok()) {
+    transform_coding = response.started().transform_coding();
+    absl::StatusOr<bool> usable = StartedStream(response.started(), transfer_options, target,
+                                                *call, &response, &decoder, &skin, &st);
+    if (!usable.ok()) {
       context.TryCancel();
       call->Finish();
-      return !box.ok() ? box.status() : coding.status();
+      return usable.status();
     }
-    RIGLESS_ASSIGN_OR_RETURN(FrameDecoder d, FrameDecoder::Create(*box, *coding));
-    decoder.emplace(std::move(d));
+    started = *usable;
   }
 
   // What this thread and the writer share: the writer keeps up to `window` frames ahead of
@@ -421,7 +474,7 @@ absl::Status Client::Impl::StreamCall(const MeshRef& source, const MeshRef& targ
   {
     absl::MutexLock lock(&flow.mutex);
     flow.acknowledged = *next;
-    flow.stop_writing = !decoder.has_value();
+    flow.stop_writing = !started;
   }
   flow.window = static_cast<uint64_t>(options.window);
   const uint64_t first = *next;
@@ -462,22 +515,33 @@ absl::Status Client::Impl::StreamCall(const MeshRef& source, const MeshRef& targ
   });
 
   absl::Status callback_error;
-  while (decoder.has_value() && call->Read(&response)) {
+  // A result frame as vertices; counts its payload bytes.
+  const auto result_vertices = [&](const v1::TargetFrame& frame) -> absl::StatusOr<Vertices> {
+    if (skin.has_value()) {
+      st.bytes_received += frame.part_transforms().ByteSizeLong();
+      RIGLESS_ASSIGN_OR_RETURN(
+          PartTransforms transforms,
+          wire::PartTransformsFromProto(frame.part_transforms(), transform_coding,
+                                        skin->weights.num_parts));
+      return skin->Pose(transforms);
+    }
+    RIGLESS_ASSIGN_OR_RETURN(EncodedFrame encoded, wire::FrameFromProto(frame.positions()));
+    st.bytes_received += encoded.bytes.size();
+    return decoder->Decode(encoded);
+  };
+  while (started && call->Read(&response)) {
     if (!response.has_frame() || response.frame().index() != *next) {
       callback_error = absl::InternalError(absl::StrCat(
           "server answered frame ", response.frame().index(), " while ", *next, " was due"));
       break;
     }
-    absl::StatusOr<EncodedFrame> encoded = wire::FrameFromProto(response.frame().positions());
-    absl::StatusOr<Vertices> vertices =
-        encoded.ok() ? decoder->Decode(*encoded) : absl::StatusOr<Vertices>(encoded.status());
+    absl::StatusOr<Vertices> vertices = result_vertices(response.frame());
     if (!vertices.ok()) {
       callback_error =
           absl::Status(vertices.status().code(),
                        absl::StrCat("result frame ", *next, ": ", vertices.status().message()));
       break;
     }
-    st.bytes_received += encoded->bytes.size();
     callback_error = on_frame(*next, *std::move(vertices));
     if (!callback_error.ok()) break;
     ++st.frames;

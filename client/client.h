@@ -109,6 +109,7 @@ struct StreamStats {
   uint64_t reuploads = 0;             // meshes uploaded again after NOT_FOUND
   uint64_t bytes_sent = 0;            // frame payload bytes, source side
   uint64_t bytes_received = 0;        // frame payload bytes, target side
+  uint64_t skin_bytes = 0;            // a transforms stream's skin, once per call
   std::vector<std::string> replicas;  // replica of each call, in order
 };
 
@@ -139,6 +140,10 @@ class Client {
 
   // An animation: calls on_frame(index, vertices) for every frame in order, exactly once
   // each, resuming across failures. Stops at the first error of on_frame or the source.
+  // With options.output FRAME_OUTPUT_PART_TRANSFORMS the server sends the target's skin once
+  // per call and K part transforms per frame, and the vertices are posed here with the
+  // server's LBS kernel: within the same error bound as the vertex stream, at a per-frame
+  // cost on the wire that does not grow with the target's vertex count.
   absl::Status Stream(const MeshRef& source, const MeshRef& target, const FrameSource& frames,
                       const v1::TransferOptions& options, const FrameCallback& on_frame,
                       StreamStats* stats = nullptr);

@@ -5,17 +5,18 @@
 #   <prefix>/lib/cmake/rigless/           riglessConfig.cmake
 # Two parts (docs/architecture.md, "The installed package"):
 #   rigless::client  always: the client and what it uses (base, geometry, codec, wire,
-#                    proto); needs Eigen, abseil, Draco, OpenSSL, zlib, protobuf, gRPC.
-#   rigless::io      find_package(rigless COMPONENTS io): file loading and writing (and the
-#                    skinning it writes), which needs assimp and OpenMesh besides.
+#                    proto, and skinning with its simd kernels: the transforms stream's
+#                    LBS); needs Eigen, abseil, Draco, OpenSSL, zlib, protobuf, gRPC.
+#   rigless::io      find_package(rigless COMPONENTS io): file loading and writing, which
+#                    needs assimp and OpenMesh besides.
 # examples/client_consumer is a project built against an installed tree
 # (scripts/test-client-package, with assimp's and OpenMesh's CMake configs hidden).
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
-set(rigless_client_targets rigless_base rigless_geometry rigless_codec rigless_proto rigless_wire
-    rigless_client)
-set(rigless_io_targets rigless_simd rigless_skinning rigless_io)
+set(rigless_client_targets rigless_base rigless_geometry rigless_codec rigless_simd
+    rigless_skinning rigless_proto rigless_wire rigless_client)
+set(rigless_io_targets rigless_io)
 foreach(target ${rigless_client_targets} ${rigless_io_targets})
   string(REGEX REPLACE "^rigless_" "" name ${target})
   set_target_properties(${target} PROPERTIES EXPORT_NAME ${name})

@@ -237,6 +237,12 @@ grpc::Status ToFrameOptions(const v1::TransferOptions& in, int max_refine_iterat
                                        "; it must be in [0, 0.95]"),
                           "options.temporal_smoothing");
   }
+  if (!v1::FrameOutput_IsValid(in.output())) {
+    return InvalidRequest(absl::StrCat("options.output is ", in.output(),
+                                       "; known are FRAME_OUTPUT_VERTICES (0) and "
+                                       "FRAME_OUTPUT_PART_TRANSFORMS (1)"),
+                          "options.output");
+  }
   out->use_decoder = !in.analytic();
   out->refine.iterations = static_cast<int>(in.refine_iterations());
   return grpc::Status::OK;
@@ -257,13 +263,36 @@ void CopyTimings(const FrameTimings& t, double queue, double decode, double enco
   out->set_encode(encode);
 }
 
-// One frame through decode → Retargeter::Transfer → encode. `index` names the frame in
-// errors (and in the detail, so a client can resume).
+// What a transfer needs once its meshes are here, the same for Transfer (one key frame) and
+// StreamTransfer: the options, the decoder of the source frames, the encoder of the results
+// in the resolved output coding, for a stream the temporal filter, and for a transforms
+// stream (FRAME_OUTPUT_PART_TRANSFORMS) the quantisation of the part transforms and the
+// target's serialized skin, sent once in skin_chunk responses.
+struct TransferSetup {
+  FrameOptions options;
+  std::optional<FrameDecoder> decoder;
+  std::optional<FrameEncoder> encoder;
+  std::optional<PartTransformFilter> filter;  // options.filter points here
+  std::optional<v1::PartTransformCoding> transform_coding;
+  std::string skin;
+};
+
+// Where a frame's result goes: the target's coded vertices, or (a transforms stream) its
+// quantised part transforms.
+struct FrameResult {
+  v1::EncodedPositions* positions = nullptr;
+  v1::QuantizedPartTransforms* part_transforms = nullptr;
+  v1::StageTimings* timings = nullptr;
+};
+
+// One frame through decode → Retargeter::RetargetFrame → encode, or for a transforms stream
+// decode → Retargeter::PartMotion → quantise. `index` names the frame in errors (and in the
+// detail, so a client can resume).
 grpc::Status RunFrame(RetargetService& service, const PreparedMesh& source,
-                      const PreparedMesh& target, const FrameOptions& options,
-                      const v1::EncodedPositions& positions, uint64_t index, FrameDecoder& decoder,
-                      FrameEncoder& encoder, double queue_seconds, v1::EncodedPositions* out,
-                      v1::StageTimings* timings) {
+                      const PreparedMesh& target, TransferSetup& setup,
+                      const v1::EncodedPositions& positions, uint64_t index, double queue_seconds,
+                      const FrameResult& out) {
+  const FrameOptions& options = setup.options;
   auto frame_error = [&](const std::string& message) {
     v1::ErrorDetail detail = Detail(wire::kInvalidFrame);
     detail.set_frame_index(index);
@@ -280,30 +309,47 @@ grpc::Status RunFrame(RetargetService& service, const PreparedMesh& source,
                                     " vertices; source ", source.name, " has ",
                                     source.mesh.num_vertices()));
   }
-  absl::StatusOr<Vertices> posed = decoder.Decode(*encoded);
+  absl::StatusOr<Vertices> posed = setup.decoder->Decode(*encoded);
   if (!posed.ok())
     return frame_error(absl::StrCat("frame ", index, ": ", posed.status().message()));
   const double decode_seconds = Since(start);
 
-  FrameTimings t;
-  absl::StatusOr<Vertices> result =
-      service.retargeter().RetargetFrame(source, *posed, target, options, &t);
-  if (!result.ok()) {
-    return frame_error(absl::StrCat("frame ", index, ": ", result.status().message()));
-  }
-  start = Clock::now();
-  absl::StatusOr<EncodedFrame> coded = encoder.Encode(*result);
-  if (!coded.ok()) {
+  auto encoding_error = [&](const absl::Status& status) {
     v1::ErrorDetail detail = Detail(wire::kInternal);
     detail.set_frame_index(index);
     return MakeError(grpc::StatusCode::INTERNAL,
-                     absl::StrCat("frame ", index, ": result encoding: ", coded.status().message()),
+                     absl::StrCat("frame ", index, ": result encoding: ", status.message()),
                      std::move(detail));
+  };
+  FrameTimings t;
+  double encode_seconds = 0;
+  if (setup.transform_coding.has_value()) {
+    absl::StatusOr<PartTransforms> motion =
+        service.retargeter().PartMotion(source, *posed, target, options, &t);
+    if (!motion.ok()) {
+      return frame_error(absl::StrCat("frame ", index, ": ", motion.status().message()));
+    }
+    start = Clock::now();
+    if (absl::Status s =
+            wire::PartTransformsToProto(*motion, *setup.transform_coding, out.part_transforms);
+        !s.ok()) {
+      return encoding_error(s);
+    }
+    encode_seconds = Since(start);
+  } else {
+    absl::StatusOr<Vertices> result =
+        service.retargeter().RetargetFrame(source, *posed, target, options, &t);
+    if (!result.ok()) {
+      return frame_error(absl::StrCat("frame ", index, ": ", result.status().message()));
+    }
+    start = Clock::now();
+    absl::StatusOr<EncodedFrame> coded = setup.encoder->Encode(*result);
+    if (!coded.ok()) return encoding_error(coded.status());
+    wire::FrameToProto(*coded, out.positions);
+    encode_seconds = Since(start);
   }
-  wire::FrameToProto(*coded, out);
-  const double encode_seconds = Since(start);
 
-  CopyTimings(t, queue_seconds, decode_seconds, encode_seconds, timings);
+  CopyTimings(t, queue_seconds, decode_seconds, encode_seconds, out.timings);
   ServiceMetrics& m = service.metrics();
   m.Stage("decode", decode_seconds);
   m.Stage("encoder", t.encoder);
@@ -331,9 +377,12 @@ grpc::Status MakeSourceDecoder(const v1::QuantizationBox& box, bool box_required
   return grpc::Status::OK;
 }
 
+// Also sets *max_error to the error bound of the resolved coding (half its step), in the
+// target's units.
 grpc::Status MakeTargetEncoder(const PreparedMesh& target, const v1::TransferOptions& options,
                                bool allow_delta, std::optional<FrameEncoder>* out,
-                               v1::QuantizationBox* box_out, v1::FrameCoding* coding_out) {
+                               v1::QuantizationBox* box_out, v1::FrameCoding* coding_out,
+                               double* max_error) {
   // Unset: an error bound of 1e-4 of the target's height, resolved to a step on its box.
   const v1::FrameCoding requested =
       options.has_output_coding() ? options.output_coding() : wire::DefaultOutputCoding();
@@ -352,6 +401,7 @@ grpc::Status MakeTargetEncoder(const PreparedMesh& target, const v1::TransferOpt
         "options.output_coding");
   }
   out->emplace(*std::move(encoder));
+  *max_error = QuantizationStep(box, *coding) / 2;
   wire::BoxToProto(box, box_out);
   if (coding_out != nullptr) {
     wire::CodingToProto(*coding, coding_out);
@@ -360,19 +410,11 @@ grpc::Status MakeTargetEncoder(const PreparedMesh& target, const v1::TransferOpt
   return grpc::Status::OK;
 }
 
-// What a transfer needs once its meshes are here, the same for Transfer (one key frame) and
-// StreamTransfer: the options, the decoder of the source frames (a quantised frame needs the
-// request's box, `source_box_required`), the encoder of the results in the resolved output
-// coding (box and coding written to `target_box` / `target_coding` for the answer), and for
-// a stream the temporal filter. `stream` also allows delta coding of the results and names
-// the fields "header.…" in errors.
-struct TransferSetup {
-  FrameOptions options;
-  std::optional<FrameDecoder> decoder;
-  std::optional<FrameEncoder> encoder;
-  std::optional<PartTransformFilter> filter;  // options.filter points here
-};
-
+// The TransferSetup of a request: a quantised source frame needs the request's box
+// (`source_box_required`); the resolved output coding's box and coding are written to
+// `target_box` / `target_coding` for the answer. `stream` also allows delta coding of the
+// results, the temporal filter and the transforms output, and names the fields "header.…"
+// in errors.
 grpc::Status SetUpTransfer(const RetargetService& service, const PreparedMesh& target,
                            const v1::TransferOptions& options,
                            const v1::QuantizationBox& source_box,
@@ -392,10 +434,28 @@ grpc::Status SetUpTransfer(const RetargetService& service, const PreparedMesh& t
       !s.ok()) {
     return s;
   }
+  double max_error = 0;
   if (grpc::Status s = MakeTargetEncoder(target, options, /*allow_delta=*/stream, &out->encoder,
-                                         target_box, target_coding);
+                                         target_box, target_coding, &max_error);
       !s.ok()) {
     return s;
+  }
+  if (stream && options.output() == v1::FRAME_OUTPUT_PART_TRANSFORMS) {
+    // O(vertices), once per stream: the skin as the server's own LBS would use it.
+    const wire::TargetSkin skin{target.normalized_vertices, target.weights, target.centres,
+                                target.normalization.centre, target.normalization.scale};
+    absl::StatusOr<v1::PartTransformCoding> coding = wire::PartTransformCodingFor(max_error, skin);
+    if (!coding.ok()) {
+      return InvalidRequest(
+          absl::StrCat("options.output_coding for part transforms: ", coding.status().message()),
+          "options.output_coding");
+    }
+    out->transform_coding = *coding;
+    v1::PartSkin proto;
+    if (absl::Status s = wire::SkinToProto(skin, &proto); !s.ok()) {
+      return wire::ToGrpcStatus(s, Detail(wire::kInternal));
+    }
+    proto.SerializeToString(&out->skin);
   }
   if (stream && options.temporal_smoothing() > 0) {
     absl::StatusOr<PartTransformFilter> filter =
@@ -731,6 +791,17 @@ class StreamReactor final
       if (std::optional<grpc::Status> interrupted = Interrupted()) return Done(*interrupted);
       return Done(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
     }
+    // A transforms stream sends the target's skin after StreamStarted, before any frame.
+    if (skin_sent_ < setup_.skin.size()) {
+      const size_t n = std::min(kSkinChunkBytes, setup_.skin.size() - skin_sent_);
+      response_.set_skin_chunk(setup_.skin.substr(skin_sent_, n));
+      skin_sent_ += n;
+      if (skin_sent_ == setup_.skin.size()) {  // the last chunk: the skin is no longer needed
+        std::string().swap(setup_.skin);
+        skin_sent_ = 0;
+      }
+      return WriteResponse();
+    }
     const std::chrono::milliseconds idle = service_.options().idle_timeout;
     ArmWait(*watch_, idle,
             absl::StrCat("frame ", next_index_, " (--idle-timeout ", Seconds(idle), " s)"));
@@ -841,6 +912,10 @@ class StreamReactor final
     }
     started->set_target_vertex_count(static_cast<uint32_t>(target_->mesh.num_vertices()));
     started->set_replica(service_.options().replica);
+    if (setup_.transform_coding.has_value()) {
+      started->set_skin_bytes(setup_.skin.size());
+      *started->mutable_transform_coding() = *setup_.transform_coding;
+    }
     next_index_ = header.first_frame_index();
     started_ = true;
     return grpc::Status::OK;
@@ -850,10 +925,14 @@ class StreamReactor final
     const uint64_t index = next_index_;
     v1::TargetFrame* out = response_.mutable_frame();
     out->set_index(index);
-    grpc::Status status =
-        RunFrame(service_, *source_, *target_, setup_.options, request_.frame().positions(), index,
-                 *setup_.decoder, *setup_.encoder, queue_seconds_, out->mutable_positions(),
-                 out->mutable_timings());
+    FrameResult result{.timings = out->mutable_timings()};
+    if (setup_.transform_coding.has_value()) {
+      result.part_transforms = out->mutable_part_transforms();
+    } else {
+      result.positions = out->mutable_positions();
+    }
+    grpc::Status status = RunFrame(service_, *source_, *target_, setup_,
+                                   request_.frame().positions(), index, queue_seconds_, result);
     if (!status.ok()) return status;
     ++next_index_;
     ++frames_;
@@ -870,6 +949,9 @@ class StreamReactor final
     FinishCall(status);
   }
 
+  // Bytes of setup_.skin written so far (in skin_chunk responses of at most 1 MiB).
+  static constexpr size_t kSkinChunkBytes = size_t{1} << 20;
+  size_t skin_sent_ = 0;
   bool holds_slot_ = false;
   bool started_ = false;
   bool frame_in_flight_ = false;
@@ -996,6 +1078,12 @@ grpc::ServerUnaryReactor* RetargetService::Transfer(grpc::CallbackServerContext*
         !s.ok()) {
       return s;
     }
+    if (request->options().output() == v1::FRAME_OUTPUT_PART_TRANSFORMS) {
+      return InvalidRequest(
+          "options.output FRAME_OUTPUT_PART_TRANSFORMS is for StreamTransfer (its skin is sent "
+          "once per stream); Transfer answers with vertices",
+          "options.output");
+    }
     return CheckPair(request->source_mesh_id(), request->target_mesh_id());
   };
   if (grpc::Status s = check(); !s.ok()) {
@@ -1025,9 +1113,10 @@ grpc::ServerUnaryReactor* RetargetService::Transfer(grpc::CallbackServerContext*
                 !s.ok()) {
               return s;
             }
-            return RunFrame(*this, *source, *target, setup.options, request->source_positions(), 0,
-                            *setup.decoder, *setup.encoder, queue_seconds,
-                            response->mutable_target_positions(), response->mutable_timings());
+            return RunFrame(*this, *source, *target, setup, request->source_positions(), 0,
+                            queue_seconds,
+                            {.positions = response->mutable_target_positions(),
+                             .timings = response->mutable_timings()});
           };
           metrics_->FramesInFlight(1);
           const grpc::Status result = run();

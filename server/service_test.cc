@@ -214,6 +214,80 @@ TEST(ServiceTest, StreamWithStepCodingsOnBothSides) {
   EXPECT_FALSE(Client::Create(bad).ok());
 }
 
+// The transforms stream against the vertex stream of the same frames: each is within the
+// output error bound (1e-4 of the target's height, the default) of core's result, so they
+// agree within twice that; the per-frame bytes do not depend on the target's vertex count.
+// The target is large enough (~40k vertices) that its skin comes in several chunks.
+TEST(ServiceTest, PartTransformsStreamPosesLikeTheVertexStream) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  const MeshRef source = *Client::EncodeMesh(testing::StickFigure(2), "stick figure");
+  const MeshRef target = *Client::EncodeMesh(
+      testing::Torus(280, 140, 0.6f, 0.25f, Eigen::Vector3f(0, 0.9f, 0)), "dense torus");
+  const int frames = 6;
+  const auto pose = [&](uint64_t i) { return testing::BendUpperHalf(source.mesh, 0.1f * i); };
+  const auto run = [&](v1::FrameOutput output, std::vector<Vertices>* results,
+                       StreamStats* stats) {
+    v1::TransferOptions options;
+    options.set_output(output);
+    options.set_temporal_smoothing(0.5f);  // a per-stream state both modes must apply alike
+    return client->Stream(
+        source, target, {frames, [&](uint64_t i) -> absl::StatusOr<Vertices> { return pose(i); }},
+        options,
+        [&](uint64_t, Vertices v) {
+          results->push_back(std::move(v));
+          return absl::OkStatus();
+        },
+        stats);
+  };
+  std::vector<Vertices> by_vertices, by_transforms;
+  StreamStats vertex_stats, transform_stats;
+  ASSERT_TRUE(run(v1::FRAME_OUTPUT_VERTICES, &by_vertices, &vertex_stats).ok());
+  absl::Status status = run(v1::FRAME_OUTPUT_PART_TRANSFORMS, &by_transforms, &transform_stats);
+  ASSERT_TRUE(status.ok()) << status;
+  ASSERT_EQ(by_transforms.size(), static_cast<size_t>(frames));
+  const double height = Height(target.mesh);
+  double worst = 0;
+  for (int i = 0; i < frames; ++i) {
+    ASSERT_EQ(by_transforms[i].rows(), target.mesh.num_vertices());
+    worst = std::max(worst, static_cast<double>(
+                                (by_transforms[i] - by_vertices[i]).cwiseAbs().maxCoeff()));
+  }
+  EXPECT_LE(worst, 2e-4 * height + 1e-6);
+  EXPECT_GT((by_transforms.back() - target.mesh.vertices).cwiseAbs().maxCoeff(), 0.01 * height)
+      << "the target did not move";
+  // Without smoothing, frame 3 of a new stream is core's RetargetFrame within the bound.
+  std::vector<Vertices> plain;
+  StreamStats plain_stats;
+  v1::TransferOptions options;
+  options.set_output(v1::FRAME_OUTPUT_PART_TRANSFORMS);
+  ASSERT_TRUE(client
+                  ->Stream(source, target,
+                           {4, [&](uint64_t i) -> absl::StatusOr<Vertices> { return pose(i); }},
+                           options,
+                           [&](uint64_t, Vertices v) {
+                             plain.push_back(std::move(v));
+                             return absl::OkStatus();
+                           },
+                           &plain_stats)
+                  .ok());
+  EXPECT_LE((plain[3] - Reference(*server, source, pose(3), target)).cwiseAbs().maxCoeff(),
+            1e-4 * height + 1e-6);
+  // The skin came once per call, in more than one 1 MiB chunk; a frame is a few hundred bytes.
+  const int n = target.mesh.num_vertices();
+  EXPECT_GT(transform_stats.skin_bytes, uint64_t{1} << 20);
+  EXPECT_GE(transform_stats.skin_bytes, static_cast<uint64_t>(n) * (12 + 8 * 5));
+  EXPECT_EQ(vertex_stats.skin_bytes, 0u);
+  const double per_frame = static_cast<double>(transform_stats.bytes_received) / frames;
+  EXPECT_LT(per_frame, 2000);
+  EXPECT_LT(per_frame * 20, static_cast<double>(vertex_stats.bytes_received) / frames);
+  std::printf("%d-vertex target: %.0f bytes/frame as part transforms (skin %llu bytes once), "
+              "%.0f as vertices; max difference %.2e of the height\n",
+              n, per_frame, static_cast<unsigned long long>(transform_stats.skin_bytes),
+              static_cast<double>(vertex_stats.bytes_received) / frames, worst / height);
+}
+
 TEST(ServiceTest, ReuploadsAfterTheCacheWasCleared) {
   auto server = StartServer();
   ASSERT_NE(server, nullptr);
@@ -486,6 +560,25 @@ TEST_F(BadInputTest, OutputCodingIsResolvedFromTheErrorBound) {
   EXPECT_EQ(response.target_coding().step(),
             StepForMaxError(static_cast<double>(1e-4f) * height, box));
   EXPECT_FALSE(response.target_coding().delta());
+}
+
+TEST_F(BadInputTest, PartTransformsAreAStreamOutputAndUnknownOutputsAreRefused) {
+  v1::TransferOptions options;
+  options.set_output(v1::FRAME_OUTPUT_PART_TRANSFORMS);
+  absl::StatusOr<Vertices> one = client_->Transfer(f_.source, f_.source.mesh.vertices, f_.target, options);
+  ASSERT_FALSE(one.ok());
+  EXPECT_EQ(one.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(one.status().message().find("is for StreamTransfer"), std::string::npos)
+      << one.status();
+  ASSERT_TRUE(ErrorDetailOf(one.status()).has_value());
+  EXPECT_EQ(ErrorDetailOf(one.status())->field(), "options.output");
+
+  v1::StreamTransferRequest header = Header();
+  header.mutable_header()->mutable_options()->set_output(static_cast<v1::FrameOutput>(7));
+  int back = 0;
+  grpc::Status s = RunStream({header, RawFrame(0, f_.source.mesh.vertices)}, &back);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("options.output is 7"), std::string::npos) << s.error_message();
 }
 
 TEST_F(BadInputTest, NonFiniteFrame) {

@@ -12,6 +12,7 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "core/codec/frame_codec.h"
+#include "core/skinning/articulation.h"
 #include "rigless/v1/rigless.pb.h"
 
 namespace rigless::wire {
@@ -56,6 +57,52 @@ double MeshHeight(const Vertices& rest);
 // Errors: InvalidArgument for an unknown encoding value.
 absl::StatusOr<EncodedFrame> FrameFromProto(const v1::EncodedPositions& positions);
 void FrameToProto(const EncodedFrame& frame, v1::EncodedPositions* out);
+
+// The transforms stream (TransferOptions.output = FRAME_OUTPUT_PART_TRANSFORMS,
+// docs/service.md "Transforms stream"): the target's skin once, then K quantised part
+// transforms per frame, which the client poses with the server's own LBS kernel.
+
+// What poses a target from its part transforms: the inputs of the server's LBS
+// (Retargeter::PoseTarget).
+struct TargetSkin {
+  Vertices rest;           // N×3, the target's rest in its normalised frame
+  SparseWeights weights;   // top-k W on every vertex
+  PartCentres centres;     // K×3, normalised frame
+  Eigen::Vector3f centre;  // asset = centre + scale · normalised
+  float scale = 1;
+
+  // The target posed by `transforms` (K of them), in asset units: exactly what the server's
+  // vertex stream codes. Errors: LbsTopK's (a transform count other than K).
+  absl::StatusOr<Vertices> Pose(const PartTransforms& transforms) const;
+};
+
+// The skin as PartSkin (k ≤ 8 parts per vertex and K ≤ 255 parts fit its byte layout;
+// more is an InvalidArgument).
+absl::Status SkinToProto(const TargetSkin& skin, v1::PartSkin* out);
+// Errors: InvalidArgument naming the PartSkin field that is inconsistent: a vertex count
+// other than `vertex_count` (the stream's target), influences outside 1..8, no parts, an array
+// of the wrong length, a part id ≥ K, a weight or coordinate that is not finite, a scale that
+// is not finite and > 0.
+absl::StatusOr<TargetSkin> SkinFromProto(const v1::PartSkin& skin, int vertex_count);
+
+// The quantisation of part transforms that keeps every posed vertex of this skin within
+// `max_error` (asset units, on every axis) of the exact pose: half of it for the
+// translations (translation_step = max_error / scale), half for the rotations (the
+// quaternion step that turns no vertex further than that about a part centre it follows,
+// from the largest such distance). Errors: InvalidArgument for a max_error that is not
+// finite and > 0, or so small that the levels would not fit 32 bits.
+absl::StatusOr<v1::PartTransformCoding> PartTransformCodingFor(double max_error,
+                                                               const TargetSkin& skin);
+// Errors: InvalidArgument for a transform that is not finite or whose levels do not fit
+// 32 bits (a translation beyond 2^31 steps).
+absl::Status PartTransformsToProto(const PartTransforms& transforms,
+                                   const v1::PartTransformCoding& coding,
+                                   v1::QuantizedPartTransforms* out);
+// Errors: InvalidArgument for a coding whose steps are not finite and > 0, or a frame
+// without 3 translation and 4 rotation levels for each of the `num_parts` parts.
+absl::StatusOr<PartTransforms> PartTransformsFromProto(const v1::QuantizedPartTransforms& frame,
+                                                       const v1::PartTransformCoding& coding,
+                                                       int num_parts);
 
 // Errors on the wire, both directions. Every error the service returns carries, besides
 // code and message, a google.rpc.Status in the `grpc-status-details-bin` trailer whose

@@ -3,8 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <limits>
+#include <random>
 
+#include "core/skinning/rotation.h"
 #include "google/rpc/status.pb.h"
+#include "tests/testing/test_meshes.h"
 
 namespace rigless::wire {
 namespace {
@@ -172,6 +175,150 @@ TEST(WireTest, ErrorDetailIsReadFromTheStatusTrailer) {
   EXPECT_EQ(read.reason(), "MESH_NOT_FOUND");
   EXPECT_EQ(read.missing_mesh_ids(0), "ab");
   EXPECT_FALSE(ErrorDetailOf(grpc::Status(grpc::StatusCode::INTERNAL, "x"), &read));
+}
+
+// A target skin as the server would send it: a torus in a normalised frame (height 1 about
+// the origin) with random top-4 weights over K parts, asset units 2.5× larger and shifted.
+TargetSkin RandomSkin(int parts, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> unit(0, 1);
+  TargetSkin skin;
+  skin.rest = testing::Torus(40, 20, 0.4f, 0.1f, Eigen::Vector3f::Zero()).vertices;
+  const int n = static_cast<int>(skin.rest.rows()), k = 4;
+  skin.weights.num_parts = parts;
+  skin.weights.parts.resize(n, k);
+  skin.weights.weights.resize(n, k);
+  for (int i = 0; i < n; ++i) {
+    float sum = 0;
+    for (int j = 0; j < k; ++j) {
+      skin.weights.parts(i, j) = (i / 7 + j * 3) % parts;
+      skin.weights.weights(i, j) = unit(rng) + 0.01f;
+      sum += skin.weights.weights(i, j);
+    }
+    skin.weights.weights.row(i) /= sum;
+  }
+  skin.centres.resize(parts, 3);
+  for (int p = 0; p < parts; ++p) {
+    skin.centres.row(p) = Eigen::Vector3f(unit(rng) - 0.5f, unit(rng) - 0.5f, unit(rng) - 0.5f);
+  }
+  skin.centre = Eigen::Vector3f(0.3f, 1.1f, -0.2f);
+  skin.scale = 2.5f;
+  return skin;
+}
+
+PartTransforms RandomTransforms(int parts, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> normal(0, 1);
+  PartTransforms t = PartTransforms::Identity(parts);
+  for (int p = 0; p < parts; ++p) {
+    t.rotations[p] =
+        RotationVectorToMatrix(Eigen::Vector3f(normal(rng), normal(rng), normal(rng)) * 0.8f);
+    t.translations[p] = Eigen::Vector3f(normal(rng), normal(rng), normal(rng)) * 0.3f;
+  }
+  return t;
+}
+
+TEST(WireTest, SkinRoundTripsExactly) {
+  const TargetSkin skin = RandomSkin(12, 1);
+  v1::PartSkin proto;
+  ASSERT_TRUE(SkinToProto(skin, &proto).ok());
+  std::string bytes;
+  ASSERT_TRUE(proto.SerializeToString(&bytes));
+  v1::PartSkin parsed;
+  ASSERT_TRUE(parsed.ParseFromString(bytes));
+  absl::StatusOr<TargetSkin> back = SkinFromProto(parsed, static_cast<int>(skin.rest.rows()));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->rest, skin.rest);
+  EXPECT_EQ(back->weights.parts, skin.weights.parts);
+  EXPECT_EQ(back->weights.weights, skin.weights.weights);
+  EXPECT_EQ(back->centres, skin.centres);
+  EXPECT_EQ(back->centre, skin.centre);
+  EXPECT_EQ(back->scale, skin.scale);
+  // The same inputs, so the same pose, to the bit.
+  const PartTransforms t = RandomTransforms(12, 2);
+  EXPECT_EQ(*back->Pose(t), *skin.Pose(t));
+}
+
+TEST(WireTest, MalformedSkinIsRefusedNamingTheField) {
+  const TargetSkin skin = RandomSkin(6, 3);
+  const int n = static_cast<int>(skin.rest.rows());
+  v1::PartSkin good;
+  ASSERT_TRUE(SkinToProto(skin, &good).ok());
+  const auto refused = [&](const v1::PartSkin& bad, int vertices, const std::string& field) {
+    absl::StatusOr<TargetSkin> got = SkinFromProto(bad, vertices);
+    ASSERT_FALSE(got.ok()) << field;
+    EXPECT_NE(got.status().message().find(field), std::string::npos) << got.status();
+  };
+  refused(good, n + 1, "PartSkin.vertex_count");
+  v1::PartSkin bad = good;
+  bad.mutable_part_ids()->at(10) = static_cast<char>(6);  // K = 6: ids 0..5
+  refused(bad, n, "PartSkin.part_ids of vertex 2 names part 6");
+  bad = good;
+  bad.mutable_weights()->pop_back();
+  refused(bad, n, "PartSkin.weights");
+  bad = good;
+  bad.mutable_rest_positions()->replace(0, 4, std::string("\x00\x00\xc0\x7f", 4));  // NaN
+  refused(bad, n, "PartSkin.rest_positions value 0 is not finite");
+  bad = good;
+  bad.set_influences(9);
+  refused(bad, n, "PartSkin.influences");
+  bad = good;
+  bad.mutable_part_centres()->RemoveLast();
+  refused(bad, n, "PartSkin.part_centres");
+  bad = good;
+  bad.set_scale(0);
+  refused(bad, n, "PartSkin.scale");
+}
+
+// The transforms stream's promise: posing with quantised transforms stays within the error
+// bound the coding was made for, on every vertex and axis, for any motion of the parts.
+TEST(WireTest, QuantisedPartTransformsPoseWithinTheErrorBound) {
+  const int parts = 12;
+  const TargetSkin skin = RandomSkin(parts, 4);
+  for (const double max_error : {1e-2, 2.5e-4, 1e-6}) {
+    absl::StatusOr<v1::PartTransformCoding> coding = PartTransformCodingFor(max_error, skin);
+    ASSERT_TRUE(coding.ok()) << coding.status();
+    double worst = 0;
+    for (uint32_t seed = 0; seed < 20; ++seed) {
+      const PartTransforms exact = RandomTransforms(parts, 100 + seed);
+      v1::QuantizedPartTransforms frame;
+      ASSERT_TRUE(PartTransformsToProto(exact, *coding, &frame).ok());
+      absl::StatusOr<PartTransforms> decoded = PartTransformsFromProto(frame, *coding, parts);
+      ASSERT_TRUE(decoded.ok()) << decoded.status();
+      worst = std::max(worst, static_cast<double>(
+                                  (*skin.Pose(*decoded) - *skin.Pose(exact)).cwiseAbs().maxCoeff()));
+    }
+    // Float rounding of poses ~2.5 units from the origin adds a few 1e-7.
+    EXPECT_LE(worst, max_error + 1e-6) << max_error;
+    // ...and the bound is not wasted: the error uses a good part of it.
+    if (max_error > 1e-5) {
+      EXPECT_GT(worst, 0.1 * max_error) << max_error;
+    }
+    std::printf("max error %g: worst %.3g, translation step %g, rotation step %g\n", max_error,
+                worst, coding->translation_step(), coding->rotation_step());
+  }
+}
+
+TEST(WireTest, PartTransformFramesOfTheWrongShapeAreRefused) {
+  const TargetSkin skin = RandomSkin(5, 5);
+  const v1::PartTransformCoding coding = *PartTransformCodingFor(1e-4, skin);
+  v1::QuantizedPartTransforms frame;
+  ASSERT_TRUE(PartTransformsToProto(RandomTransforms(5, 6), coding, &frame).ok());
+  EXPECT_TRUE(PartTransformsFromProto(frame, coding, 5).ok());
+  absl::StatusOr<PartTransforms> wrong_k = PartTransformsFromProto(frame, coding, 6);
+  ASSERT_FALSE(wrong_k.ok());
+  EXPECT_NE(wrong_k.status().message().find("6 parts need 18 and 24"), std::string::npos)
+      << wrong_k.status();
+  v1::PartTransformCoding zero = coding;
+  zero.set_rotation_step(0);
+  EXPECT_FALSE(PartTransformsFromProto(frame, zero, 5).ok());
+  PartTransforms far = RandomTransforms(5, 7);
+  far.translations[2].x() = 1e30f;
+  absl::Status s = PartTransformsToProto(far, coding, &frame);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("part 2: translation component 0"), std::string::npos) << s;
+  EXPECT_FALSE(PartTransformCodingFor(0, skin).ok());
+  EXPECT_FALSE(PartTransformCodingFor(std::numeric_limits<double>::quiet_NaN(), skin).ok());
 }
 
 }  // namespace

@@ -265,11 +265,10 @@ absl::StatusOr<Vertices> Retargeter::PoseTarget(const PreparedMesh& target,
   FrameTimings& t = timings != nullptr ? *timings : local_timings;
   const Clock::time_point start = Clock::now();
   // Back to asset units inside the blend (one pass over the target, no second array).
-  const Eigen::Affine3f to_asset_units = Eigen::Translation3f(target.normalization.centre) *
-                                         Eigen::Scaling(target.normalization.scale);
   Vertices out;
-  RIGLESS_RETURN_IF_ERROR(LbsTopK(target.normalized_vertices, target.weights, target.centres,
-                                  transforms, &out, to_asset_units));
+  RIGLESS_RETURN_IF_ERROR(
+      LbsTopK(target.normalized_vertices, target.weights, target.centres, transforms, &out,
+              Denormalizing(target.normalization.centre, target.normalization.scale)));
   t.lbs = SecondsSince(start);
   return out;
 }

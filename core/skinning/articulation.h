@@ -117,6 +117,13 @@ absl::StatusOr<SparseWeights> TopK(const DenseWeights& weights, int k);
 absl::Status LbsTopK(const Vertices& rest, const SparseWeights& sparse, const PartCentres& centres,
                      const PartTransforms& transforms, Vertices* posed,
                      const Eigen::Affine3f& then = Eigen::Affine3f::Identity());
+// x ↦ centre + scale · x, the inverse of a normalisation (core/preprocess/normalize.h), as
+// LbsTopK's `then`: a mesh posed in its normalised frame, written in asset units. The
+// retargeter's last step and the client of the transforms stream both build it here, so
+// their LBS results agree to the bit.
+inline Eigen::Affine3f Denormalizing(const Eigen::Vector3f& centre, float scale) {
+  return Eigen::Translation3f(centre) * Eigen::Scaling(scale);
+}
 // As above, returning a new array.
 absl::StatusOr<Vertices> LbsTopK(const Vertices& rest, const SparseWeights& sparse,
                                  const PartCentres& centres, const PartTransforms& transforms);
