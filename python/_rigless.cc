@@ -905,13 +905,20 @@ std::shared_ptr<PyMesh> MeshArg(const py::handle& object, const char* role) {
                                     std::string(py::str(py::type::of(object)))));
 }
 
+// `wire`: what a result frame carries, "vertices" or "part-transforms" (posed here).
 v1::TransferOptions OptionsOf(const PyClient& c, bool analytic, int refine_iterations,
-                              double temporal_smoothing) {
+                              double temporal_smoothing, const std::string& wire = "vertices") {
   if (refine_iterations < 0) {
     RaiseInvalid(absl::StrCat("refine_iterations must be ≥ 0, got ", refine_iterations),
                  {"refine_iterations"});
   }
+  if (wire != "vertices" && wire != "part-transforms") {
+    RaiseInvalid(absl::StrCat("wire must be 'vertices' or 'part-transforms', got '", wire, "'"),
+                 {"wire"});
+  }
   v1::TransferOptions options;
+  options.set_output(wire == "part-transforms" ? v1::FRAME_OUTPUT_PART_TRANSFORMS
+                                               : v1::FRAME_OUTPUT_VERTICES);
   options.set_analytic(analytic);
   options.set_refine_iterations(static_cast<uint32_t>(refine_iterations));
   options.set_temporal_smoothing(static_cast<float>(temporal_smoothing));
@@ -1281,13 +1288,14 @@ struct PyStream {
 py::array_t<float> Retarget(PyClient& c, const py::object& source, const py::object& frames,
                             const py::object& target, std::optional<uint64_t> frame_count,
                             bool analytic, int refine_iterations, double temporal_smoothing,
-                            const py::object& progress) {
+                            const std::string& wire, const py::object& progress) {
   std::shared_ptr<PyMesh> s = MeshArg(source, "source");
   std::shared_ptr<PyMesh> t = MeshArg(target, "target");
   PyStream stream;
   stream.job =
       StartJob(c, s, t, frames, frame_count,
-               OptionsOf(c, analytic, refine_iterations, temporal_smoothing), 64, &stream.iterator);
+               OptionsOf(c, analytic, refine_iterations, temporal_smoothing, wire), 64,
+               &stream.iterator);
   const py::ssize_t n = t->ref->mesh.num_vertices();
   py::array_t<float> out({static_cast<py::ssize_t>(stream.job->count), n, py::ssize_t{3}});
   float* data = out.mutable_data();
@@ -1830,25 +1838,30 @@ target's replica behind a proxy).
       .def("retarget", &Retarget, py::arg("source"), py::arg("frames"), py::arg("target"),
            py::kw_only(), py::arg("frame_count") = py::none(), py::arg("analytic") = false,
            py::arg("refine_iterations") = 0, py::arg("temporal_smoothing") = 0.0,
-           py::arg("progress") = py::none(), R"doc(
+           py::arg("wire") = "vertices", py::arg("progress") = py::none(), R"doc(
 An animation: the target posed like every frame of the source, F×N_target×3 float32.
 
 `source`, `target`: Mesh, Character, Motion or (vertices, faces). `frames`: an F×N×3 array,
 a sequence of N×3 arrays, or an iterable (pulled as the stream needs them when its length is
 known from len() or `frame_count`, else read in full first). `progress(done, total)` is
 called after every frame. Options: `analytic` (the baseline without the decoder),
-`refine_iterations` (edge refinement, ≤ 50), `temporal_smoothing` (0..0.95). Ctrl-C cancels.
+`refine_iterations` (edge refinement, ≤ 50), `temporal_smoothing` (0..0.95), `wire`: what a
+result frame carries from the server, "vertices" or "part-transforms" (the target's K part
+transforms, posed here with the server's LBS after its skin came once: a few hundred bytes
+per frame whatever the target's size, within the same error bound). Ctrl-C cancels.
 )doc")
       .def(
           "stream",
           [](PyClient& c, const py::object& source, const py::object& frames,
              const py::object& target, std::optional<uint64_t> frame_count, bool analytic,
-             int refine_iterations, double temporal_smoothing, size_t buffer) {
+             int refine_iterations, double temporal_smoothing, const std::string& wire,
+             size_t buffer) {
             std::shared_ptr<PyMesh> s = MeshArg(source, "source");
             std::shared_ptr<PyMesh> t = MeshArg(target, "target");
             auto stream = std::make_shared<PyStream>();
             stream->job = StartJob(c, s, t, frames, frame_count,
-                                   OptionsOf(c, analytic, refine_iterations, temporal_smoothing),
+                                   OptionsOf(c, analytic, refine_iterations, temporal_smoothing,
+                                             wire),
                                    buffer, &stream->iterator);
             stream->target_vertices = t->ref->mesh.num_vertices();
             return stream;
@@ -1856,10 +1869,9 @@ called after every frame. Options: `analytic` (the baseline without the decoder)
           py::arg("source"), py::arg("frames"), py::arg("target"), py::kw_only(),
           py::arg("frame_count") = py::none(), py::arg("analytic") = false,
           py::arg("refine_iterations") = 0, py::arg("temporal_smoothing") = 0.0,
-          py::arg("buffer") = 16, R"doc(
+          py::arg("wire") = "vertices", py::arg("buffer") = 16, R"doc(
 As retarget, but returns at once with a Stream: iterate over (index, vertices) while the
-server works, poll() from an event loop, cancel() to stop. Only vertices travel on the wire
-(there is no part-transform stream yet: rigless.fit_skin recovers the transforms).
+server works, poll() from an event loop, cancel() to stop.
 )doc")
       .def(
           "skinning",

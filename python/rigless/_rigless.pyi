@@ -350,11 +350,13 @@ class Client:
         analytic: bool = False,
         refine_iterations: int = 0,
         temporal_smoothing: float = 0.0,
+        wire: str = "vertices",
         progress: Optional[Callable[[int, int], object]] = None,
     ) -> FloatArray:
         """An animation: F×N_target×3, the target posed like every source frame. `frames`:
         an F×N×3 array, a sequence of N×3 arrays or an iterable; `progress(done, total)`
-        after every frame; Ctrl-C cancels."""
+        after every frame; `wire`: "vertices" or "part-transforms" (K part transforms per
+        frame, posed here with the server's LBS); Ctrl-C cancels."""
     def stream(
         self,
         source: MeshLike,
@@ -365,6 +367,7 @@ class Client:
         analytic: bool = False,
         refine_iterations: int = 0,
         temporal_smoothing: float = 0.0,
+        wire: str = "vertices",
         buffer: int = 16,
     ) -> Stream:
         """As retarget, returning at once with a Stream of (index, vertices)."""

@@ -130,6 +130,18 @@ def test_transfer_one_pose(client: Any, source: Any, target: Any) -> None:
     np.testing.assert_allclose(pose, client.retarget(source, source.frames[3:4], target)[0], atol=2e-4 * target.height)
 
 
+def test_part_transforms_on_the_wire_pose_like_the_vertices(rigless: ModuleType, client: Any, source: Any, target: Any) -> None:
+    by_vertices = client.retarget(source, source.frames, target)
+    by_transforms = client.retarget(source, source.frames, target, wire="part-transforms")
+    # Each within 1e-4 of the height of the server's result (the default error bound).
+    np.testing.assert_allclose(by_transforms, by_vertices, atol=2e-4 * target.height, rtol=0)
+    assert np.abs(by_transforms - target.mesh.vertices).max() > 0.01 * target.height
+    streamed = [v for _, v in client.stream(source, source.frames, target, wire="part-transforms")]
+    np.testing.assert_array_equal(np.stack(streamed), by_transforms)
+    with pytest.raises(rigless.InvalidArgumentError, match="wire must be"):
+        client.retarget(source, source.frames, target, wire="bones")
+
+
 # ---------------------------------------------------------------------------------------
 # Errors
 

@@ -122,6 +122,7 @@ struct RetargetFlags {
   bool analytic = false;
   int refine = 0;
   float smoothing = 0;
+  std::string wire = "vertices";
   ConnectionFlags connection;
 };
 
@@ -130,6 +131,8 @@ v1::TransferOptions TransferOptionsOf(const RetargetFlags& flags) {
   options.set_analytic(flags.analytic);
   options.set_refine_iterations(static_cast<uint32_t>(flags.refine));
   options.set_temporal_smoothing(flags.smoothing);
+  options.set_output(flags.wire == "part-transforms" ? v1::FRAME_OUTPUT_PART_TRANSFORMS
+                                                     : v1::FRAME_OUTPUT_VERTICES);
   return options;
 }
 
@@ -374,12 +377,18 @@ absl::Status Retarget(const RetargetFlags& flags) {
     }
     absl::StrAppend(&resumed, ")");
   }
+  // Down: vertices per vertex and frame; part transforms per frame, the skin once per call.
+  const std::string down =
+      stats.skin_bytes > 0
+          ? absl::StrFormat("%.0f bytes/frame of part transforms down (skin %.1f KB once)",
+                            static_cast<double>(stats.bytes_received) / results.size(),
+                            stats.skin_bytes / 1e3)
+          : absl::StrFormat("%.2f bytes/vertex/frame down", stats.bytes_received / vertices);
   std::printf(
       "retargeted %zu frames of %s onto %s in %.2f s (%.1f ms/frame, %.1f frames/s); wire: "
-      "%.2f bytes/vertex/frame down, %.2f up%s\n",
+      "%s, %.2f bytes/vertex/frame up%s\n",
       results.size(), source.description.c_str(), fs::path(flags.target).filename().c_str(),
-      seconds, 1e3 * seconds / results.size(), results.size() / seconds,
-      stats.bytes_received / vertices,
+      seconds, 1e3 * seconds / results.size(), results.size() / seconds, down.c_str(),
       stats.bytes_sent / (static_cast<double>(results.size()) * source.rest.num_vertices()),
       resumed.c_str());
 
@@ -555,6 +564,12 @@ void AddRetarget(CLI::App& app, RetargetFlags* f) {
   c->add_option("--smoothing", f->smoothing, "temporal smoothing of the part transforms")
       ->capture_default_str()
       ->check(CLI::Range(0.0f, 0.95f));
+  c->add_option("--wire", f->wire,
+                "what each result frame carries from the server: vertices, or part-transforms (K "
+                "part transforms, posed here with the server's LBS after the target's skin came "
+                "once: a few hundred bytes per frame whatever the target's size, same error bound)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"vertices", "part-transforms"}));
   AddConnectionFlags(*c, &f->connection, /*model=*/true);
 }
 

@@ -160,6 +160,23 @@ TEST(RiglessCliTest, SeparateProcessServerRetargetsAndDrains) {
   ASSERT_TRUE(result.ok()) << result.status();
   EXPECT_EQ(result->num_vertices(), 8);
 
+  // The same through the transforms stream: the client poses the part transforms itself, and
+  // the result is the vertex stream's within the two streams' error bounds (1e-4 of the
+  // height each) and the OBJ files' printed precision.
+  ToolResult by_transforms =
+      Rigless("retarget --server " + server.address() + " --source " + frames.string() +
+              " --target " + (dir / "target.obj").string() + " --out " + (dir / "out2").string() +
+              " --wire part-transforms");
+  ASSERT_EQ(by_transforms.exit_code, 0) << by_transforms.output << server.Log();
+  EXPECT_NE(by_transforms.output.find("bytes/frame of part transforms down"), std::string::npos)
+      << by_transforms.output;
+  absl::StatusOr<rigless::Mesh> posed = rigless::ReadMesh(dir / "out2/frame_0001.obj");
+  ASSERT_TRUE(posed.ok()) << posed.status();
+  EXPECT_LT((posed->vertices - result->vertices).cwiseAbs().maxCoeff(), 2 * 2e-4f + 1e-5f);
+  EXPECT_TRUE(ExitedWith(Rigless("retarget --server " + server.address() + " --source " +
+                                 frames.string() + " --target t.obj --out o --wire bones"),
+                         2, "--wire"));
+
   EXPECT_EQ(server.Stop(), 0) << server.Log();
   EXPECT_NE(server.Log().find("\"event\":\"stopped\""), std::string::npos);
   fs::remove_all(dir);
