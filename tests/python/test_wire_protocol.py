@@ -689,6 +689,67 @@ def test_stream_transfer_matches_unary_transfer(
     assert np.abs(expected[-1] - expected[0]).max() > 100 * tolerance, "the pose changed nothing"
 
 
+def pose_part_skin(skin: Any, coding: Any, frame: Any) -> np.ndarray:
+    """The target posed by one frame of a transforms stream, as rigless.proto's PartSkin,
+    PartTransformCoding and QuantizedPartTransforms describe it:
+    v_i = centre + scale · Σ_j w_ij (R_p (v̄_i − C_p) + C_p + t_p), p = part_ids[i, j]."""
+    n, k, parts = skin.vertex_count, skin.influences, skin.num_parts
+    rest = np.frombuffer(skin.rest_positions, dtype="<f4").reshape(n, 3).astype(np.float64)
+    ids = np.frombuffer(skin.part_ids, dtype=np.uint8).reshape(n, k)
+    weights = np.frombuffer(skin.weights, dtype="<f4").reshape(n, k).astype(np.float64)
+    centres = np.asarray(skin.part_centres, dtype=np.float64).reshape(parts, 3)
+    t = np.asarray(frame.translations, dtype=np.float64).reshape(parts, 3) * coding.translation_step
+    q = np.asarray(frame.rotations, dtype=np.float64).reshape(parts, 4) * coding.rotation_step
+    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    rotations = np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
+    posed = np.zeros((n, 3))
+    for j in range(k):
+        p = ids[:, j]
+        moved = np.einsum("nab,nb->na", rotations[p], rest - centres[p]) + centres[p] + t[p]
+        posed += weights[:, j : j + 1] * moved
+    return np.asarray(skin.centre) + skin.scale * posed
+
+
+def test_part_transforms_stream_poses_like_unary_transfer(
+    stub: Any, protos: SimpleNamespace, uploaded: Uploaded
+) -> None:
+    """FRAME_OUTPUT_PART_TRANSFORMS: StreamStarted, the target's PartSkin in skin_chunk
+    messages, then K quantised part transforms per frame. Posed here from the proto's words
+    alone, each frame is within the output error bound of a unary Transfer of the pose."""
+    pb = protos.pb
+    poses = [bend_upper_half(SOURCE.vertices, d) for d in POSE_DEGREES]
+    header = pb.StreamHeader(
+        source_mesh_id=uploaded.source_id,
+        target_mesh_id=uploaded.target_id,
+        options=pb.TransferOptions(output=pb.FRAME_OUTPUT_PART_TRANSFORMS),
+        frame_count=len(poses),
+    )
+    responses = stream_transfer(stub, pb, header, [raw_frame(p) for p in poses])
+    kinds = [r.WhichOneof("payload") for r in responses]
+    chunks = kinds.count("skin_chunk")
+    assert kinds == ["started"] + ["skin_chunk"] * chunks + ["frame"] * len(poses)
+    started = responses[0].started
+    skin_bytes = b"".join(r.skin_chunk for r in responses[1 : 1 + chunks])
+    assert len(skin_bytes) == started.skin_bytes
+    skin = pb.PartSkin.FromString(skin_bytes)
+    assert skin.vertex_count == len(TARGET.vertices)
+    tolerance = started.target_coding.step / 2  # the same bound as the vertex stream
+    for pose, response in zip(poses, responses[1 + chunks :]):
+        assert not response.frame.HasField("positions")
+        got = pose_part_skin(skin, started.transform_coding, response.frame.part_transforms)
+        reference, box = unary_reference(stub, pb, uploaded, raw_frame(pose))
+        error = float(np.abs(got - reference).max())
+        assert error <= tolerance + box.step(24) / 2 + 1e-5, f"off by {error}; bound {tolerance}"
+    assert np.abs(got - TARGET.vertices).max() > 100 * tolerance, "the pose changed nothing"
+
+
 def test_transfer_takes_quantized_key_frames(
     stub: Any, protos: SimpleNamespace, uploaded: Uploaded
 ) -> None:
