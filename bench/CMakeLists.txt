@@ -5,7 +5,7 @@ target_link_libraries(rigless_frame_bench PRIVATE rigless_retarget rigless_codec
 rigless_target_warnings(rigless_frame_bench)
 
 # rigless_load: concurrent streams against a server or proxy (bench/load/run.py, tests/deploy).
-add_executable(rigless_load load_bench.cc)
+add_executable(rigless_load load_bench.cc ${CMAKE_SOURCE_DIR}/tests/testing/test_meshes.cc)
 target_link_libraries(rigless_load PRIVATE rigless_tool_common)
 rigless_target_warnings(rigless_load)
 

@@ -4,10 +4,13 @@ Run through bench/run (it builds first); flags: --quick, --skip-grpc, --skip-tor
 (only the frame codec's bytes and errors: procedural frames and the real clip, printed, nothing
 written to BENCHMARKS.md), --prepare-only (only the prepare series: the source and 10k, 100k and
 1M-vertex targets, stage by stage, median of several runs; printed and written to
-out/bench/prepare.json, not to BENCHMARKS.md)."""
+out/bench/prepare.json, not to BENCHMARKS.md), --stream-output-only (only the vertex stream
+against the transforms stream on 10k-1M-vertex targets; printed and written to
+out/bench/stream_output.json)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import os
@@ -19,6 +22,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Iterator
 
 REPO = Path(__file__).resolve().parents[1]
 BUILD = REPO / "build" / "release"
@@ -92,7 +96,10 @@ def machine() -> dict:
     }
 
 
-def grpc(streams_list: list[int], frames: int) -> list[dict]:
+@contextlib.contextmanager
+def local_server() -> Iterator[str]:
+    """A `rigless-server --threads 1` with the default model on 127.0.0.1; yields its address
+    and stops it (SIGTERM) afterwards."""
     log = OUT / "server.log"
     with open(log, "w") as err:
         srv = subprocess.Popen([str(SERVER), "--listen=127.0.0.1:0", "--metrics-listen=",
@@ -108,7 +115,52 @@ def grpc(streams_list: list[int], frames: int) -> list[dict]:
             time.sleep(0.1)
         if not port:
             raise SystemExit(f"rigless-server did not start:\n{log.read_text()[-2000:]}")
-        addr = f"127.0.0.1:{port}"
+        yield f"127.0.0.1:{port}"
+    finally:
+        srv.send_signal(signal.SIGTERM)
+        try:
+            srv.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            srv.kill()
+
+
+def stream_output_rows(frames: int, runs: int) -> list[dict]:
+    """One stream (window 1) of the BCN_Epileptic clip onto upright tori of 10k, 100k and 1M
+    vertices, as vertices and as part transforms (the transforms stream, docs/service.md),
+    `runs` times each after a warm-up that uploads and prepares the target: frames/s and
+    latency as medians over the runs, bytes per frame down, skin bytes per stream."""
+    rows = []
+    with local_server() as addr:
+        for vertices in (10000, 100000, 1000000):
+            for output in ("vertices", "part-transforms"):
+                base = [str(LOAD), "--server", addr, "--streams", "1", "--targets", "1",
+                        "--target-vertices", str(vertices), "--output", output]
+                subprocess.run(base + ["--rounds", "1", "--frames", "5"], cwd=REPO,
+                               capture_output=True, timeout=900, check=True)
+                before = loadavg()
+                measured = []
+                for k in range(runs):
+                    out = OUT / f"stream-output-{vertices}-{output}-{k}.json"
+                    subprocess.run(base + ["--rounds", "1", "--frames", str(frames), "--json", str(out)],
+                                   cwd=REPO, capture_output=True, timeout=900, check=True)
+                    measured.append(json.loads(out.read_text()))
+                fps = sorted(m["frames_per_second"] for m in measured)
+                p50 = sorted(m["latency_ms"]["p50"] for m in measured)
+                row = dict(kind="stream_output", output=output, target_vertices=measured[0]["target_vertices"],
+                           frames=frames, runs=runs, frames_per_second={"median": fps[runs // 2],
+                                                                       "min": fps[0], "max": fps[-1]},
+                           latency_p50_ms=p50[runs // 2], bytes_per_frame=measured[0]["bytes_per_frame"],
+                           skin_bytes=measured[0]["skin_bytes_per_stream"], loadavg_before=before,
+                           loadavg_after=loadavg(), server_threads=1)
+                rows.append(row)
+                print(f"  {row['target_vertices']:8d} vertices, {output:15}: {fps[runs // 2]:7.1f} frames/s "
+                      f"[{fps[0]:.1f}-{fps[-1]:.1f}], {row['bytes_per_frame']:9.0f} bytes/frame, "
+                      f"skin {row['skin_bytes']:.0f} bytes", flush=True)
+    return rows
+
+
+def grpc(streams_list: list[int], frames: int) -> list[dict]:
+    with local_server() as addr:
         # Warm-up: uploads and prepares the targets (not reported).
         subprocess.run([str(LOAD), "--server", addr, "--streams", str(max(streams_list)),
                         "--rounds", "1", "--frames", "5", "--targets", "8"], cwd=REPO,
@@ -126,12 +178,6 @@ def grpc(streams_list: list[int], frames: int) -> list[dict]:
             print(f"  grpc {c} streams: {row['frames_per_second']:.1f} frames/s, "
                   f"p50 {row['latency_ms']['p50']:.1f} ms, p99 {row['latency_ms']['p99']:.1f} ms", flush=True)
         return rows
-    finally:
-        srv.send_signal(signal.SIGTERM)
-        try:
-            srv.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            srv.kill()
 
 
 def profile(frames: str) -> dict:
@@ -213,8 +259,19 @@ def main() -> None:
     ap.add_argument("--skip-torch", action="store_true")
     ap.add_argument("--wire-only", action="store_true")
     ap.add_argument("--prepare-only", action="store_true")
+    ap.add_argument("--stream-output-only", action="store_true")
     a = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
+    if a.stream_output_only:
+        res = {"machine": machine(), "started": datetime.datetime.utcnow().isoformat() + "Z",
+               "quick": a.quick, "rows": stream_output_rows(20 if a.quick else 60, 3 if a.quick else 5)}
+        res["finished"] = datetime.datetime.utcnow().isoformat() + "Z"
+        (OUT / "stream_output.json").write_text(json.dumps(res, indent=1))
+        sys.path.insert(0, str(REPO / "bench"))
+        import report  # noqa: E402
+
+        print("\n".join(report.stream_output_table(res)))
+        return
     if a.prepare_only:
         res = {"machine": machine(), "started": datetime.datetime.utcnow().isoformat() + "Z",
                "quick": a.quick, "rows": prepare_rows(3 if a.quick else 5)}
@@ -292,6 +349,7 @@ def main() -> None:
         rows.append(profile(frames="60" if a.quick else "150"))
     if not a.skip_grpc:
         rows.extend(grpc([1, 2, 4, 8], 20 if a.quick else 60))
+        rows.extend(stream_output_rows(20 if a.quick else 60, 3 if a.quick else 5))
     res["finished"] = datetime.datetime.utcnow().isoformat() + "Z"
     res["machine"]["loadavg_end"] = loadavg()
     stamp = datetime.datetime.utcnow().strftime("%Y%m%dT%H%M%SZ")

@@ -139,20 +139,6 @@ std::string PrepareRow(const rigless::Retargeter& retargeter, int budget, const 
          ", \"fitting\": " + Json(Summarise(fitting)) + "}}";
 }
 
-// A torus with about n vertices (nu ≈ 2 nv), upright, height ≈ 1.8.
-rigless::Mesh TargetOfSize(int n) {
-  const int nv = std::max(3, static_cast<int>(std::lround(std::sqrt(n / 2.0))));
-  const int nu = std::max(3, static_cast<int>(std::lround(static_cast<double>(n) / nv)));
-  rigless::Mesh m = rigless::testing::Torus(nu, nv, 0.6f, 0.3f, Eigen::Vector3f(0, 0.9f, 0));
-  // Stand it up (ring in the XY plane) so Y is its height.
-  for (int i = 0; i < m.num_vertices(); ++i) {
-    const float y = m.vertices(i, 1), z = m.vertices(i, 2);
-    m.vertices(i, 1) = z + 0.9f;
-    m.vertices(i, 2) = y - 0.9f;
-  }
-  return m;
-}
-
 // Frame f of a waist bend animation of `mesh`.
 rigless::Vertices Frame(const rigless::Mesh& mesh, int f) {
   return rigless::testing::BendUpperHalf(mesh, 0.6f * std::sin(0.15f * static_cast<float>(f)));
@@ -459,7 +445,7 @@ int main(int argc, char** argv) {
       (void)rigless::WriteMesh(p + "_posed.obj", posed);
     }
     for (int tv : flags.target_vertices) {
-      const rigless::Mesh target_mesh = tv < 0 ? target_file : TargetOfSize(tv);
+      const rigless::Mesh target_mesh = tv < 0 ? target_file : rigless::testing::UprightTorus(tv);
       std::shared_ptr<const rigless::PreparedMesh> target;
       PrintLine(PrepareRow(**retargeter, sf, target_mesh, "target", flags.prepare_runs, target));
       if (flags.prepare_only) continue;
@@ -477,7 +463,7 @@ int main(int argc, char** argv) {
 
   if (!flags.prepare_only) {
     for (int tv : flags.target_vertices) {
-      DracoRows(source.rest, tv < 0 ? target_file : TargetOfSize(tv));
+      DracoRows(source.rest, tv < 0 ? target_file : rigless::testing::UprightTorus(tv));
     }
   }
   return 0;

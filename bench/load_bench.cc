@@ -3,8 +3,11 @@
 // after the other of F frames of the source clip onto one of N distinct targets (the target
 // mesh stretched by 1 % steps, so each has its own mesh id), worker w's stream r on target
 // (w + r·C) mod N. Checks that every stream's frames arrive exactly once and in order, and
-// reports frames/s, per-frame latency percentiles, resumes and the replicas that served.
-// Exit 1 on any error or lost/duplicated frame.
+// reports frames/s, per-frame latency percentiles, bytes per frame down, resumes and the
+// replicas that served. `--output part-transforms` runs the transforms stream (docs/service.md)
+// instead of the vertex stream; `--target-vertices N` replaces the target file by an upright
+// torus of about N vertices (the 100k-vertex comparison of BENCHMARKS.md). Exit 1 on any error
+// or lost/duplicated frame.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -19,6 +22,7 @@
 #include "absl/synchronization/mutex.h"
 #include "cli/cli.h"
 #include "core/base/status_macros.h"
+#include "tests/testing/test_meshes.h"
 #include "tools/rigless/common.h"
 
 namespace rigless::tool {
@@ -42,6 +46,8 @@ struct LoadFlags {
   int targets = 8;
   SourceFlags source;
   std::string target = "/usr/share/assimp/models/X/Testwuson.X";
+  int target_vertices = 0;  // > 0: an upright torus of about this many vertices instead
+  std::string output = "vertices";
   std::string json;
   ConnectionFlags connection;
 
@@ -62,7 +68,12 @@ absl::Status LoadTest(const LoadFlags& flags) {
   SourceFlags source_flags = flags.source;
   source_flags.frames = frames;
   RIGLESS_ASSIGN_OR_RETURN(SourceMotion source, LoadSource(source_flags));
-  RIGLESS_ASSIGN_OR_RETURN(Mesh target_rest, LoadRest(flags.target));
+  Mesh target_rest;
+  if (flags.target_vertices > 0) {
+    target_rest = testing::UprightTorus(flags.target_vertices);
+  } else {
+    RIGLESS_ASSIGN_OR_RETURN(target_rest, LoadRest(flags.target));
+  }
   RIGLESS_ASSIGN_OR_RETURN(MeshRef source_ref, Client::EncodeMesh(source.rest, "load source"));
   std::vector<MeshRef> target_refs;
   for (int t = 0; t < targets; ++t) {
@@ -76,6 +87,7 @@ absl::Status LoadTest(const LoadFlags& flags) {
   struct WorkerResult {
     std::vector<double> latencies_ms;
     uint64_t frames = 0, resumes = 0, reuploads = 0, out_of_order = 0, streams_done = 0;
+    uint64_t bytes_received = 0, skin_bytes = 0;
     std::map<std::string, uint64_t> streams_by_replica;
     std::vector<std::string> errors;
   };
@@ -98,6 +110,8 @@ absl::Status LoadTest(const LoadFlags& flags) {
         uint64_t expected = 0;
         StreamStats stats;
         v1::TransferOptions options;
+        options.set_output(flags.output == "part-transforms" ? v1::FRAME_OUTPUT_PART_TRANSFORMS
+                                                             : v1::FRAME_OUTPUT_VERTICES);
         absl::Status status = connection->client->Stream(
             source_ref, target,
             {static_cast<uint64_t>(frames),
@@ -128,6 +142,8 @@ absl::Status LoadTest(const LoadFlags& flags) {
         if (expected != static_cast<uint64_t>(frames)) ++r.out_of_order;
         r.resumes += stats.resumes;
         r.reuploads += stats.reuploads;
+        r.bytes_received += stats.bytes_received;
+        r.skin_bytes += stats.skin_bytes;
         ++r.streams_done;
         for (const std::string& replica : stats.replicas) ++r.streams_by_replica[replica];
       }
@@ -143,6 +159,8 @@ absl::Status LoadTest(const LoadFlags& flags) {
     total.frames += r.frames;
     total.resumes += r.resumes;
     total.reuploads += r.reuploads;
+    total.bytes_received += r.bytes_received;
+    total.skin_bytes += r.skin_bytes;
     total.out_of_order += r.out_of_order;
     total.streams_done += r.streams_done;
     for (const auto& [replica, n] : r.streams_by_replica) total.streams_by_replica[replica] += n;
@@ -150,12 +168,18 @@ absl::Status LoadTest(const LoadFlags& flags) {
   }
   const double p50 = Percentile(total.latencies_ms, 0.5), p90 = Percentile(total.latencies_ms, 0.9),
                p99 = Percentile(total.latencies_ms, 0.99);
+  const double bytes_per_frame =
+      total.frames > 0 ? static_cast<double>(total.bytes_received) / total.frames : 0;
+  const double skin_per_stream =
+      total.streams_done > 0 ? static_cast<double>(total.skin_bytes) / total.streams_done : 0;
   std::printf(
-      "load: %d streams x %d rounds x %d frames, %d targets: %llu frames in %.2f s = %.1f "
-      "frames/s; latency p50 %.1f ms, p90 %.1f ms, p99 %.1f ms; %llu resumes, %llu "
-      "re-uploads, %llu out-of-order/lost, %zu errors\n",
-      streams, rounds, frames, targets, static_cast<unsigned long long>(total.frames), seconds,
-      total.frames / seconds, p50, p90, p99, static_cast<unsigned long long>(total.resumes),
+      "load: %d streams x %d rounds x %d frames, %d targets of %d vertices, %s: %llu frames in "
+      "%.2f s = %.1f frames/s; latency p50 %.1f ms, p90 %.1f ms, p99 %.1f ms; %.0f bytes/frame "
+      "down (+ %.0f skin bytes per stream); %llu resumes, %llu re-uploads, %llu "
+      "out-of-order/lost, %zu errors\n",
+      streams, rounds, frames, targets, target_rest.num_vertices(), flags.output.c_str(),
+      static_cast<unsigned long long>(total.frames), seconds, total.frames / seconds, p50, p90,
+      p99, bytes_per_frame, skin_per_stream, static_cast<unsigned long long>(total.resumes),
       static_cast<unsigned long long>(total.reuploads),
       static_cast<unsigned long long>(total.out_of_order), total.errors.size());
   for (const auto& [replica, n] : total.streams_by_replica) {
@@ -167,6 +191,9 @@ absl::Status LoadTest(const LoadFlags& flags) {
     std::ofstream out(flags.json);
     out << "{\"streams\":" << streams << ",\"rounds\":" << rounds
         << ",\"frames_per_stream\":" << frames << ",\"targets\":" << targets
+        << ",\"target_vertices\":" << target_rest.num_vertices() << ",\"output\":\""
+        << flags.output << "\",\"bytes_per_frame\":" << bytes_per_frame
+        << ",\"skin_bytes_per_stream\":" << skin_per_stream
         << ",\"frames\":" << total.frames << ",\"seconds\":" << seconds
         << ",\"frames_per_second\":" << total.frames / seconds << ",\"latency_ms\":{\"p50\":" << p50
         << ",\"p90\":" << p90 << ",\"p99\":" << p99 << "},\"resumes\":" << total.resumes
@@ -222,6 +249,13 @@ int Main(int argc, char** argv) {
                                      "another --source: its first)")
                           ->capture_default_str();
   app.add_option("--target", flags.target, "the target mesh")->capture_default_str();
+  app.add_option("--target-vertices", flags.target_vertices,
+                 "instead of --target: an upright torus of about this many vertices")
+      ->check(CLI::Range(100, 5'000'000));
+  app.add_option("--output", flags.output,
+                 "what result frames carry: vertices, or part-transforms (the transforms stream)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"vertices", "part-transforms"}));
   app.add_option("--json", flags.json, "also write the summary as JSON");
   if (std::optional<int> exit = cli::Parse(app, argc, argv)) return *exit;
   if (source->count() > 0 && clip->count() == 0) flags.source.clip.clear();

@@ -67,6 +67,27 @@ def prepare_table(res) -> list[str]:
     return L
 
 
+def stream_output_table(res) -> list[str]:
+    """Section 7: the vertex stream against the transforms stream, by target size."""
+    rows = sorted(_rows(res, "stream_output"), key=lambda r: (r["target_vertices"], r["output"]))
+    if not rows:
+        return []
+    L = ["One stream (`--window 1`: one frame in flight, so frames/s is one over the round trip) of "
+         "the BCN_Epileptic clip onto an upright torus, against a local `rigless-server --threads 1` "
+         "(`bench/run --stream-output-only`; `rigless_load --target-vertices N --output MODE`). "
+         f"Frames/s: median [min–max] of {rows[0]['runs']} runs of {rows[0]['frames']} frames after a "
+         "warm-up. The transforms stream poses each frame in the client (top-8 LBS of the whole "
+         "target, the server's kernel); its bytes per frame do not depend on the target, its skin "
+         "comes once per stream.\n",
+         "| target vertices | wire | frames/s | latency p50 ms | bytes/frame down | skin bytes once | load |",
+         "|---:|---|---|---:|---:|---:|---|"]
+    for r in rows:
+        f = r["frames_per_second"]
+        L.append(f"| {r['target_vertices']} | {r['output']} | {f['median']:.1f} [{f['min']:.1f}–{f['max']:.1f}] | "
+                 f"{r['latency_p50_ms']:.1f} | {r['bytes_per_frame']:.0f} | {r['skin_bytes']:.0f} | {_la(r)} |")
+    return L
+
+
 def plots(res, images: Path) -> list[str]:
     import matplotlib
 
@@ -370,6 +391,11 @@ def render(res, repo: Path) -> str:
             L.append(f"\nCompute time of the same pair in-process (rigless_frame_bench --source-mesh "
                      f"BCN_Epileptic.X --target-mesh Testwuson.X, proxy {pair[0]['source_proxy_faces']} faces): "
                      f"{_ms(pair[0]['ms']['total'])} ms per frame.\n")
+
+    stream_output = stream_output_table(res)
+    if stream_output:
+        L.append("\n## 7. Transforms stream\n")
+        L.extend(stream_output)
 
     # Targets.
     L.append("\n## Targets of the issue\n")

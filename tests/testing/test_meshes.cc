@@ -73,6 +73,18 @@ Mesh Torus(int nu, int nv, float big_r, float small_r, const Vector3f& centre) {
   return m;
 }
 
+Mesh UprightTorus(int n) {
+  const int nv = std::max(3, static_cast<int>(std::lround(std::sqrt(n / 2.0))));
+  const int nu = std::max(3, static_cast<int>(std::lround(static_cast<double>(n) / nv)));
+  Mesh m = Torus(nu, nv, 0.6f, 0.3f, Vector3f(0, 0.9f, 0));
+  for (int i = 0; i < m.num_vertices(); ++i) {
+    const float y = m.vertices(i, 1), z = m.vertices(i, 2);
+    m.vertices(i, 1) = z + 0.9f;
+    m.vertices(i, 2) = y - 0.9f;
+  }
+  return m;
+}
+
 Mesh Box(const Vector3f& lo, const Vector3f& hi) {
   Mesh m;
   m.vertices.resize(8, 3);

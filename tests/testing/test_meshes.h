@@ -13,6 +13,9 @@ namespace rigless::testing {
 Mesh Icosphere(int level, const Eigen::Vector3f& centre, float radius);
 // A torus around +Y with nu×nv vertices (2·nu·nv faces, closed, manifold).
 Mesh Torus(int nu, int nv, float big_r, float small_r, const Eigen::Vector3f& centre);
+// A torus of about n vertices standing upright (its ring in the XY plane, so Y is its
+// height, ≈ 1.8, feet at y = 0): a benchmark target of any size.
+Mesh UprightTorus(int n);
 // An axis-aligned box from `lo` to `hi`: 8 vertices, 12 outward-facing (CCW
 // seen from outside) triangles. Vertex i has x = hi.x when bit 0 of i is set,
 // y = hi.y for bit 1, z = hi.z for bit 2.
