@@ -178,8 +178,8 @@ absl::Status LoadTest(const LoadFlags& flags) {
       "down (+ %.0f skin bytes per stream); %llu resumes, %llu re-uploads, %llu "
       "out-of-order/lost, %zu errors\n",
       streams, rounds, frames, targets, target_rest.num_vertices(), flags.output.c_str(),
-      static_cast<unsigned long long>(total.frames), seconds, total.frames / seconds, p50, p90,
-      p99, bytes_per_frame, skin_per_stream, static_cast<unsigned long long>(total.resumes),
+      static_cast<unsigned long long>(total.frames), seconds, total.frames / seconds, p50, p90, p99,
+      bytes_per_frame, skin_per_stream, static_cast<unsigned long long>(total.resumes),
       static_cast<unsigned long long>(total.reuploads),
       static_cast<unsigned long long>(total.out_of_order), total.errors.size());
   for (const auto& [replica, n] : total.streams_by_replica) {
@@ -191,14 +191,14 @@ absl::Status LoadTest(const LoadFlags& flags) {
     std::ofstream out(flags.json);
     out << "{\"streams\":" << streams << ",\"rounds\":" << rounds
         << ",\"frames_per_stream\":" << frames << ",\"targets\":" << targets
-        << ",\"target_vertices\":" << target_rest.num_vertices() << ",\"output\":\""
-        << flags.output << "\",\"bytes_per_frame\":" << bytes_per_frame
-        << ",\"skin_bytes_per_stream\":" << skin_per_stream
-        << ",\"frames\":" << total.frames << ",\"seconds\":" << seconds
-        << ",\"frames_per_second\":" << total.frames / seconds << ",\"latency_ms\":{\"p50\":" << p50
-        << ",\"p90\":" << p90 << ",\"p99\":" << p99 << "},\"resumes\":" << total.resumes
-        << ",\"reuploads\":" << total.reuploads << ",\"out_of_order\":" << total.out_of_order
-        << ",\"errors\":" << total.errors.size() << ",\"streams_by_replica\":{";
+        << ",\"target_vertices\":" << target_rest.num_vertices() << ",\"output\":\"" << flags.output
+        << "\",\"bytes_per_frame\":" << bytes_per_frame
+        << ",\"skin_bytes_per_stream\":" << skin_per_stream << ",\"frames\":" << total.frames
+        << ",\"seconds\":" << seconds << ",\"frames_per_second\":" << total.frames / seconds
+        << ",\"latency_ms\":{\"p50\":" << p50 << ",\"p90\":" << p90 << ",\"p99\":" << p99
+        << "},\"resumes\":" << total.resumes << ",\"reuploads\":" << total.reuploads
+        << ",\"out_of_order\":" << total.out_of_order << ",\"errors\":" << total.errors.size()
+        << ",\"streams_by_replica\":{";
     bool first = true;
     for (const auto& [replica, n] : total.streams_by_replica) {
       out << (first ? "" : ",") << "\"" << replica << "\":" << n;

@@ -448,8 +448,8 @@ absl::Status Client::Impl::StreamCall(const MeshRef& source, const MeshRef& targ
   if (call->Read(&response) && response.has_started()) {
     st.replicas.push_back(response.started().replica());
     transform_coding = response.started().transform_coding();
-    absl::StatusOr<bool> usable = StartedStream(response.started(), transfer_options, target,
-                                                *call, &response, &decoder, &skin, &st);
+    absl::StatusOr<bool> usable = StartedStream(response.started(), transfer_options, target, *call,
+                                                &response, &decoder, &skin, &st);
     if (!usable.ok()) {
       context.TryCancel();
       call->Finish();

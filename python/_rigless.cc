@@ -1292,10 +1292,9 @@ py::array_t<float> Retarget(PyClient& c, const py::object& source, const py::obj
   std::shared_ptr<PyMesh> s = MeshArg(source, "source");
   std::shared_ptr<PyMesh> t = MeshArg(target, "target");
   PyStream stream;
-  stream.job =
-      StartJob(c, s, t, frames, frame_count,
-               OptionsOf(c, analytic, refine_iterations, temporal_smoothing, wire), 64,
-               &stream.iterator);
+  stream.job = StartJob(c, s, t, frames, frame_count,
+                        OptionsOf(c, analytic, refine_iterations, temporal_smoothing, wire), 64,
+                        &stream.iterator);
   const py::ssize_t n = t->ref->mesh.num_vertices();
   py::array_t<float> out({static_cast<py::ssize_t>(stream.job->count), n, py::ssize_t{3}});
   float* data = out.mutable_data();
@@ -1859,10 +1858,10 @@ per frame whatever the target's size, within the same error bound). Ctrl-C cance
             std::shared_ptr<PyMesh> s = MeshArg(source, "source");
             std::shared_ptr<PyMesh> t = MeshArg(target, "target");
             auto stream = std::make_shared<PyStream>();
-            stream->job = StartJob(c, s, t, frames, frame_count,
-                                   OptionsOf(c, analytic, refine_iterations, temporal_smoothing,
-                                             wire),
-                                   buffer, &stream->iterator);
+            stream->job =
+                StartJob(c, s, t, frames, frame_count,
+                         OptionsOf(c, analytic, refine_iterations, temporal_smoothing, wire),
+                         buffer, &stream->iterator);
             stream->target_vertices = t->ref->mesh.num_vertices();
             return stream;
           },

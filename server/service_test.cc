@@ -227,8 +227,7 @@ TEST(ServiceTest, PartTransformsStreamPosesLikeTheVertexStream) {
       testing::Torus(280, 140, 0.6f, 0.25f, Eigen::Vector3f(0, 0.9f, 0)), "dense torus");
   const int frames = 6;
   const auto pose = [&](uint64_t i) { return testing::BendUpperHalf(source.mesh, 0.1f * i); };
-  const auto run = [&](v1::FrameOutput output, std::vector<Vertices>* results,
-                       StreamStats* stats) {
+  const auto run = [&](v1::FrameOutput output, std::vector<Vertices>* results, StreamStats* stats) {
     v1::TransferOptions options;
     options.set_output(output);
     options.set_temporal_smoothing(0.5f);  // a per-stream state both modes must apply alike
@@ -251,8 +250,8 @@ TEST(ServiceTest, PartTransformsStreamPosesLikeTheVertexStream) {
   double worst = 0;
   for (int i = 0; i < frames; ++i) {
     ASSERT_EQ(by_transforms[i].rows(), target.mesh.num_vertices());
-    worst = std::max(worst, static_cast<double>(
-                                (by_transforms[i] - by_vertices[i]).cwiseAbs().maxCoeff()));
+    worst = std::max(
+        worst, static_cast<double>((by_transforms[i] - by_vertices[i]).cwiseAbs().maxCoeff()));
   }
   EXPECT_LE(worst, 2e-4 * height + 1e-6);
   EXPECT_GT((by_transforms.back() - target.mesh.vertices).cwiseAbs().maxCoeff(), 0.01 * height)
@@ -263,14 +262,14 @@ TEST(ServiceTest, PartTransformsStreamPosesLikeTheVertexStream) {
   v1::TransferOptions options;
   options.set_output(v1::FRAME_OUTPUT_PART_TRANSFORMS);
   ASSERT_TRUE(client
-                  ->Stream(source, target,
-                           {4, [&](uint64_t i) -> absl::StatusOr<Vertices> { return pose(i); }},
-                           options,
-                           [&](uint64_t, Vertices v) {
-                             plain.push_back(std::move(v));
-                             return absl::OkStatus();
-                           },
-                           &plain_stats)
+                  ->Stream(
+                      source, target,
+                      {4, [&](uint64_t i) -> absl::StatusOr<Vertices> { return pose(i); }}, options,
+                      [&](uint64_t, Vertices v) {
+                        plain.push_back(std::move(v));
+                        return absl::OkStatus();
+                      },
+                      &plain_stats)
                   .ok());
   EXPECT_LE((plain[3] - Reference(*server, source, pose(3), target)).cwiseAbs().maxCoeff(),
             1e-4 * height + 1e-6);
@@ -282,10 +281,11 @@ TEST(ServiceTest, PartTransformsStreamPosesLikeTheVertexStream) {
   const double per_frame = static_cast<double>(transform_stats.bytes_received) / frames;
   EXPECT_LT(per_frame, 2000);
   EXPECT_LT(per_frame * 20, static_cast<double>(vertex_stats.bytes_received) / frames);
-  std::printf("%d-vertex target: %.0f bytes/frame as part transforms (skin %llu bytes once), "
-              "%.0f as vertices; max difference %.2e of the height\n",
-              n, per_frame, static_cast<unsigned long long>(transform_stats.skin_bytes),
-              static_cast<double>(vertex_stats.bytes_received) / frames, worst / height);
+  std::printf(
+      "%d-vertex target: %.0f bytes/frame as part transforms (skin %llu bytes once), "
+      "%.0f as vertices; max difference %.2e of the height\n",
+      n, per_frame, static_cast<unsigned long long>(transform_stats.skin_bytes),
+      static_cast<double>(vertex_stats.bytes_received) / frames, worst / height);
 }
 
 TEST(ServiceTest, ReuploadsAfterTheCacheWasCleared) {
@@ -565,7 +565,8 @@ TEST_F(BadInputTest, OutputCodingIsResolvedFromTheErrorBound) {
 TEST_F(BadInputTest, PartTransformsAreAStreamOutputAndUnknownOutputsAreRefused) {
   v1::TransferOptions options;
   options.set_output(v1::FRAME_OUTPUT_PART_TRANSFORMS);
-  absl::StatusOr<Vertices> one = client_->Transfer(f_.source, f_.source.mesh.vertices, f_.target, options);
+  absl::StatusOr<Vertices> one =
+      client_->Transfer(f_.source, f_.source.mesh.vertices, f_.target, options);
   ASSERT_FALSE(one.ok());
   EXPECT_EQ(one.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(one.status().message().find("is for StreamTransfer"), std::string::npos)

@@ -239,8 +239,7 @@ absl::Status SkinToProto(const TargetSkin& skin, v1::PartSkin* out) {
   out->set_vertex_count(static_cast<uint32_t>(n));
   out->set_num_parts(static_cast<uint32_t>(skin.weights.num_parts));
   out->set_influences(static_cast<uint32_t>(k));
-  PutFloats(skin.rest.data(), static_cast<size_t>(skin.rest.size()),
-            out->mutable_rest_positions());
+  PutFloats(skin.rest.data(), static_cast<size_t>(skin.rest.size()), out->mutable_rest_positions());
   std::string* ids = out->mutable_part_ids();
   ids->resize(static_cast<size_t>(n) * k);
   for (Eigen::Index i = 0; i < skin.weights.parts.size(); ++i) {
@@ -289,8 +288,8 @@ absl::StatusOr<TargetSkin> SkinFromProto(const v1::PartSkin& skin, int vertex_co
     out.weights.parts.data()[i] = id;
   }
   out.weights.weights.resize(n, k);
-  RIGLESS_RETURN_IF_ERROR(GetFloats(skin.weights(), static_cast<size_t>(n) * k, "weights",
-                                    out.weights.weights.data()));
+  RIGLESS_RETURN_IF_ERROR(
+      GetFloats(skin.weights(), static_cast<size_t>(n) * k, "weights", out.weights.weights.data()));
   if (skin.part_centres_size() != 3 * parts) {
     return invalid("part_centres has ", skin.part_centres_size(), " values; ", parts,
                    " parts need ", 3 * parts);
@@ -298,7 +297,8 @@ absl::StatusOr<TargetSkin> SkinFromProto(const v1::PartSkin& skin, int vertex_co
   out.centres.resize(parts, 3);
   for (int i = 0; i < 3 * parts; ++i) {
     out.centres.data()[i] = skin.part_centres(i);
-    if (!std::isfinite(skin.part_centres(i))) return invalid("part_centres value ", i, " is not finite");
+    if (!std::isfinite(skin.part_centres(i)))
+      return invalid("part_centres value ", i, " is not finite");
   }
   if (skin.centre_size() != 3) return invalid("centre has ", skin.centre_size(), " values, not 3");
   for (int axis = 0; axis < 3; ++axis) {
@@ -315,9 +315,8 @@ absl::StatusOr<TargetSkin> SkinFromProto(const v1::PartSkin& skin, int vertex_co
 absl::StatusOr<v1::PartTransformCoding> PartTransformCodingFor(double max_error,
                                                                const TargetSkin& skin) {
   if (!std::isfinite(max_error) || !(max_error > 0)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("the error bound of part transforms is ", max_error,
-                     "; it must be finite and > 0"));
+    return absl::InvalidArgumentError(absl::StrCat("the error bound of part transforms is ",
+                                                   max_error, "; it must be finite and > 0"));
   }
   // In the normalised frame, where the transforms act.
   const double bound = max_error / skin.scale;
@@ -328,8 +327,8 @@ absl::StatusOr<v1::PartTransformCoding> PartTransformCodingFor(double max_error,
     for (int j = 0; j < skin.weights.influences(); ++j) {
       if (skin.weights.weights(i, j) == 0) continue;
       const int part = skin.weights.parts(i, j);
-      reach = std::max(reach, static_cast<double>(
-                                  (skin.rest.row(i) - skin.centres.row(part)).norm()));
+      reach =
+          std::max(reach, static_cast<double>((skin.rest.row(i) - skin.centres.row(part)).norm()));
     }
   }
   // Half the bound for the translations: each component is within step / 2 of its level.
@@ -363,8 +362,8 @@ absl::Status PartTransformsToProto(const PartTransforms& transforms,
       if (!Level(vectors(k, c), translation ? coding.translation_step() : coding.rotation_step(),
                  &level)) {
         return absl::InvalidArgumentError(absl::StrCat(
-            "part ", k, ": ", translation ? "translation" : "rotation", " component ", c % 4,
-            " (", vectors(k, c), ") is not finite or beyond the coding's 32-bit levels"));
+            "part ", k, ": ", translation ? "translation" : "rotation", " component ", c % 4, " (",
+            vectors(k, c), ") is not finite or beyond the coding's 32-bit levels"));
       }
       if (translation) {
         out->add_translations(level);
@@ -381,19 +380,22 @@ absl::StatusOr<PartTransforms> PartTransformsFromProto(const v1::QuantizedPartTr
                                                        int num_parts) {
   const double t_step = coding.translation_step(), q_step = coding.rotation_step();
   if (!std::isfinite(t_step) || !(t_step > 0) || !std::isfinite(q_step) || !(q_step > 0)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "PartTransformCoding steps are ", t_step, " and ", q_step, "; both must be finite and > 0"));
+    return absl::InvalidArgumentError(absl::StrCat("PartTransformCoding steps are ", t_step,
+                                                   " and ", q_step,
+                                                   "; both must be finite and > 0"));
   }
   if (frame.translations_size() != 3 * num_parts || frame.rotations_size() != 4 * num_parts) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "part_transforms has ", frame.translations_size(), " translation and ",
-        frame.rotations_size(), " rotation levels; ", num_parts, " parts need ", 3 * num_parts,
-        " and ", 4 * num_parts));
+    return absl::InvalidArgumentError(
+        absl::StrCat("part_transforms has ", frame.translations_size(), " translation and ",
+                     frame.rotations_size(), " rotation levels; ", num_parts, " parts need ",
+                     3 * num_parts, " and ", 4 * num_parts));
   }
   PartTransformVectors vectors(num_parts, 7);
   for (int k = 0; k < num_parts; ++k) {
-    for (int c = 0; c < 3; ++c) vectors(k, c) = static_cast<float>(frame.translations(3 * k + c) * t_step);
-    for (int c = 0; c < 4; ++c) vectors(k, 3 + c) = static_cast<float>(frame.rotations(4 * k + c) * q_step);
+    for (int c = 0; c < 3; ++c)
+      vectors(k, c) = static_cast<float>(frame.translations(3 * k + c) * t_step);
+    for (int c = 0; c < 4; ++c)
+      vectors(k, 3 + c) = static_cast<float>(frame.rotations(4 * k + c) * q_step);
   }
   return DecodePartTransforms(vectors);  // normalises each quaternion
 }

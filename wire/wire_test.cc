@@ -285,8 +285,9 @@ TEST(WireTest, QuantisedPartTransformsPoseWithinTheErrorBound) {
       ASSERT_TRUE(PartTransformsToProto(exact, *coding, &frame).ok());
       absl::StatusOr<PartTransforms> decoded = PartTransformsFromProto(frame, *coding, parts);
       ASSERT_TRUE(decoded.ok()) << decoded.status();
-      worst = std::max(worst, static_cast<double>(
-                                  (*skin.Pose(*decoded) - *skin.Pose(exact)).cwiseAbs().maxCoeff()));
+      worst = std::max(
+          worst,
+          static_cast<double>((*skin.Pose(*decoded) - *skin.Pose(exact)).cwiseAbs().maxCoeff()));
     }
     // Float rounding of poses ~2.5 units from the origin adds a few 1e-7.
     EXPECT_LE(worst, max_error + 1e-6) << max_error;
