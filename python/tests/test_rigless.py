@@ -272,11 +272,17 @@ def test_leaving_the_loop_early_stops_the_stream(client: Any, source: Any, targe
 
 def test_network_calls_release_the_gil(client: Any, source: Any, target: Any) -> None:
     """Another Python thread runs while a retarget is in flight (Blender's UI stays live)."""
-    frames = np.repeat(source.frames, 25, axis=0)[:200]
+    # Four streams of 300 frames (the test server's limit per stream): well beyond the 0.1 s
+    # this needs to tell (one stream of 200 frames took as little as 0.095 s here).
+    frames = np.repeat(source.frames, 40, axis=0)[:300]
+
+    def work() -> None:
+        for _ in range(4):
+            client.retarget(source, frames, target)
+        finished.set()
+
     finished = threading.Event()
-    thread = threading.Thread(
-        target=lambda: (client.retarget(source, frames, target), finished.set()), daemon=True
-    )
+    thread = threading.Thread(target=work, daemon=True)
     ticks, longest, last = 0, 0.0, time.monotonic()
     start = last
     thread.start()
@@ -289,7 +295,7 @@ def test_network_calls_release_the_gil(client: Any, source: Any, target: Any) ->
     assert finished.is_set()
     assert elapsed > 0.1, "the retarget was too quick to tell"
     assert longest < 0.1 and ticks > 50, (ticks, longest, elapsed)
-    print(f"retarget of 200 frames: {elapsed:.2f} s, {ticks} ticks of this thread, longest gap {longest * 1e3:.1f} ms")
+    print(f"4 retargets of 300 frames: {elapsed:.2f} s, {ticks} ticks of this thread, longest gap {longest * 1e3:.1f} ms")
 
 
 def test_poll_for_event_loops(client: Any, source: Any, target: Any) -> None:
