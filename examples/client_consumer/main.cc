@@ -1,5 +1,6 @@
-// rigless_client_example ADDR: connects to a rigless server, prints its model, and
-// transfers a bent box onto a taller box — the smallest complete use of rigless::Client.
+// rigless_client_example ADDR: connects to a rigless server, prints its model, transfers a
+// leaning box onto a taller box, then streams the lean as part transforms (posed here, by the
+// client library's LBS) — the smallest complete use of rigless::Client.
 #include <cstdio>
 #include <string>
 
@@ -44,5 +45,24 @@ int main(int argc, char** argv) {
   if (!result.ok()) return std::fprintf(stderr, "%s\n", result.status().ToString().c_str()), 1;
   std::printf("transferred: %ld target vertices, top corner at (%.3f, %.3f, %.3f)\n",
               static_cast<long>(result->rows()), (*result)(3, 0), (*result)(3, 1), (*result)(3, 2));
-  return result->allFinite() ? 0 : 1;
+
+  rigless::v1::TransferOptions by_transforms;
+  by_transforms.set_output(rigless::v1::FRAME_OUTPUT_PART_TRANSFORMS);
+  rigless::Vertices streamed;
+  rigless::StreamStats stats;
+  absl::Status status = (*client)->Stream(
+      *source, *target, {1, [&](uint64_t) -> absl::StatusOr<rigless::Vertices> { return posed; }},
+      by_transforms,
+      [&](uint64_t, rigless::Vertices v) {
+        streamed = std::move(v);
+        return absl::OkStatus();
+      },
+      &stats);
+  if (!status.ok()) return std::fprintf(stderr, "%s\n", status.ToString().c_str()), 1;
+  const float apart = (streamed - *result).cwiseAbs().maxCoeff();
+  std::printf("streamed as part transforms (%llu bytes, skin %llu bytes): %.2g from the vertices\n",
+              static_cast<unsigned long long>(stats.bytes_received),
+              static_cast<unsigned long long>(stats.skin_bytes), apart);
+  // Each within 1e-4 of the target's height (3) of the server's result.
+  return result->allFinite() && apart <= 6e-4f ? 0 : 1;
 }
