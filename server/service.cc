@@ -679,6 +679,19 @@ class UploadReactor final : public CallReactor<grpc::ServerReadReactor<v1::Uploa
     response_->set_degenerate_faces_dropped(static_cast<uint32_t>(mesh.degenerate_faces_dropped));
     response_->set_proxy_vertex_count(static_cast<uint32_t>(mesh.proxy.mesh.num_vertices()));
     response_->set_already_present(already);
+    response_->set_proxy_faces_left_out(static_cast<uint32_t>(mesh.proxy.refused_faces));
+    if (!already && (mesh.proxy.refused_faces > 0 || mesh.degenerate_faces_dropped > 0)) {
+      // What OpenMesh would have printed face by face (core/preprocess/proxy.cc), once, in words.
+      Log(LogLevel::kWarning, "mesh_faces_left_out",
+          {{"mesh", ShortId(header_.mesh_id())},
+           {"name", header_.name().substr(0, 80)},
+           {"degenerate_faces_dropped", mesh.degenerate_faces_dropped},
+           {"proxy_faces_left_out", mesh.proxy.refused_faces},
+           {"note",
+            "zero-area faces are ignored; faces the network's stand-in mesh cannot hold (an edge "
+            "of three or more faces, fans joined at one vertex) are left out of it, and their "
+            "vertices take the weights of the surface nearest them"}});
+    }
     Log(LogLevel::kInfo, "mesh_uploaded",
         {{"mesh", ShortId(header_.mesh_id())},
          {"name", header_.name().substr(0, 80)},

@@ -661,6 +661,32 @@ TEST_F(BadInputTest, FrameCoordinateBeyondTheMeshBoundIsRefusedNamingFrameAndVer
 }
 
 // Refusals and failures are logged at warning with reason, code, mesh and client.
+// A mesh with a fin (a third face on an edge of a sphere) over the proxy's face budget: the
+// upload answer counts the face the proxy left out, and the log says so once, in words; none
+// of OpenMesh's own output reaches stderr.
+TEST_F(BadInputTest, FacesTheProxyLeavesOutAreReportedOnceInWords) {
+  Mesh finned = testing::Icosphere(4, Eigen::Vector3f(0, 1, 0), 0.8f);
+  const int n = finned.num_vertices(), faces = finned.num_faces();
+  finned.vertices.conservativeResize(n + 1, 3);
+  finned.vertices.row(n) << 0, 2.5f, 0;
+  finned.faces.conservativeResize(faces + 1, 3);
+  finned.faces.row(faces) << finned.faces(0, 0), finned.faces(0, 1), n;
+  const MeshRef ref = *Client::EncodeMesh(finned, "finned sphere");
+  ::testing::internal::CaptureStderr();
+  v1::UploadMeshResponse response;
+  grpc::Status upload = Upload(ref.id, ref.draco, &response);
+  const std::string log = ::testing::internal::GetCapturedStderr();
+  ASSERT_TRUE(upload.ok()) << upload.error_message();
+  EXPECT_GE(response.proxy_faces_left_out(), 1u);
+  EXPECT_EQ(log.find("PolyMeshT"), std::string::npos) << log;
+  const size_t at = log.find("\"event\":\"mesh_faces_left_out\"");
+  ASSERT_NE(at, std::string::npos) << log;
+  EXPECT_EQ(log.find("\"event\":\"mesh_faces_left_out\"", at + 1), std::string::npos) << log;
+  EXPECT_NE(log.find("their vertices take the weights of the surface nearest them"),
+            std::string::npos)
+      << log;
+}
+
 TEST_F(BadInputTest, RefusalsAreLoggedWithReasonCodeMeshAndClient) {
   ::testing::internal::CaptureStderr();
   v1::UploadMeshResponse response;

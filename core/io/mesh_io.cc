@@ -604,7 +604,8 @@ absl::Status WriteMesh(const std::filesystem::path& path, const Mesh& mesh) {
     absl::MutexLock lock(&OpenMeshIoMutex());
     // OpenMesh's writers announce every file on its info log ("[OBJWriter] :
     // write file"), which buries a tool's own progress output; its error log
-    // (omerr) stays on. Restored afterwards, under the same lock.
+    // (omerr) stays on until a proxy is built (core/preprocess/proxy.cc turns it off for
+    // good). Restored afterwards, under the same lock.
     const bool log_was_enabled = omlog().is_enabled();
     omlog().disable();
     written = omio::IOManager().write(path.string(), exporter, options, kFloatDigits);

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
+#include <mutex>
 #include <numeric>
 #include <span>
 #include <vector>
@@ -261,9 +262,22 @@ std::vector<uint32_t> Coarsen(const LocalMesh& local, size_t target, size_t at_l
   return local.indices;
 }
 
+// OpenMesh's add_face prints every face it refuses to its error stream (omerr, stderr): library
+// noise on a user's terminal or in a server's log, once per face. CanAddFace below pre-checks
+// the common refusals, but not add_face's last one, a vertex whose fans cannot be re-linked
+// around the new face ("patch re-linking failed", which only replaying add_face's relinking
+// would predict). Every refusal is counted in Proxy::refused_faces instead, so the stream is
+// turned off, once for the process: toggling it per call would race between the threads that
+// prepare meshes in parallel. (core/io's readers run before any proxy in the tools and never
+// in the server, which reads Draco.)
+void SilenceOpenMeshErrors() {
+  static std::once_flag once;
+  std::call_once(once, [] { omerr().disable(); });
+}
+
 // Would OpenMesh's add_face refuse (a, b, c)? Checked beforehand, with the same
-// rules add_face applies first, so that refusals stay silent (add_face prints
-// to stderr) and are counted. add_face's result is still checked afterwards.
+// rules add_face applies first, so that most refusals are known without asking it.
+// add_face's result is still checked afterwards.
 bool CanAddFace(const OmMesh& om, const OmMesh::VertexHandle (&v)[3]) {
   if (v[0] == v[1] || v[1] == v[2] || v[2] == v[0]) return false;
   for (int c = 0; c < 3; ++c) {
@@ -282,6 +296,7 @@ bool CanAddFace(const OmMesh& om, const OmMesh::VertexHandle (&v)[3]) {
 // `refused`. Returns the faces of the result, in local indices.
 std::vector<uint32_t> Decimate(const LocalMesh& local, const std::vector<uint32_t>& faces,
                                int budget, const ProxyOptions& options, int& refused) {
+  SilenceOpenMeshErrors();
   OmMesh om;
   OpenMesh::VPropHandleT<uint32_t> local_index;
   om.add_property(local_index);

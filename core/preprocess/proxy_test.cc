@@ -213,6 +213,31 @@ TEST(ProxyTest, FacesLeftOutButTheirVerticesMapped) {
   EXPECT_EQ(bowtie_faces, 2);
 }
 
+// Triangle soups with every kind of non-manifold configuration (edges of three faces, fans
+// joined at a vertex, repeated faces): the faces OpenMesh cannot hold are counted in
+// refused_faces, and nothing of OpenMesh's own error output ("PolyMeshT::add_face: complex
+// edge", "patch re-linking failed") reaches stderr, where a user would see it.
+TEST(ProxyTest, NonManifoldSoupsAreCountedAndPrintNothing) {
+  int refused = 0;
+  for (uint32_t seed = 0; seed < 40; ++seed) {
+    std::mt19937 rng(seed);
+    std::uniform_int_distribution<int> corner(0, 29);
+    std::uniform_real_distribution<float> unit(0, 1);
+    Mesh soup;
+    soup.vertices.resize(30, 3);
+    for (int i = 0; i < 30; ++i) soup.vertices.row(i) << unit(rng), unit(rng), unit(rng);
+    soup.faces.resize(200, 3);
+    for (int f = 0; f < 200; ++f) soup.faces.row(f) << corner(rng), corner(rng), corner(rng);
+    ::testing::internal::CaptureStderr();
+    absl::StatusOr<Proxy> proxy = BuildProxy(soup, {.max_faces = 40});
+    const std::string printed = ::testing::internal::GetCapturedStderr();
+    ASSERT_TRUE(proxy.ok()) << proxy.status();
+    EXPECT_EQ(printed, "") << "seed " << seed;
+    refused += proxy->refused_faces;
+  }
+  EXPECT_GT(refused, 40 * 50);  // most of each soup cannot be a halfedge mesh
+}
+
 TEST(ProxyTest, FloorHoldsWhenTheBudgetIsTiny) {
   // 30 spheres of 320 faces, a budget of 100 faces: every component gets only
   // its floor, and the simplifier must still leave each at least that many.
