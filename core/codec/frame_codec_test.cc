@@ -939,6 +939,47 @@ std::vector<Vertices> WalkCycle(int frames) {
   return out;
 }
 
+// One stream of `frames` through an encoder and a decoder made with `options`: every frame
+// stays in the box and decodes within half a step. Sizes, errors and times are of the frames
+// after the first (a key frame in every coding).
+struct StreamSizes {
+  double bytes = 0;      // mean per frame
+  double max_error = 0;  // over every frame, first included
+  int linear_frames = 0;
+  double encode_ms = 0, decode_ms = 0;  // mean per frame
+};
+
+StreamSizes CodeStream(const std::vector<Vertices>& frames, const QuantizationBox& box,
+                       const FrameCodecOptions& options, const std::string& name) {
+  Codec codec = MakeCodec(box, options);
+  StreamSizes sizes;
+  for (size_t f = 0; f < frames.size(); ++f) {
+    const auto t0 = std::chrono::steady_clock::now();
+    absl::StatusOr<EncodedFrame> encoded = codec.encoder.Encode(frames[f]);
+    const auto t1 = std::chrono::steady_clock::now();
+    EXPECT_TRUE(encoded.ok()) << encoded.status();
+    if (!encoded.ok()) return sizes;
+    EXPECT_NE(encoded->encoding, FrameEncoding::kRawFloat32) << "frame " << f << " left the box";
+    absl::StatusOr<Vertices> decoded = codec.decoder.Decode(*encoded);
+    const auto t2 = std::chrono::steady_clock::now();
+    EXPECT_TRUE(decoded.ok()) << decoded.status();
+    if (!decoded.ok()) return sizes;
+    ExpectWithinHalfStep(frames[f], *decoded, QuantizationStep(box, options), name);
+    sizes.max_error = std::max(sizes.max_error,
+                               static_cast<double>((*decoded - frames[f]).cwiseAbs().maxCoeff()));
+    sizes.linear_frames += encoded->encoding == FrameEncoding::kQuantizedLinear;
+    if (f == 0) continue;
+    sizes.bytes += encoded->bytes.size();
+    sizes.encode_ms += 1e3 * std::chrono::duration<double>(t1 - t0).count();
+    sizes.decode_ms += 1e3 * std::chrono::duration<double>(t2 - t1).count();
+  }
+  const int coded = static_cast<int>(frames.size()) - 1;
+  sizes.bytes /= coded;
+  sizes.encode_ms /= coded;
+  sizes.decode_ms /= coded;
+  return sizes;
+}
+
 TEST(FrameCodecSizeTest, DeltaDeflateFramesOfSmoothMotionAreMuchSmallerThanKeyFrames) {
   const std::vector<Vertices> frames = WalkCycle(31);
   const int n = static_cast<int>(frames[0].rows());
@@ -946,7 +987,7 @@ TEST(FrameCodecSizeTest, DeltaDeflateFramesOfSmoothMotionAreMuchSmallerThanKeyFr
   struct Variant {
     const char* name;
     FrameCodecOptions options;
-    double bytes = 0;  // mean over frames 1..
+    StreamSizes sizes = {};
   };
   std::vector<Variant> variants = {
       {"key", {.delta = false, .deflate = false}},
@@ -955,36 +996,18 @@ TEST(FrameCodecSizeTest, DeltaDeflateFramesOfSmoothMotionAreMuchSmallerThanKeyFr
       {"delta+deflate", {.delta = true, .deflate = true}},
   };
   for (Variant& variant : variants) {
-    Codec codec = MakeCodec(box, variant.options);
-    double encode_s = 0, decode_s = 0;
-    for (size_t f = 0; f < frames.size(); ++f) {
-      const auto t0 = std::chrono::steady_clock::now();
-      absl::StatusOr<EncodedFrame> encoded = codec.encoder.Encode(frames[f]);
-      const auto t1 = std::chrono::steady_clock::now();
-      ASSERT_TRUE(encoded.ok()) << encoded.status();
-      ASSERT_NE(encoded->encoding, FrameEncoding::kRawFloat32) << "frame " << f << " left the box";
-      absl::StatusOr<Vertices> decoded = codec.decoder.Decode(*encoded);
-      const auto t2 = std::chrono::steady_clock::now();
-      ASSERT_TRUE(decoded.ok()) << decoded.status();
-      ExpectWithinHalfStep(frames[f], *decoded, QuantizationStep(box, 16), variant.name);
-      if (f == 0) continue;  // the first frame is a key frame in every variant
-      variant.bytes += encoded->bytes.size();
-      encode_s += std::chrono::duration<double>(t1 - t0).count();
-      decode_s += std::chrono::duration<double>(t2 - t1).count();
-    }
-    const int coded = static_cast<int>(frames.size()) - 1;
-    variant.bytes /= coded;
+    variant.sizes = CodeStream(frames, box, variant.options, variant.name);
     std::printf(
         "16 bits, %-13s: %7.0f bytes/frame = %5.2f bytes/vertex (raw: 12); "
         "encode %.2f ms, decode %.2f ms per frame of %d vertices\n",
-        variant.name, variant.bytes, variant.bytes / n, 1e3 * encode_s / coded,
-        1e3 * decode_s / coded, n);
+        variant.name, variant.sizes.bytes, variant.sizes.bytes / n, variant.sizes.encode_ms,
+        variant.sizes.decode_ms, n);
   }
-  const double key = variants[1].bytes;  // deflated key frames: the fair comparison
-  const double delta = variants[3].bytes;
+  const double key = variants[1].sizes.bytes;  // deflated key frames: the fair comparison
+  const double delta = variants[3].sizes.bytes;
   EXPECT_LT(delta, 0.6 * key) << "delta+deflate " << delta << " vs key+deflate " << key;
-  EXPECT_LT(delta, 0.6 * variants[0].bytes);
-  EXPECT_LT(variants[3].bytes, variants[2].bytes);  // deflate helps delta frames
+  EXPECT_LT(delta, 0.6 * variants[0].sizes.bytes);
+  EXPECT_LT(variants[3].sizes.bytes, variants[2].sizes.bytes);  // deflate helps delta frames
 }
 
 // The issue-6 target: ≤ 2 bytes/vertex/frame at an error ≤ 1e-4 of the height. Step from
@@ -998,8 +1021,7 @@ TEST(FrameCodecSizeTest, StepFromTheErrorBoundWithLinearPredictionIsSmallest) {
   struct Variant {
     std::string name;
     FrameCodecOptions options;
-    double bytes = 0;  // mean over frames 1..
-    double max_error = 0;
+    StreamSizes sizes = {};
   };
   std::vector<Variant> variants = {
       {"16 bits, delta", {.bits = 16, .linear = false}},
@@ -1007,43 +1029,21 @@ TEST(FrameCodecSizeTest, StepFromTheErrorBoundWithLinearPredictionIsSmallest) {
       {"step 2e-4 h, delta", {.step = step, .linear = false}},
       {"step 2e-4 h, delta/linear", {.step = step}},
   };
+  const int coded = static_cast<int>(frames.size()) - 1;
   for (Variant& variant : variants) {
-    Codec codec = MakeCodec(box, variant.options);
-    double encode_s = 0, decode_s = 0;
-    int linear_frames = 0;
-    for (size_t f = 0; f < frames.size(); ++f) {
-      const auto t0 = std::chrono::steady_clock::now();
-      absl::StatusOr<EncodedFrame> encoded = codec.encoder.Encode(frames[f]);
-      const auto t1 = std::chrono::steady_clock::now();
-      ASSERT_TRUE(encoded.ok()) << encoded.status();
-      ASSERT_NE(encoded->encoding, FrameEncoding::kRawFloat32) << "frame " << f << " left the box";
-      absl::StatusOr<Vertices> decoded = codec.decoder.Decode(*encoded);
-      const auto t2 = std::chrono::steady_clock::now();
-      ASSERT_TRUE(decoded.ok()) << decoded.status();
-      ExpectWithinHalfStep(frames[f], *decoded, QuantizationStep(box, variant.options),
-                           variant.name);
-      variant.max_error = std::max(
-          variant.max_error, static_cast<double>((*decoded - frames[f]).cwiseAbs().maxCoeff()));
-      linear_frames += encoded->encoding == FrameEncoding::kQuantizedLinear;
-      if (f == 0) continue;
-      variant.bytes += encoded->bytes.size();
-      encode_s += std::chrono::duration<double>(t1 - t0).count();
-      decode_s += std::chrono::duration<double>(t2 - t1).count();
-    }
-    const int coded = static_cast<int>(frames.size()) - 1;
-    variant.bytes /= coded;
+    variant.sizes = CodeStream(frames, box, variant.options, variant.name);
     std::printf(
         "%-26s: %5.2f bytes/vertex/frame, max error %.2e of the height, %2d/%d linear frames; "
         "encode %.2f ms, decode %.2f ms per frame of %d vertices\n",
-        variant.name.c_str(), variant.bytes / n, variant.max_error / height, linear_frames, coded,
-        1e3 * encode_s / coded, 1e3 * decode_s / coded, n);
+        variant.name.c_str(), variant.sizes.bytes / n, variant.sizes.max_error / height,
+        variant.sizes.linear_frames, coded, variant.sizes.encode_ms, variant.sizes.decode_ms, n);
   }
-  EXPECT_LE(variants[2].max_error, 1e-4 * height);  // rounding to float32 included
-  EXPECT_LE(variants[3].max_error, 1e-4 * height);
-  EXPECT_LT(variants[1].bytes, variants[0].bytes);  // linear helps smooth motion
-  EXPECT_LT(variants[3].bytes, variants[2].bytes);
-  EXPECT_LT(variants[3].bytes, 0.7 * variants[0].bytes);
-  EXPECT_LE(variants[3].bytes / n, 2.0);
+  EXPECT_LE(variants[2].sizes.max_error, 1e-4 * height);  // rounding to float32 included
+  EXPECT_LE(variants[3].sizes.max_error, 1e-4 * height);
+  EXPECT_LT(variants[1].sizes.bytes, variants[0].sizes.bytes);  // linear helps smooth motion
+  EXPECT_LT(variants[3].sizes.bytes, variants[2].sizes.bytes);
+  EXPECT_LT(variants[3].sizes.bytes, 0.7 * variants[0].sizes.bytes);
+  EXPECT_LE(variants[3].sizes.bytes / n, 2.0);
 }
 
 }  // namespace
