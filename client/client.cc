@@ -152,7 +152,7 @@ struct Client::Impl {
   absl::Status StreamCall(const MeshRef& source, const MeshRef& target,
                           const QuantizationBox& source_box, const FrameCodecOptions& source_coding,
                           const FrameSource& frames, const v1::TransferOptions& transfer_options,
-                          const FrameCallback& on_frame, uint64_t* next, StreamStats& st,
+                          const ResultSink& sink, uint64_t* next, StreamStats& st,
                           grpc::Status* call_status) const;
 
   // Uploads the meshes a NOT_FOUND named (all of `meshes` if it named none).
@@ -411,7 +411,7 @@ absl::StatusOr<bool> StartedStream(
 
 }  // namespace
 
-// One StreamTransfer call from frame *next on: delivers frames to on_frame, advancing *next
+// One StreamTransfer call from frame *next on: delivers frames to the sink, advancing *next
 // past each, and sets *call_status to how the call ended. Returns an error only for what a
 // retry cannot mend: the callback's or the frame source's error, or an answer this client
 // cannot decode.
@@ -420,8 +420,8 @@ absl::Status Client::Impl::StreamCall(const MeshRef& source, const MeshRef& targ
                                       const FrameCodecOptions& source_coding,
                                       const FrameSource& frames,
                                       const v1::TransferOptions& transfer_options,
-                                      const FrameCallback& on_frame, uint64_t* next,
-                                      StreamStats& st, grpc::Status* call_status) const {
+                                      const ResultSink& sink, uint64_t* next, StreamStats& st,
+                                      grpc::Status* call_status) const {
   grpc::ClientContext context;
   Setup(&context, options.stream_timeout, target.id);
   std::unique_ptr<grpc::ClientReaderWriter<v1::StreamTransferRequest, v1::StreamTransferResponse>>
@@ -515,19 +515,29 @@ absl::Status Client::Impl::StreamCall(const MeshRef& source, const MeshRef& targ
   });
 
   absl::Status callback_error;
-  // A result frame as vertices; counts its payload bytes.
-  const auto result_vertices = [&](const v1::TargetFrame& frame) -> absl::StatusOr<Vertices> {
+  // A result frame handed to the sink (its part transforms, or the vertices, decoded or posed
+  // here); counts its payload bytes. An error of decoding is prefixed with the frame.
+  const auto deliver = [&](const v1::TargetFrame& frame) -> absl::Status {
+    const auto bad_frame = [&](const absl::Status& status) {
+      return absl::Status(status.code(),
+                          absl::StrCat("result frame ", *next, ": ", status.message()));
+    };
     if (skin.has_value()) {
       st.bytes_received += frame.part_transforms().ByteSizeLong();
-      RIGLESS_ASSIGN_OR_RETURN(
-          PartTransforms transforms,
-          wire::PartTransformsFromProto(frame.part_transforms(), transform_coding,
-                                        skin->weights.num_parts));
-      return skin->Pose(transforms);
+      absl::StatusOr<PartTransforms> transforms = wire::PartTransformsFromProto(
+          frame.part_transforms(), transform_coding, skin->weights.num_parts);
+      if (!transforms.ok()) return bad_frame(transforms.status());
+      if (sink.motion != nullptr) return (*sink.motion)(*next, *skin, *std::move(transforms));
+      absl::StatusOr<Vertices> posed = skin->Pose(*transforms);
+      if (!posed.ok()) return bad_frame(posed.status());
+      return (*sink.vertices)(*next, *std::move(posed));
     }
-    RIGLESS_ASSIGN_OR_RETURN(EncodedFrame encoded, wire::FrameFromProto(frame.positions()));
-    st.bytes_received += encoded.bytes.size();
-    return decoder->Decode(encoded);
+    absl::StatusOr<EncodedFrame> encoded = wire::FrameFromProto(frame.positions());
+    if (!encoded.ok()) return bad_frame(encoded.status());
+    st.bytes_received += encoded->bytes.size();
+    absl::StatusOr<Vertices> decoded = decoder->Decode(*encoded);
+    if (!decoded.ok()) return bad_frame(decoded.status());
+    return (*sink.vertices)(*next, *std::move(decoded));
   };
   while (started && call->Read(&response)) {
     if (!response.has_frame() || response.frame().index() != *next) {
@@ -535,14 +545,7 @@ absl::Status Client::Impl::StreamCall(const MeshRef& source, const MeshRef& targ
           "server answered frame ", response.frame().index(), " while ", *next, " was due"));
       break;
     }
-    absl::StatusOr<Vertices> vertices = result_vertices(response.frame());
-    if (!vertices.ok()) {
-      callback_error =
-          absl::Status(vertices.status().code(),
-                       absl::StrCat("result frame ", *next, ": ", vertices.status().message()));
-      break;
-    }
-    callback_error = on_frame(*next, *std::move(vertices));
+    callback_error = deliver(response.frame());
     if (!callback_error.ok()) break;
     ++st.frames;
     absl::MutexLock lock(&flow.mutex);
@@ -564,6 +567,19 @@ absl::Status Client::Impl::StreamCall(const MeshRef& source, const MeshRef& targ
 absl::Status Client::Stream(const MeshRef& source, const MeshRef& target, const FrameSource& frames,
                             const v1::TransferOptions& options, const FrameCallback& on_frame,
                             StreamStats* stats) {
+  return StreamResults(source, target, frames, options, {.vertices = &on_frame}, stats);
+}
+
+absl::Status Client::StreamPartMotion(const MeshRef& source, const MeshRef& target,
+                                      const FrameSource& frames, v1::TransferOptions options,
+                                      const PartMotionCallback& on_motion, StreamStats* stats) {
+  options.set_output(v1::FRAME_OUTPUT_PART_TRANSFORMS);
+  return StreamResults(source, target, frames, options, {.motion = &on_motion}, stats);
+}
+
+absl::Status Client::StreamResults(const MeshRef& source, const MeshRef& target,
+                                   const FrameSource& frames, const v1::TransferOptions& options,
+                                   const ResultSink& sink, StreamStats* stats) {
   StreamStats local;
   StreamStats& st = stats != nullptr ? *stats : local;
   const std::vector<const MeshRef*> meshes = {&source, &target};
@@ -580,7 +596,7 @@ absl::Status Client::Stream(const MeshRef& source, const MeshRef& target, const 
     const uint64_t first = next;
     grpc::Status status;
     RIGLESS_RETURN_IF_ERROR(impl_->StreamCall(source, target, source_box, source_coding, frames,
-                                              options, on_frame, &next, st, &status));
+                                              options, sink, &next, st, &status));
     if (next >= frames.count) break;
     if (status.ok()) {
       return absl::InternalError(

@@ -32,6 +32,7 @@
 #include "absl/status/statusor.h"
 #include "core/geometry/mesh.h"
 #include "rigless/v1/rigless.pb.h"
+#include "wire/wire.h"
 
 namespace rigless {
 
@@ -103,6 +104,13 @@ struct FrameSource {
 // Called with each result frame, in order, exactly once: index and N_target×3 vertices.
 using FrameCallback = std::function<absl::Status(uint64_t index, Vertices vertices)>;
 
+// Called with each result frame of a transforms stream, in order, exactly once: the target's
+// K part transforms, in its normalised frame about skin.centres (docs/service.md, "Transforms
+// stream"); skin.Pose(transforms) is the target posed, as Stream would deliver it. `skin` is
+// the one the server sent for this call (a resumed call sends it again).
+using PartMotionCallback = std::function<absl::Status(uint64_t index, const wire::TargetSkin& skin,
+                                                      PartTransforms transforms)>;
+
 struct StreamStats {
   uint64_t frames = 0;                // answered frames delivered to the callback
   uint64_t resumes = 0;               // calls reopened after a failure
@@ -148,6 +156,14 @@ class Client {
                       const v1::TransferOptions& options, const FrameCallback& on_frame,
                       StreamStats* stats = nullptr);
 
+  // A transforms stream (options.output is set to FRAME_OUTPUT_PART_TRANSFORMS) that hands
+  // over the part motion instead of posing the target: for a caller that plays the transforms
+  // itself (an engine's skeleton, a skinned file), whose cost per frame on both sides then
+  // does not depend on the target's vertex count. Delivery, resumption and errors as Stream.
+  absl::Status StreamPartMotion(const MeshRef& source, const MeshRef& target,
+                                const FrameSource& frames, v1::TransferOptions options,
+                                const PartMotionCallback& on_motion, StreamStats* stats = nullptr);
+
   absl::StatusOr<v1::ModelInfo> ModelInfo();
   // grpc.health.v1 status of the whole server: "SERVING", "NOT_SERVING", ... Errors: the
   // call's (UNAVAILABLE when nothing listens or the server is draining).
@@ -157,6 +173,14 @@ class Client {
  private:
   struct Impl;
   class Retrier;
+  // Where a stream's results go: vertices (Stream), or part motion (StreamPartMotion).
+  struct ResultSink {
+    const FrameCallback* vertices = nullptr;
+    const PartMotionCallback* motion = nullptr;
+  };
+  absl::Status StreamResults(const MeshRef& source, const MeshRef& target,
+                             const FrameSource& frames, const v1::TransferOptions& options,
+                             const ResultSink& sink, StreamStats* stats);
   explicit Client(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
 };

@@ -288,6 +288,46 @@ TEST(ServiceTest, PartTransformsStreamPosesLikeTheVertexStream) {
       static_cast<double>(vertex_stats.bytes_received) / frames, worst / height);
 }
 
+// StreamPartMotion hands over what Stream poses: the skin and each frame's transforms, which
+// pose to Stream's vertices exactly (the same kernel on the same inputs).
+TEST(ServiceTest, StreamPartMotionHandsOverWhatStreamPoses) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  auto client = Connect(*server);
+  Fixture f;
+  const int frames = 5;
+  const FrameSource source{frames, [&](uint64_t i) -> absl::StatusOr<Vertices> {
+                             return testing::BendUpperHalf(f.source.mesh, 0.1f * i);
+                           }};
+  v1::TransferOptions options;
+  options.set_output(v1::FRAME_OUTPUT_PART_TRANSFORMS);
+  std::vector<Vertices> posed;
+  ASSERT_TRUE(client
+                  ->Stream(f.source, f.target, source, options,
+                           [&](uint64_t, Vertices v) {
+                             posed.push_back(std::move(v));
+                             return absl::OkStatus();
+                           })
+                  .ok());
+  std::vector<uint64_t> seen;
+  StreamStats stats;
+  absl::Status status = client->StreamPartMotion(
+      f.source, f.target, source, {},  // the output is set by StreamPartMotion
+      [&](uint64_t i, const wire::TargetSkin& skin, PartTransforms t) -> absl::Status {
+        seen.push_back(i);
+        EXPECT_EQ(t.num_parts(), skin.weights.num_parts);
+        EXPECT_EQ(skin.rest.rows(), f.target.mesh.num_vertices());
+        absl::StatusOr<Vertices> v = skin.Pose(t);
+        if (!v.ok()) return v.status();
+        EXPECT_EQ(*v, posed[i]) << "frame " << i;
+        return absl::OkStatus();
+      },
+      &stats);
+  ASSERT_TRUE(status.ok()) << status;
+  EXPECT_EQ(seen, FrameIndices(frames));
+  EXPECT_GT(stats.skin_bytes, 0u);
+}
+
 TEST(ServiceTest, ReuploadsAfterTheCacheWasCleared) {
   auto server = StartServer();
   ASSERT_NE(server, nullptr);

@@ -228,6 +228,20 @@ absl::StatusOr<Vertices> TargetSkin::Pose(const PartTransforms& transforms) cons
   return out;
 }
 
+PartTransforms TargetSkin::InAssetUnits(const PartTransforms& transforms,
+                                        const PartCentres& about) const {
+  // Part k maps x to R (x − C') + C' + t' in asset units, with C' = centre + scale · C_k and
+  // t' = scale · t_k; about J = about_k that is R (x − J) + J + [R (J − C') + C' − J + t'].
+  PartTransforms out = transforms;
+  for (int k = 0; k < transforms.num_parts(); ++k) {
+    const Eigen::Vector3f c = centre + scale * centres.row(k).transpose();
+    const Eigen::Vector3f j = about.row(k).transpose();
+    out.translations[k] =
+        transforms.rotations[k] * (j - c) + c - j + scale * transforms.translations[k];
+  }
+  return out;
+}
+
 absl::Status SkinToProto(const TargetSkin& skin, v1::PartSkin* out) {
   const int n = skin.weights.num_vertices(), k = skin.weights.influences();
   if (skin.weights.num_parts > kMaxSkinParts) {

@@ -74,6 +74,10 @@ struct TargetSkin {
   // The target posed by `transforms` (K of them), in asset units: exactly what the server's
   // vertex stream codes. Errors: LbsTopK's (a transform count other than K).
   absl::StatusOr<Vertices> Pose(const PartTransforms& transforms) const;
+  // The same K rigid maps in asset units about other centres (`about`, K×3, asset units):
+  // LbsTopK(centre + scale · rest, weights, about, InAssetUnits(t, about)) is Pose(t), for the
+  // joints of a skinned file placed where the writer wants them.
+  PartTransforms InAssetUnits(const PartTransforms& transforms, const PartCentres& about) const;
 };
 
 // The skin as PartSkin (k ≤ 8 parts per vertex and K ≤ 255 parts fit its byte layout;

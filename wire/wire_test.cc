@@ -239,6 +239,19 @@ TEST(WireTest, SkinRoundTripsExactly) {
   EXPECT_EQ(*back->Pose(t), *skin.Pose(t));
 }
 
+TEST(WireTest, TransformsInAssetUnitsAboutOtherCentresPoseTheSame) {
+  const TargetSkin skin = RandomSkin(9, 11);
+  const PartTransforms t = RandomTransforms(9, 12);
+  const Vertices asset_rest =
+      (skin.scale * skin.rest).rowwise() + skin.centre.transpose();  // the rest in asset units
+  PartCentres about(9, 3);
+  for (int k = 0; k < 9; ++k) about.row(k) << 0.1f * k, 1.0f - 0.05f * k, 0.3f;
+  absl::StatusOr<Vertices> played =
+      LbsTopK(asset_rest, skin.weights, about, skin.InAssetUnits(t, about));
+  ASSERT_TRUE(played.ok()) << played.status();
+  EXPECT_LT((*played - *skin.Pose(t)).cwiseAbs().maxCoeff(), 1e-5f);
+}
+
 TEST(WireTest, MalformedSkinIsRefusedNamingTheField) {
   const TargetSkin skin = RandomSkin(6, 3);
   const int n = static_cast<int>(skin.rest.rows());

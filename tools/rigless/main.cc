@@ -221,9 +221,18 @@ std::vector<std::string> PartNames(Client& client) {
 // The skin of the target that reproduces `results`: the server's top-k weights (GetSkinning)
 // and, until part transforms travel on the wire, the transforms recovered from the vertex
 // stream (core/skinning/lbs_fit.h). Prints how closely 8 and 4 influences reproduce it.
-absl::Status WriteSkinned(const RetargetFlags& flags, const OutputPlan& plan,
-                          const TargetAsset& target, const MeshRef& target_ref,
-                          const std::vector<Vertices>& results, double fps, Client& client) {
+// The part motion a transforms stream delivered (`--wire part-transforms`): the target's
+// skin and every frame's K part transforms, in its normalised frame.
+struct StreamedMotion {
+  std::optional<wire::TargetSkin> skin;
+  std::vector<PartTransforms> frames;
+};
+
+// The server's top-k weights of the target: from the transforms stream's skin when there was
+// one, else from GetSkinning.
+absl::StatusOr<SparseWeights> TargetWeights(const TargetAsset& target, const MeshRef& target_ref,
+                                            const StreamedMotion* motion, Client& client) {
+  if (motion != nullptr) return motion->skin->weights;
   RIGLESS_ASSIGN_OR_RETURN(v1::GetSkinningResponse skinning, client.Skinning(target_ref));
   const int n = target.rest.num_vertices();
   const int top_k = static_cast<int>(skinning.top_k());
@@ -241,6 +250,18 @@ absl::Status WriteSkinned(const RetargetFlags& flags, const OutputPlan& plan,
     weights.parts.data()[i] = static_cast<int32_t>(skinning.part_ids(i));
     weights.weights.data()[i] = skinning.weights(i);
   }
+  return weights;
+}
+
+// `motion`: the streamed part transforms, or null (a vertex stream): then the transforms are
+// fitted to the results.
+absl::Status WriteSkinned(const RetargetFlags& flags, const OutputPlan& plan,
+                          const TargetAsset& target, const MeshRef& target_ref,
+                          const std::vector<Vertices>& results, const StreamedMotion* motion,
+                          double fps, Client& client) {
+  RIGLESS_ASSIGN_OR_RETURN(const SparseWeights weights,
+                           TargetWeights(target, target_ref, motion, client));
+  const int top_k = weights.influences();
   std::vector<std::string> taken;
   if (target.character) taken = target.character->skeleton.joint_names;
   for (const MeshSource& s : target.sources) taken.push_back(s.node_name);
@@ -254,19 +275,27 @@ absl::Status WriteSkinned(const RetargetFlags& flags, const OutputPlan& plan,
   PartSkin written;
   for (int pass = 0; pass < 2; ++pass) {
     // Each skin's transforms are fitted with its own (renormalised) weights: the best skin
-    // of that many influences, not the 8-influence transforms with weights cut off.
+    // of that many influences, not the 8-influence transforms with weights cut off. A skin
+    // with all the server's influences takes the streamed transforms as they are, when there
+    // are streamed transforms.
     const int influences = std::min(pass == 0 ? 8 : 4, top_k);
     RIGLESS_ASSIGN_OR_RETURN(const SparseWeights kept, KeepTopInfluences(weights, influences));
     RIGLESS_ASSIGN_OR_RETURN(const PartCentres centres,
                              PartWeightedCentres(target.rest.vertices, kept));
-    RIGLESS_ASSIGN_OR_RETURN(std::unique_ptr<LbsFitter> fitter,
-                             LbsFitter::Create(target.rest.vertices, kept, centres));
     std::vector<PartTransforms> transforms;
-    for (size_t f = 0; f < results.size(); ++f) {
-      RIGLESS_ASSIGN_OR_RETURN(
-          PartTransforms t,
-          fitter->Fit(results[f], transforms.empty() ? nullptr : &transforms.back()));
-      transforms.push_back(std::move(t));
+    if (motion != nullptr && influences == top_k) {
+      for (const PartTransforms& t : motion->frames) {
+        transforms.push_back(motion->skin->InAssetUnits(t, centres));
+      }
+    } else {
+      RIGLESS_ASSIGN_OR_RETURN(std::unique_ptr<LbsFitter> fitter,
+                               LbsFitter::Create(target.rest.vertices, kept, centres));
+      for (size_t f = 0; f < results.size(); ++f) {
+        RIGLESS_ASSIGN_OR_RETURN(
+            PartTransforms t,
+            fitter->Fit(results[f], transforms.empty() ? nullptr : &transforms.back()));
+        transforms.push_back(std::move(t));
+      }
     }
     RIGLESS_ASSIGN_OR_RETURN(PartSkin skin,
                              BuildPartSkin(target.rest, character, kept, centres, transforms, names,
@@ -300,10 +329,11 @@ absl::Status WriteSkinned(const RetargetFlags& flags, const OutputPlan& plan,
         kMaxSkinError,
         "): skinned output cannot carry it; use --output-mode morph or an OBJ folder"));
   }
-  written.note =
-      absl::StrCat("rigless ", kVersion, ": motion of ", flags.source.source,
-                   " retargeted; part transforms recovered from the vertex stream, ",
-                   "max difference ", error[written.influences == 8 ? 0 : 1], " of the height");
+  const bool streamed = motion != nullptr && written.influences == top_k;
+  written.note = absl::StrCat(
+      "rigless ", kVersion, ": motion of ", flags.source.source, " retargeted; part transforms ",
+      streamed ? "as the server streamed them" : "recovered from the vertex stream",
+      ", max difference ", error[written.influences == 8 ? 0 : 1], " of the height");
   SkinnedWriteReport report;
   RIGLESS_RETURN_IF_ERROR(WriteSkinnedAsset(target.path, target.sources,
                                             target.character ? nullptr : &target.rest, character,
@@ -353,17 +383,34 @@ absl::Status Retarget(const RetargetFlags& flags) {
   Progress progress(results.size());
   const Clock::time_point start = Clock::now();
   StreamStats stats;
-  RIGLESS_RETURN_IF_ERROR(connection.client->Stream(
-      source_ref, target_ref,
-      {source.frames.size(),
-       [&](uint64_t i) -> absl::StatusOr<Vertices> { return source.frames[i]; }},
-      options,
-      [&](uint64_t i, Vertices v) {
-        results[i] = std::move(v);
-        progress.Update(i + 1);
-        return absl::OkStatus();
-      },
-      &stats));
+  const FrameSource frames{source.frames.size(), [&](uint64_t i) -> absl::StatusOr<Vertices> {
+                             return source.frames[i];
+                           }};
+  // A transforms stream keeps the part motion as well (for the skin) and poses it here.
+  std::optional<StreamedMotion> motion;
+  if (options.output() == v1::FRAME_OUTPUT_PART_TRANSFORMS) {
+    motion.emplace();
+    motion->frames.resize(results.size());
+    RIGLESS_RETURN_IF_ERROR(connection.client->StreamPartMotion(
+        source_ref, target_ref, frames, options,
+        [&](uint64_t i, const wire::TargetSkin& skin, PartTransforms t) -> absl::Status {
+          if (!motion->skin.has_value()) motion->skin = skin;
+          RIGLESS_ASSIGN_OR_RETURN(results[i], skin.Pose(t));
+          motion->frames[i] = std::move(t);
+          progress.Update(i + 1);
+          return absl::OkStatus();
+        },
+        &stats));
+  } else {
+    RIGLESS_RETURN_IF_ERROR(connection.client->Stream(
+        source_ref, target_ref, frames, options,
+        [&](uint64_t i, Vertices v) {
+          results[i] = std::move(v);
+          progress.Update(i + 1);
+          return absl::OkStatus();
+        },
+        &stats));
+  }
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
   const double vertices = static_cast<double>(results.size()) * target.num_vertices();
   // The upload line above was written before the stream; a resume on a replica without the
@@ -394,7 +441,8 @@ absl::Status Retarget(const RetargetFlags& flags) {
 
   const std::string out = plan.path;
   if (plan.kind == OutputPlan::Kind::kSkinned) {
-    RIGLESS_RETURN_IF_ERROR(WriteSkinned(flags, plan, target_asset, target_ref, results, source.fps,
+    RIGLESS_RETURN_IF_ERROR(WriteSkinned(flags, plan, target_asset, target_ref, results,
+                                         motion.has_value() ? &*motion : nullptr, source.fps,
                                          *connection.client));
   } else if (plan.kind == OutputPlan::Kind::kMorph) {
     AnimatedMeshOptions glb;

@@ -203,6 +203,16 @@ TEST(RiglessCliTest, RetargetsTheDemoClipWithTheDefaultModel) {
   EXPECT_NE(r.output.find("skinned playback vs the vertex stream: max"), std::string::npos)
       << r.output;
   EXPECT_NE(r.output.find("glTF document edit"), std::string::npos) << r.output;
+  // Through the transforms stream the 8-influence skin takes the server's own part transforms:
+  // its playback is off the posed stream only by the Draco quantisation of the rest mesh
+  // (1.1e-4 of the height here; the fit from the vertex stream leaves 2.6e-4).
+  ToolResult streamed = Rigless("retarget" + common + " --clip Epileptisch --frames 4 --out " +
+                                (dir / "streamed.glb").string() + " --wire part-transforms");
+  ASSERT_EQ(streamed.exit_code, 0) << streamed.output;
+  const std::string playback = "skinned playback vs the vertex stream: max ";
+  const size_t at = streamed.output.find(playback);
+  ASSERT_NE(at, std::string::npos) << streamed.output;
+  EXPECT_LT(std::stod(streamed.output.substr(at + playback.size())), 2e-4) << streamed.output;
   ToolResult morph = Rigless("retarget" + common + " --clip Epileptisch --frames 4 --out " +
                              (dir / "morph.glb").string() + " --output-mode morph");
   ASSERT_EQ(morph.exit_code, 0) << morph.output;
