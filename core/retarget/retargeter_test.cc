@@ -28,6 +28,16 @@ std::unique_ptr<Retargeter> MakeRetargeter(RetargeterOptions options = {}) {
   return *std::move(r);
 }
 
+// Two stick figures of different detail (both within the model's budget), prepared by one
+// retargeter: the pair most tests transfer between.
+struct StickFigurePair {
+  std::unique_ptr<Retargeter> retargeter = MakeRetargeter();
+  Mesh source = testing::StickFigure(1);
+  Mesh target = testing::StickFigure(2);
+  absl::StatusOr<std::shared_ptr<const PreparedMesh>> s = retargeter->PrepareMesh(source, "source");
+  absl::StatusOr<std::shared_ptr<const PreparedMesh>> t = retargeter->PrepareMesh(target, "target");
+};
+
 RetargeterOptions WithBudget(int faces) {
   RetargeterOptions options;
   options.proxy_max_faces = faces;
@@ -97,11 +107,8 @@ TEST(RetargeterTest, OutputKeepsTheTargetOrderAndUnitsThroughAProxy) {
 // The two halves a transforms stream uses give RetargetFrame's result to the bit: the part
 // motion the server would send, applied where the client has the target.
 TEST(RetargeterTest, PoseTargetOfPartMotionIsRetargetFrame) {
-  auto retargeter = MakeRetargeter();
-  const Mesh source = testing::StickFigure(1);
-  const Mesh target = testing::StickFigure(2);
-  auto s = retargeter->PrepareMesh(source, "source");
-  auto t = retargeter->PrepareMesh(target, "target");
+  const StickFigurePair pair;
+  const auto& [retargeter, source, target, s, t] = pair;
   ASSERT_TRUE(s.ok() && t.ok());
   const Vertices posed = testing::BendUpperHalf(source, 0.6f);
   for (const bool use_decoder : {true, false}) {
@@ -121,11 +128,8 @@ TEST(RetargeterTest, PoseTargetOfPartMotionIsRetargetFrame) {
 }
 
 TEST(RetargeterTest, AgreesWithTheReferenceTransferWhenNoProxyIsNeeded) {
-  auto retargeter = MakeRetargeter();
-  const Mesh source = testing::StickFigure(1);
-  const Mesh target = testing::StickFigure(2);
-  auto s = retargeter->PrepareMesh(source, "source");
-  auto t = retargeter->PrepareMesh(target, "target");
+  const StickFigurePair pair;
+  const auto& [retargeter, source, target, s, t] = pair;
   ASSERT_TRUE(s.ok() && t.ok());
   ASSERT_TRUE((*s)->proxy.identity && (*t)->proxy.identity);
   const Vertices posed = testing::BendUpperHalf(source, 0.8f);
