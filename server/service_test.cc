@@ -68,6 +68,26 @@ struct Fixture {
                                        "jittered stick figure");
 };
 
+// UploadMesh through the raw stub, the bytes in one chunk: what a client sends, right or wrong
+// (an id that is not the bytes' hash, bytes that are not Draco).
+grpc::Status RawUpload(v1::Retarget::Stub& stub, const std::string& id, const std::string& bytes,
+                       const std::string& name, v1::UploadMeshResponse* response,
+                       std::chrono::milliseconds deadline = std::chrono::seconds(60)) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + deadline);
+  auto writer = stub.UploadMesh(&context, response);
+  v1::UploadMeshRequest header;
+  header.mutable_header()->set_mesh_id(id);
+  header.mutable_header()->set_total_bytes(bytes.size());
+  header.mutable_header()->set_name(name);
+  writer->Write(header);
+  v1::UploadMeshRequest chunk;
+  chunk.set_chunk(bytes);
+  writer->Write(chunk);
+  writer->WritesDone();
+  return writer->Finish();
+}
+
 // What core computes for the same (decoded) meshes, the reference of the service.
 Vertices Reference(const RiglessServer& server, const MeshRef& source, const Vertices& posed,
                    const MeshRef& target) {
@@ -385,18 +405,7 @@ class BadInputTest : public ::testing::Test {
   }
 
   grpc::Status Upload(const std::string& id, const std::string& bytes, v1::UploadMeshResponse* r) {
-    grpc::ClientContext context;
-    auto writer = stub_->UploadMesh(&context, r);
-    v1::UploadMeshRequest header;
-    header.mutable_header()->set_mesh_id(id);
-    header.mutable_header()->set_total_bytes(bytes.size());
-    header.mutable_header()->set_name("bad.obj");
-    writer->Write(header);
-    v1::UploadMeshRequest chunk;
-    chunk.set_chunk(bytes);
-    writer->Write(chunk);
-    writer->WritesDone();
-    return writer->Finish();
+    return RawUpload(*stub_, id, bytes, "bad.obj", r);
   }
 
   v1::StreamTransferRequest Header() {
@@ -1093,20 +1102,8 @@ std::function<absl::Status(const std::string&, const PrepareControl&)> HoldAt(
 
 grpc::Status RawUpload(v1::Retarget::Stub& stub, const MeshRef& mesh,
                        std::chrono::milliseconds deadline = std::chrono::seconds(60)) {
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + deadline);
   v1::UploadMeshResponse response;
-  auto writer = stub.UploadMesh(&context, &response);
-  v1::UploadMeshRequest header;
-  header.mutable_header()->set_mesh_id(mesh.id);
-  header.mutable_header()->set_total_bytes(mesh.draco.size());
-  header.mutable_header()->set_name(mesh.name);
-  writer->Write(header);
-  v1::UploadMeshRequest chunk;
-  chunk.set_chunk(mesh.draco);
-  writer->Write(chunk);
-  writer->WritesDone();
-  return writer->Finish();
+  return RawUpload(stub, mesh.id, mesh.draco, mesh.name, &response, deadline);
 }
 
 std::unique_ptr<v1::Retarget::Stub> RawStub(const RiglessServer& server) {
