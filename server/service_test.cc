@@ -247,10 +247,11 @@ TEST(ServiceTest, PartTransformsStreamPosesLikeTheVertexStream) {
       testing::Torus(280, 140, 0.6f, 0.25f, Eigen::Vector3f(0, 0.9f, 0)), "dense torus");
   const int frames = 6;
   const auto pose = [&](uint64_t i) { return testing::BendUpperHalf(source.mesh, 0.1f * i); };
-  const auto run = [&](v1::FrameOutput output, std::vector<Vertices>* results, StreamStats* stats) {
+  const auto run = [&](v1::FrameOutput output, float smoothing, std::vector<Vertices>* results,
+                       StreamStats* stats) {
     v1::TransferOptions options;
     options.set_output(output);
-    options.set_temporal_smoothing(0.5f);  // a per-stream state both modes must apply alike
+    options.set_temporal_smoothing(smoothing);
     return client->Stream(
         source, target, {frames, [&](uint64_t i) -> absl::StatusOr<Vertices> { return pose(i); }},
         options,
@@ -262,8 +263,10 @@ TEST(ServiceTest, PartTransformsStreamPosesLikeTheVertexStream) {
   };
   std::vector<Vertices> by_vertices, by_transforms;
   StreamStats vertex_stats, transform_stats;
-  ASSERT_TRUE(run(v1::FRAME_OUTPUT_VERTICES, &by_vertices, &vertex_stats).ok());
-  absl::Status status = run(v1::FRAME_OUTPUT_PART_TRANSFORMS, &by_transforms, &transform_stats);
+  // Smoothing: a per-stream state both modes must apply alike.
+  ASSERT_TRUE(run(v1::FRAME_OUTPUT_VERTICES, 0.5f, &by_vertices, &vertex_stats).ok());
+  absl::Status status =
+      run(v1::FRAME_OUTPUT_PART_TRANSFORMS, 0.5f, &by_transforms, &transform_stats);
   ASSERT_TRUE(status.ok()) << status;
   ASSERT_EQ(by_transforms.size(), static_cast<size_t>(frames));
   const double height = Height(target.mesh);
@@ -279,18 +282,7 @@ TEST(ServiceTest, PartTransformsStreamPosesLikeTheVertexStream) {
   // Without smoothing, frame 3 of a new stream is core's RetargetFrame within the bound.
   std::vector<Vertices> plain;
   StreamStats plain_stats;
-  v1::TransferOptions options;
-  options.set_output(v1::FRAME_OUTPUT_PART_TRANSFORMS);
-  ASSERT_TRUE(client
-                  ->Stream(
-                      source, target,
-                      {4, [&](uint64_t i) -> absl::StatusOr<Vertices> { return pose(i); }}, options,
-                      [&](uint64_t, Vertices v) {
-                        plain.push_back(std::move(v));
-                        return absl::OkStatus();
-                      },
-                      &plain_stats)
-                  .ok());
+  ASSERT_TRUE(run(v1::FRAME_OUTPUT_PART_TRANSFORMS, 0, &plain, &plain_stats).ok());
   EXPECT_LE((plain[3] - Reference(*server, source, pose(3), target)).cwiseAbs().maxCoeff(),
             1e-4 * height + 1e-6);
   // The skin came once per call, in more than one 1 MiB chunk; a frame is a few hundred bytes.
